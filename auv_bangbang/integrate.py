@@ -1,0 +1,319 @@
+"""Integration of bang-bang arc sequences.
+
+Two integrators serve two purposes:
+
+* :func:`propagate_batch` - fixed-step RK4 over many arc-duration vectors at
+  once (the whole swarm, or a finite-difference stencil for SQP).  Every arc is
+  split into ``ceil(max_b zeta_bk / max_step)`` equal steps shared by the batch,
+  so the result is a smooth function of ``zeta``.  When the dynamics are a
+  dynamics come with a compiled pointwise form (:class:`CompiledDynamics`) the
+  loop runs compiled; otherwise a numpy loop calls the batched ``f(X, u)``.
+* :func:`simulate_arcs` - adaptive DOP853 (rtol 1e-11) with dense output, used
+  to verify every answer and to sample trajectories.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+try:  # numba is a pinned dependency, but the package still works without it.
+    import numba
+    from numba.core.registry import CPUDispatcher
+except ImportError:  # pragma: no cover - exercised only without numba
+    numba = None
+    CPUDispatcher = ()
+
+__all__ = ["propagate_batch", "simulate_arcs", "ArcTrajectory", "CompiledDynamics", "compiled_dynamics",
+           "is_compiled", "DivergenceError"]
+
+
+class DivergenceError(RuntimeError):
+    """The state became non-finite or left the model's validity box."""
+
+
+def _horizon_cost(elapsed, x, violation, target, weights, penalty, norm_form):
+    sq = np.sum(weights * (x - target) ** 2, axis=1)
+    if norm_form:
+        return elapsed + penalty * (np.sqrt(sq) + np.sqrt(violation))
+    return elapsed + penalty * (sq + violation)
+
+
+def _propagate_batched(f, x0, zeta, controls, max_step, lower, upper, has_path, shared_steps,
+                       free_last, target, weights, penalty, norm_form):
+    """RK4 over arcs for a batch of duration vectors, calling batched ``f(X, u)``.
+
+    Every arc uses ``ceil(max_b zeta_bk / max_step)`` steps for the whole batch.
+    Returns final states ``(B, n)``, the integrated squared path-bound
+    violation ``(B,)`` (state units squared times seconds) and the duration of
+    the last arc ``(B,)`` (see :func:`propagate_batch` for ``free_last``).
+    """
+    n_batch, n_arcs = zeta.shape
+    x = np.repeat(x0.reshape(1, -1), n_batch, axis=0)
+    violation = np.zeros(n_batch)
+    last = zeta[:, -1].copy()
+    for k in range(n_arcs):
+        if free_last and k == n_arcs - 1:
+            elapsed = np.sum(zeta[:, :-1], axis=1)
+            best_cost = _horizon_cost(elapsed, x, violation, target, weights, penalty, norm_form)
+            best_x, best_v, last = x.copy(), violation.copy(), np.zeros(n_batch)
+        longest = float(np.max(zeta[:, k]))
+        if longest <= 0.0:
+            continue
+        n_steps = max(1, int(np.ceil(longest / max_step)))
+        h = (zeta[:, k] / n_steps).reshape(n_batch, 1)
+        u = controls[k]
+        for _ in range(n_steps):
+            k1 = f(x, u)
+            k2 = f(x + 0.5 * h * k1, u)
+            k3 = f(x + 0.5 * h * k2, u)
+            k4 = f(x + h * k3, u)
+            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            if has_path:
+                excess = np.maximum(lower - x, 0.0) + np.maximum(x - upper, 0.0)
+                violation += np.sum(excess * excess, axis=1) * h[:, 0]
+            if free_last and k == n_arcs - 1:
+                elapsed = elapsed + h[:, 0]
+                cost = _horizon_cost(elapsed, x, violation, target, weights, penalty, norm_form)
+                better = cost < best_cost
+                best_cost = np.where(better, cost, best_cost)
+                best_x[better], best_v[better] = x[better], violation[better]
+                last = np.where(better, elapsed - np.sum(zeta[:, :-1], axis=1), last)
+    if free_last:
+        return best_x, best_v, last
+    return x, violation, last
+
+
+def _propagate_pointwise(rhs, x0, zeta, controls, max_step, lower, upper, has_path, shared_steps,
+                         free_last, target, weights, penalty, norm_form):
+    """Compiled twin of :func:`_propagate_batched` for a pointwise ``rhs(x, u, out)``.
+
+    With ``shared_steps`` every batch member uses the step count of the longest
+    arc in the batch (smooth finite differences); otherwise each member uses its
+    own ``ceil(zeta_bk / max_step)`` (cheaper for a swarm).
+    """
+    n_batch, n_arcs = zeta.shape
+    n = x0.shape[0]
+    x_final = np.empty((n_batch, n))
+    violation = np.zeros(n_batch)
+    last = np.empty(n_batch)
+    x = np.empty(n)
+    xs = np.empty(n)
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    shared = np.zeros(n_arcs, dtype=np.int64)
+    for k in range(n_arcs):
+        longest = 0.0
+        for b in range(n_batch):
+            longest = max(longest, zeta[b, k])
+        shared[k] = max(1, int(np.ceil(longest / max_step)))
+    for b in range(n_batch):
+        for j in range(n):
+            x[j] = x0[j]
+        v = 0.0
+        elapsed = 0.0
+        last[b] = zeta[b, n_arcs - 1]
+        for k in range(n_arcs):
+            dt = zeta[b, k]
+            tracking = free_last and k == n_arcs - 1
+            if tracking:
+                sq = 0.0
+                for j in range(n):
+                    sq += weights[j] * (x[j] - target[j]) ** 2
+                    x_final[b, j] = x[j]
+                best_cost = elapsed + penalty * (np.sqrt(sq) + np.sqrt(v) if norm_form else sq + v)
+                violation[b] = v
+                last[b] = 0.0
+                start = elapsed
+            if dt <= 0.0:
+                continue
+            m = shared[k] if shared_steps else max(1, int(np.ceil(dt / max_step)))
+            h = dt / m
+            u = controls[k]
+            for _ in range(m):
+                rhs(x, u, k1)
+                for j in range(n):
+                    xs[j] = x[j] + 0.5 * h * k1[j]
+                rhs(xs, u, k2)
+                for j in range(n):
+                    xs[j] = x[j] + 0.5 * h * k2[j]
+                rhs(xs, u, k3)
+                for j in range(n):
+                    xs[j] = x[j] + h * k3[j]
+                rhs(xs, u, k4)
+                for j in range(n):
+                    x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+                if has_path:
+                    s = 0.0
+                    for j in range(n):
+                        if x[j] < lower[j]:
+                            s += (lower[j] - x[j]) ** 2
+                        elif x[j] > upper[j]:
+                            s += (x[j] - upper[j]) ** 2
+                    v += s * h
+                elapsed += h
+                if tracking:
+                    sq = 0.0
+                    for j in range(n):
+                        sq += weights[j] * (x[j] - target[j]) ** 2
+                    cost = elapsed + penalty * (np.sqrt(sq) + np.sqrt(v) if norm_form else sq + v)
+                    if cost < best_cost:
+                        best_cost = cost
+                        for j in range(n):
+                            x_final[b, j] = x[j]
+                        violation[b] = v
+                        last[b] = elapsed - start
+                if not np.isfinite(x[0]):
+                    break
+        if not free_last:
+            for j in range(n):
+                x_final[b, j] = x[j]
+            violation[b] = v
+    return x_final, violation, last
+
+
+_propagate_compiled = numba.njit(cache=False, nogil=True)(_propagate_pointwise) if numba else None
+
+
+class CompiledDynamics:
+    """Dynamics built from a pointwise numba function ``rhs(x, u, out)``.
+
+    Calling it evaluates the batch form ``f(X, u) -> (B, n)``; the solver's
+    integrators use the pointwise form directly in compiled loops.
+    """
+
+    def __init__(self, pointwise):
+        if numba is None:  # pragma: no cover
+            self.pointwise = pointwise
+            self._batch = None
+            return
+        self.pointwise = pointwise if isinstance(pointwise, CPUDispatcher) else numba.njit(pointwise)
+        rhs = self.pointwise
+
+        @numba.njit
+        def batch(x, u):
+            out = np.empty_like(x)
+            for b in range(x.shape[0]):
+                rhs(x[b], u, out[b])
+            return out
+
+        self._batch = batch
+        self.__doc__ = getattr(pointwise, "__doc__", None)
+        self.__name__ = getattr(pointwise, "__name__", "dynamics")
+
+    def __call__(self, x, u):
+        x = np.ascontiguousarray(np.atleast_2d(x), dtype=float)
+        if self._batch is None:  # pragma: no cover
+            out = np.empty_like(x)
+            for b in range(x.shape[0]):
+                self.pointwise(x[b], u, out[b])
+            return out
+        return self._batch(x, float(u))
+
+
+def compiled_dynamics(pointwise) -> CompiledDynamics:
+    """Decorator: turn a pointwise ``rhs(x, u, out)`` into batched compiled dynamics."""
+    return CompiledDynamics(pointwise)
+
+
+def is_compiled(dynamics: Callable) -> bool:
+    """True when ``dynamics`` has a compiled pointwise form (fast path)."""
+    return numba is not None and isinstance(dynamics, CompiledDynamics)
+
+
+def propagate_batch(problem, zeta: np.ndarray, controls: np.ndarray, max_step: float,
+                    shared_steps: bool = True, free_last: bool = False, penalty: float = 1.0,
+                    penalty_form: str = "squared"):
+    """Final states and path violations for a batch of arc-duration vectors.
+
+    ``zeta`` has shape ``(B, K)`` (s), ``controls`` shape ``(K,)``.  Returns
+    ``(x_final (B, n), violation (B,), last (B,))``; diverging members come back
+    non-finite.  With ``free_last`` the last arc is a horizon: the state is
+    taken at the step of the last arc that minimises the penalised cost
+    ``elapsed + penalty * (|x - x_T|^2 + violation)`` (``penalty_form``
+    "squared") or ``elapsed + penalty * (|x - x_T| + sqrt(violation))``
+    ("norm"), and ``last`` is that arc's duration; otherwise ``last`` is
+    ``zeta[:, -1]``.
+    """
+    zeta = np.ascontiguousarray(np.atleast_2d(zeta), dtype=float)
+    controls = np.ascontiguousarray(controls, dtype=float)
+    if zeta.shape[1] != controls.size:
+        raise ValueError(f"{problem.name}: {zeta.shape[1]} arc durations for {controls.size} controls")
+    lower, upper = problem.path_bound_arrays()
+    args = (problem.x0, zeta, controls, float(max_step), lower, upper, problem.has_path_bounds,
+            bool(shared_steps), bool(free_last), problem.target_filled,
+            problem.constrained_mask.astype(float), float(penalty), penalty_form == "norm")
+    with np.errstate(all="ignore"):
+        if is_compiled(problem.dynamics):
+            return _propagate_compiled(problem.dynamics.pointwise, *args)
+        return _propagate_batched(problem.dynamics, *args)
+
+
+class ArcTrajectory:
+    """Accurate trajectory of one arc sequence, sampled on demand.
+
+    Attributes: ``arcs`` (s), ``controls``, ``switch_times`` (s, start of each
+    arc after the first), ``final_time`` (s), ``final_state``.
+    """
+
+    def __init__(self, problem, arcs, controls, rtol=1e-11, atol=1e-12):
+        self.problem = problem
+        self.arcs = np.asarray(arcs, dtype=float)
+        self.controls = np.asarray(controls, dtype=float)
+        self.boundaries = np.concatenate([[0.0], np.cumsum(self.arcs)])
+        self._segments = []
+        x = problem.x0.copy()
+        f = problem.dynamics
+        for k, (dt, u) in enumerate(zip(self.arcs, self.controls)):
+            t0 = self.boundaries[k]
+            if dt <= 0.0:
+                self._segments.append((t0, t0, None, x.copy()))
+                continue
+
+            def rhs(_t, y, _u=u):
+                return f(y.reshape(1, -1), _u)[0]
+
+            sol = solve_ivp(rhs, (t0, t0 + dt), x, method="DOP853", rtol=rtol, atol=atol,
+                            dense_output=True)
+            if sol.status < 0 or not np.all(np.isfinite(sol.y[:, -1])):
+                raise DivergenceError(f"{problem.name}: integration failed on arc {k + 1} at "
+                                      f"t = {sol.t[-1]:.3f} s ({sol.message})")
+            x = sol.y[:, -1].copy()
+            self._segments.append((t0, t0 + dt, sol.sol, x.copy()))
+        self.final_state = x
+
+    @property
+    def final_time(self) -> float:
+        return float(self.boundaries[-1])
+
+    @property
+    def switch_times(self) -> np.ndarray:
+        return self.boundaries[1:-1].copy()
+
+    def control_at(self, t) -> np.ndarray:
+        """Control level at times ``t`` (right-continuous at switches)."""
+        t = np.asarray(t, dtype=float)
+        idx = np.searchsorted(self.boundaries[1:-1], t, side="right")
+        return self.controls[np.clip(idx, 0, self.controls.size - 1)]
+
+    def sample(self, t) -> np.ndarray:
+        """States at times ``t`` (s), shape ``(len(t), n)``; clipped to [0, t_f]."""
+        t = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.final_time)
+        out = np.empty((t.size, self.problem.n_states))
+        for i, ti in enumerate(t):
+            for t0, t1, dense, x_end in self._segments:
+                if ti <= t1 or (t0, t1) == tuple(self.boundaries[-2:]):
+                    out[i] = x_end if dense is None else dense(min(max(ti, t0), t1))
+                    break
+            else:
+                out[i] = self.final_state
+        return out
+
+
+def simulate_arcs(problem, arcs, controls, **kwargs) -> ArcTrajectory:
+    """Integrate an arc sequence accurately (DOP853); see :class:`ArcTrajectory`."""
+    return ArcTrajectory(problem, arcs, controls, **kwargs)

@@ -1,0 +1,177 @@
+"""SQP refinement of arc durations for a fixed switch structure (scipy SLSQP).
+
+Two modes:
+
+* ``exact`` (default): minimise ``t_f = sum(zeta)`` subject to the constrained
+  terminal-state components equal to the target (equality constraints) and no
+  path-bound violation (inequality).
+* ``penalty``: minimise the paper's Eq. 13, ``sum(zeta) + rho * |x(t_f) - x_T|^2``
+  (plus ``rho`` times the path violation), unconstrained but for the bounds.
+  Its answer is biased: the terminal error settles where the penalty's slope
+  balances the time saved.
+
+Gradients come from forward differences evaluated as one batched, compiled RK4
+call (all perturbed duration vectors share the step counts, so the result is
+smooth in ``zeta``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import OptimizeResult, minimize
+
+from .integrate import propagate_batch
+
+__all__ = ["ArcEvaluator", "penalty_fitness", "refine_arcs", "SQP_MODES"]
+
+SQP_MODES = ("exact", "penalty")
+
+
+PENALTY_FORMS = ("squared", "norm")
+
+
+def penalty_fitness(problem, x_final: np.ndarray, violation: np.ndarray, zeta: np.ndarray,
+                    weight: float, form: str = "squared") -> np.ndarray:
+    """Penalised cost of a batch; inf where the trajectory diverged.
+
+    ``squared`` is Eq. 13: ``sum(zeta) + weight * (|e|^2 + violation)``.
+    ``norm`` is the exact penalty ``sum(zeta) + weight * (|e| + sqrt(violation))``:
+    a near miss of a better basin still scores better than an exact hit of a
+    worse one, which a large squared weight hides.
+    """
+    err = (x_final - problem.target[None, :])[:, list(problem.constrained)]
+    with np.errstate(all="ignore"):
+        sq = np.sum(err * err, axis=1)
+        if form == "squared":
+            cost = np.sum(zeta, axis=1) + weight * (sq + violation)
+        elif form == "norm":
+            cost = np.sum(zeta, axis=1) + weight * (np.sqrt(sq) + np.sqrt(np.maximum(violation, 0.0)))
+        else:
+            raise ValueError(f"penalty form must be one of {PENALTY_FORMS}, got {form!r}")
+    return np.where(np.isfinite(cost), cost, np.inf)
+
+
+class ArcEvaluator:
+    """Terminal state and its Jacobian w.r.t. arc durations, cached per point."""
+
+    def __init__(self, problem, controls, max_step: float, fd_step: float = 1e-7):
+        self.problem = problem
+        self.controls = np.asarray(controls, dtype=float)
+        self.max_step = float(max_step)
+        self.fd_step = float(fd_step)
+        self.upper = problem.arc_bounds[1]
+        self.index = list(problem.constrained)
+        self.nfev = 0
+        self._key = self._jac_key = None
+
+    def _value(self, zeta):
+        zeta = np.asarray(zeta, dtype=float)
+        key = zeta.tobytes()
+        if key != self._key:
+            x, viol, _ = propagate_batch(self.problem, zeta[None, :], self.controls, self.max_step)
+            self.nfev += 1
+            self.x_final, self.violation = x[0], viol[0]
+            self._key, self._jac_key = key, None
+        return zeta
+
+    def _jacobian(self, zeta):
+        zeta = self._value(zeta)
+        if self._jac_key == self._key:
+            return
+        k = zeta.size
+        steps = np.where(zeta + self.fd_step <= self.upper, self.fd_step, -self.fd_step)
+        batch = np.repeat(zeta[None, :], k + 1, axis=0)
+        batch[1:] += np.diag(steps)
+        x, viol, _ = propagate_batch(self.problem, batch, self.controls, self.max_step)
+        self.nfev += k + 1
+        # the base point is recomputed in the batch so that all members share step counts
+        self.dx = ((x[1:] - x[0]) / steps[:, None]).T  # (n, K)
+        self.dviol = (viol[1:] - viol[0]) / steps
+        self._jac_key = self._key
+
+    def error(self, zeta) -> np.ndarray:
+        self._value(zeta)
+        return (self.x_final - self.problem.target)[self.index]
+
+    def error_jacobian(self, zeta) -> np.ndarray:
+        self._jacobian(zeta)
+        return self.dx[self.index]
+
+    def violation_value(self, zeta) -> float:
+        self._value(zeta)
+        return float(self.violation)
+
+    def violation_gradient(self, zeta) -> np.ndarray:
+        self._jacobian(zeta)
+        return self.dviol
+
+
+def refine_arcs(problem, controls, zeta0, *, mode: str = "exact", penalty_weight: float = 1e3,
+                max_iterations: int = 100, ftol: float = 1e-12, lower=None,
+                steps=None, t_max=None) -> OptimizeResult:
+    """SLSQP from ``zeta0`` for the arc sequence ``controls``.
+
+    Runs SLSQP once per RK4 step size in ``steps`` (s), each from the previous
+    answer; the default is ``8 * accurate_step`` (cheap, converges to within
+    that step's integration error) then ``accurate_step`` (a few iterations).
+    ``t_max`` (s) adds the cut ``sum(zeta) <= t_max``.  Returns an
+    ``OptimizeResult`` with ``x`` (arc durations, s), ``t_f`` (s),
+    ``terminal_error`` (RK4 at the last step size), ``violation``, ``nit``,
+    ``nfev`` (trajectory integrations), ``success``, ``message``.
+    """
+    nit = nfev = 0
+    zeta = np.asarray(zeta0, dtype=float)
+    res = None
+    if steps is None:
+        steps = (8.0 * problem.accurate_step, problem.accurate_step)
+    for step in steps:
+        res = _slsqp(problem, controls, zeta, step, mode, penalty_weight, max_iterations, ftol, lower,
+                     t_max)
+        nit += res.nit
+        nfev += res.nfev
+        zeta = res.x
+        if not np.isfinite(res.t_f):
+            break
+    res.nit, res.nfev = nit, nfev
+    return res
+
+
+def _slsqp(problem, controls, zeta0, step, mode, penalty_weight, max_iterations, ftol, lower, t_max):
+    if mode not in SQP_MODES:
+        raise ValueError(f"{problem.name}: SQP mode must be one of {SQP_MODES}, got {mode!r}")
+    controls = np.asarray(controls, dtype=float)
+    lo = problem.arc_bounds[0] if lower is None else float(lower)
+    hi = problem.arc_bounds[1]
+    zeta0 = np.clip(np.asarray(zeta0, dtype=float), lo, hi)
+    ev = ArcEvaluator(problem, controls, step)
+    k = zeta0.size
+    bounds = [(lo, hi)] * k
+    ones = np.ones(k)
+    options = dict(maxiter=max_iterations, ftol=ftol)
+    cut = [] if t_max is None else [dict(type="ineq", fun=lambda z: t_max - float(np.sum(z)),
+                                         jac=lambda z: -ones)]
+    with np.errstate(all="ignore"):
+        if mode == "exact":
+            constraints = [dict(type="eq", fun=ev.error, jac=ev.error_jacobian)] + cut
+            if problem.has_path_bounds:
+                constraints.append(dict(type="ineq", fun=lambda z: -ev.violation_value(z),
+                                        jac=lambda z: -ev.violation_gradient(z)))
+            res = minimize(lambda z: float(np.sum(z)), zeta0, jac=lambda z: ones, method="SLSQP",
+                           bounds=bounds, constraints=constraints, options=options)
+        else:
+            def fun(z):
+                e = ev.error(z)
+                return float(np.sum(z) + penalty_weight * (e @ e + ev.violation_value(z)))
+
+            def jac(z):
+                e = ev.error(z)
+                return ones + penalty_weight * (2.0 * e @ ev.error_jacobian(z) + ev.violation_gradient(z))
+
+            res = minimize(fun, zeta0, jac=jac, method="SLSQP", bounds=bounds, constraints=cut,
+                           options=options)
+    zeta = np.clip(res.x, lo, hi)
+    err = ev.error(zeta)
+    return OptimizeResult(x=zeta, t_f=float(np.sum(zeta)), terminal_error=float(np.linalg.norm(err))
+                          if np.all(np.isfinite(err)) else float("inf"),
+                          violation=ev.violation_value(zeta), nit=int(res.nit), nfev=ev.nfev,
+                          success=bool(res.success), message=str(res.message))

@@ -1,0 +1,47 @@
+"""The auv-bangbang command line, run as a user would."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+CLI = [sys.executable, "-m", "auv_bangbang.cli"]
+
+
+def run(*args):
+    return subprocess.run(CLI + list(args), capture_output=True, text=True, timeout=300,
+                          env=dict(os.environ))
+
+
+def test_solve_json_contract():
+    out = run("solve", "rayleigh", "--seed", "1", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    for key in ("t_f", "arcs", "switch_times", "first_control", "terminal_error", "success",
+                "wall_time", "structures"):
+        assert key in data
+    assert data["success"] and abs(data["t_f"] - 3.6681734) < 1e-4
+    assert data["first_control"] == 1 and len(data["arcs"]) == 3
+
+
+def test_solve_text_with_x0_and_plot(tmp_path):
+    png = tmp_path / "vdp.png"
+    out = run("solve", "vanderpol", "--x0", "1,1", "--plot", str(png))
+    assert out.returncode == 0, out.stderr
+    assert "t_f (s): 3.0952" in out.stdout and "switch times" in out.stdout
+    assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("args, words", [
+    (["solve", "pendulum"], "pendulum"),
+    (["solve", "f8", "--x0", "0.1,0"], "3 components"),
+    (["solve", "vanderpol", "--x0", "nan,1"], "finite"),
+    (["solve", "vanderpol", "--options", "/no/such/file.yaml"], "cannot read"),
+])
+def test_invalid_input_exits_nonzero_with_one_line(args, words):
+    out = run(*args)
+    assert out.returncode != 0
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0]

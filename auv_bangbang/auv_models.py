@@ -1,0 +1,215 @@
+"""AUV depth-plane models: state [u, w, q, theta, x, z], control: stern plane (fin) angle.
+
+Conventions (SI, radians): u surge and w heave speed (m/s, body frame), q pitch rate (rad/s),
+theta pitch (rad, nose-up positive), x forward position and z depth (m, positive down).
+A positive fin angle pitches the nose DOWN.
+
+* ``paper``: Eq. 19 with Table B.I repaired (c3 = 6.4731e-3, a6 = 3.6413e-4,
+  b11 = -6.3966e-8; each printed a power of ten off, see NOTES.md), thrust 797.5.
+* ``paper_literal``: Table B.I as printed; it diverges in finite time from any start.
+* ``remus100``: Prestero (2001) REMUS 100 longitudinal model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .integrate import CompiledDynamics, DivergenceError, simulate_arcs
+from .problem import BangBangProblem
+
+try:
+    import numba
+except ImportError:  # pragma: no cover
+    numba = None
+
+__all__ = ["AUVModel", "make_model", "MODELS", "surfacing_problem", "simulate_schedule",
+           "TABLE_B1_PRINTED", "TABLE_B1_REPAIRED"]
+
+STATE_NAMES = ("surge u", "heave w", "pitch rate q", "pitch theta", "x", "depth z")
+
+# Table B.I as printed: rows a, b, c; columns 1..11.
+TABLE_B1_PRINTED = np.array([
+    [0.0669, -4.2233e-4, -0.0146, 0.0011, -1.9885, 3.6413, 2.7080e-4, 0.0692, -1.1487e-4, 0.0430, 6.6859e-4],
+    [-9.4496e-4, -0.0327, 1.3998e-6, 0.4716, 9.4575e-4, -0.0173, -0.0089, -0.1820, -0.7010, 0.0149, -6.3966e-4],
+    [-0.0437, 0.0143, 6.4731, -0.0355, 0.0044, -0.0123, -0.0091, -2.3354, 0.0039, -9.4575e-4, -2.9580e-4],
+])
+TABLE_B1_REPAIRED = TABLE_B1_PRINTED.copy()
+TABLE_B1_REPAIRED[2, 2] = 6.4731e-3   # c3
+TABLE_B1_REPAIRED[0, 5] = 3.6413e-4   # a6
+TABLE_B1_REPAIRED[1, 10] = -6.3966e-8  # b11
+
+#: Validity box: beyond these the state counts as diverged (m/s, rad/s, rad).
+ABSURD_SPEED = 50.0
+ABSURD_RATE = 10.0
+
+
+def _paper_rhs(table: np.ndarray, thrust: float):
+    coef = np.ascontiguousarray(table, dtype=float)
+
+    def rhs(x, fin, out):
+        u, w, q, th = x[0], x[1], x[2], x[3]
+        s, c = np.sin(th), np.cos(th)
+        terms = (s, c, u * np.abs(u) ** 0.86, q * u, q * w, u * w, fin * u * u, q * np.abs(q),
+                 w * np.abs(w), q * q, thrust)
+        for row in range(3):
+            acc = 0.0
+            for j in range(11):
+                acc += coef[row, j] * terms[j]
+            out[row] = acc
+        out[3] = q
+        out[4] = u * c + w * s
+        out[5] = -u * s + w * c
+
+    return rhs
+
+
+def _remus_rhs(p: dict):
+    m = p["W"] / 9.81
+    W, B, zg, Iyy = p["W"], p["B"], p["zg"], p["Iyy"]
+    mass = np.array([[m - p["X_ud"], 0.0, m * zg],
+                     [0.0, m - p["Z_wd"], -p["Z_qd"]],
+                     [m * zg, -p["M_wd"], Iyy - p["M_qd"]]])
+    minv = np.ascontiguousarray(np.linalg.inv(mass))
+    X_uu, X_wq, X_qq, X_prop = p["X_uu"], p["X_wq"], p["X_qq"], p["X_prop"]
+    Z_ww, Z_qq, Z_uw, Z_uq, Z_uud = p["Z_ww"], p["Z_qq"], p["Z_uw"], p["Z_uq"], p["Z_uud"]
+    M_ww, M_qq, M_uw, M_uq, M_uud = p["M_ww"], p["M_qq"], p["M_uw"], p["M_uq"], p["M_uud"]
+
+    def rhs(x, fin, out):
+        u, w, q, th = x[0], x[1], x[2], x[3]
+        s, c = np.sin(th), np.cos(th)
+        fx = -(W - B) * s + X_uu * u * abs(u) + (X_wq - m) * w * q + X_qq * q * q + X_prop
+        fz = ((W - B) * c + Z_ww * w * abs(w) + Z_qq * q * abs(q) + Z_uw * u * w + (Z_uq + m) * u * q
+              + m * zg * q * q + Z_uud * u * u * fin)
+        fm = (-zg * W * s + M_ww * w * abs(w) + M_qq * q * abs(q) + M_uw * u * w + M_uq * u * q
+              - m * zg * w * q + M_uud * u * u * fin)
+        for row in range(3):
+            out[row] = minv[row, 0] * fx + minv[row, 1] * fz + minv[row, 2] * fm
+        out[3] = q
+        out[4] = u * c + w * s
+        out[5] = -u * s + w * c
+
+    return rhs
+
+
+REMUS100 = dict(W=299.0, B=299.0, zg=0.0196, Iyy=3.45, X_ud=-0.93, X_uu=-1.62, X_wq=-35.5,
+                X_qq=-1.93, X_prop=3.86, Z_wd=-35.5, Z_qd=-1.93, Z_ww=-131.0, Z_qq=-0.632,
+                Z_uw=-28.6, Z_uq=-5.22, Z_uud=-9.64, M_wd=-1.93, M_qd=-4.88, M_ww=3.18,
+                M_qq=-188.0, M_uw=24.0, M_uq=-2.0, M_uud=-6.15)
+
+
+@dataclass(frozen=True)
+class AUVModel:
+    """A depth-plane vehicle model with its fin limit and default start.
+
+    ``params``: the model's constants (``table`` and ``thrust`` for the paper models, the
+    Prestero coefficients for REMUS); ``fin_limit`` (rad); ``start`` the default initial
+    state [u, w, q, theta, x, z].  ``dynamics`` is batched ``f(X, fin)``.
+    """
+
+    name: str
+    params: dict
+    fin_limit: float
+    start: np.ndarray
+    description: str = ""
+    dynamics: CompiledDynamics = field(default=None, compare=False, repr=False)
+
+    def __post_init__(self):
+        if not (np.isfinite(self.fin_limit) and 0 < self.fin_limit < np.pi / 2):
+            raise ValueError(f"{self.name}: fin_limit must be in (0, pi/2) rad, got {self.fin_limit}")
+        start = np.asarray(self.start, dtype=float).reshape(-1)
+        if start.size != 6 or not np.all(np.isfinite(start)):
+            raise ValueError(f"{self.name}: start must be 6 finite numbers [u, w, q, theta, x, z]")
+        object.__setattr__(self, "start", start)
+        if self.dynamics is None:
+            if self.name.startswith("paper"):
+                rhs = _paper_rhs(np.asarray(self.params["table"]), float(self.params["thrust"]))
+            else:
+                rhs = _remus_rhs(self.params)
+            object.__setattr__(self, "dynamics", CompiledDynamics(rhs))
+
+    def with_params(self, **changes) -> "AUVModel":
+        """A copy with some constants changed (e.g. ``thrust=800`` or ``B=306``)."""
+        unknown = set(changes) - set(self.params)
+        if unknown:
+            raise ValueError(f"{self.name}: unknown parameter(s) {sorted(unknown)}")
+        return replace(self, params={**self.params, **changes}, dynamics=None)
+
+    def cruise_speed(self) -> float:
+        """Level-flight surge speed (m/s) with w = q = theta = fin = 0."""
+        from scipy.optimize import brentq
+
+        def du(u):
+            return self.dynamics(np.array([[u, 0, 0, 0, 0, 0.0]]), 0.0)[0, 0]
+
+        return float(brentq(du, 1e-3, ABSURD_SPEED))
+
+
+def make_model(name: str = "paper", **overrides) -> AUVModel:
+    """A model by name (``paper``, ``paper_literal``, ``remus100``), constants overridable."""
+    deg7 = np.deg2rad(7.0)
+    if name in ("paper", "paper_literal"):
+        table = TABLE_B1_REPAIRED if name == "paper" else TABLE_B1_PRINTED
+        params = dict(table=table.copy(), thrust=797.5)
+        start = [6.901, 0, 0, 0, 0, 50.0]
+        desc = ("Eq. 19, Table B.I repaired (c3, a6, b11)" if name == "paper"
+                else "Eq. 19, Table B.I as printed (diverges)")
+    elif name == "remus100":
+        params = dict(REMUS100)
+        start = [1.544, 0, 0, 0, 0, 50.0]
+        desc = "REMUS 100, Prestero (2001) longitudinal model"
+    else:
+        raise ValueError(f"unknown model {name!r}; choose one of {sorted(MODELS)}")
+    fin = overrides.pop("fin_limit", deg7)
+    start = overrides.pop("start", start)
+    model = AUVModel(name=name, params=params, fin_limit=float(fin), start=start, description=desc)
+    return model.with_params(**overrides) if overrides else model
+
+
+MODELS = ("paper", "paper_literal", "remus100")
+
+
+def simulate_schedule(model: AUVModel, arcs, fins, start=None):
+    """Accurate trajectory of a fin schedule (arc durations s, fin angles rad).
+
+    Raises :class:`DivergenceError` if the state leaves the validity box or becomes non-finite.
+    """
+    x0 = model.start if start is None else np.asarray(start, dtype=float)
+    problem = BangBangProblem(name=model.name, dynamics=model.dynamics, x0=x0, target=np.zeros(6),
+                              u_max=model.fin_limit, constrained=(5,))
+    traj = simulate_arcs(problem, arcs, fins)
+    samples = traj.sample(np.linspace(0.0, traj.final_time, 400))
+    if (np.any(np.abs(samples[:, :2]) > ABSURD_SPEED) or np.any(np.abs(samples[:, 2]) > ABSURD_RATE)):
+        raise DivergenceError(f"{model.name}: state left the validity box (|speed| > {ABSURD_SPEED} m/s "
+                              f"or |q| > {ABSURD_RATE} rad/s)")
+    return traj
+
+
+def surfacing_problem(model: AUVModel, depth: float = 50.0, pitch_deg: float = 10.0, start=None,
+                      arc_upper: float = 30.0) -> BangBangProblem:
+    """Minimum-time surfacing: from ``depth`` (m) to z = 0 with theta = ``pitch_deg``.
+
+    w, q and x are free at the end; depth must stay >= 0 until the end; fin +-fin_limit.
+    The start speed is the model's default start unless ``start`` (6 numbers) is given.
+    """
+    if start is None:
+        x0 = model.start.copy()
+        x0[5] = depth
+    else:
+        x0 = np.asarray(start, dtype=float).reshape(-1)
+    if x0.size != 6 or not np.all(np.isfinite(x0)):
+        raise ValueError("surfacing: the start must be 6 finite numbers [u, w, q, theta, x, z]")
+    if not np.isfinite(pitch_deg) or abs(pitch_deg) >= 60:
+        raise ValueError(f"surfacing: target pitch must be finite and within +-60 deg, got {pitch_deg}")
+    if x0[5] <= 0:
+        raise ValueError(f"surfacing: the start must be below the surface (depth > 0), got {x0[5]} m")
+    deg = 180.0 / np.pi
+    return BangBangProblem(
+        name=f"surfacing-{model.name}", dynamics=model.dynamics, x0=x0,
+        target=(0, 0, 0, np.deg2rad(pitch_deg), 0, 0), constrained=(3, 5), u_max=model.fin_limit,
+        arc_bounds=(1e-6, arc_upper), path_lower={5: 0.0}, state_names=STATE_NAMES,
+        state_units=("m/s", "m/s", "deg/s", "deg", "m", "m"), state_scale=(1, 1, deg, deg, 1, 1),
+        control_name="fin", control_scale=deg, control_unit="deg", terminal_tolerance=1e-6,
+        swarm_step=0.1, accurate_step=5e-3,
+        description=f"{model.description}: surface from {x0[5]:g} m at {pitch_deg:g} deg pitch")

@@ -187,12 +187,16 @@ def simulate_schedule(model: AUVModel, arcs, fins, start=None):
 
 
 def surfacing_problem(model: AUVModel, depth: float = 50.0, pitch_deg: float = 10.0, start=None,
-                      arc_upper: float = 30.0) -> BangBangProblem:
+                      arc_upper=None) -> BangBangProblem:
     """Minimum-time surfacing: from ``depth`` (m) to z = 0 with theta = ``pitch_deg``.
 
     w, q and x are free at the end; depth must stay >= 0 until the end; fin +-fin_limit.
     The start speed is the model's default start unless ``start`` (6 numbers) is given.
+    ``arc_upper`` (s) bounds each arc: 30 s for the paper models (the paper's), 100 s for
+    REMUS 100, which is about five times slower.
     """
+    if arc_upper is None:
+        arc_upper = 100.0 if model.name == "remus100" else 30.0
     if start is None:
         x0 = model.start.copy()
         x0[5] = depth

@@ -1,7 +1,9 @@
-"""Command line: ``auv-bangbang solve|benchmarks``.
+"""Command line: ``auv-bangbang solve|plan-surfacing|benchmarks``.
 
 ``auv-bangbang solve vanderpol|rayleigh|f8 [--x0 a,b,...] [--seed N] [--json] [--plot FILE.png]``
 prints the structure, arcs, switch times, t_f, terminal error and wall time.
+``auv-bangbang plan-surfacing [--model paper|remus100] [--depth 50] [--pitch 10]`` plans the
+minimum-time surfacing of an AUV model (same output contract).
 ``auv-bangbang benchmarks [--seed N]`` solves the paper's three problems and
 prints them against the verified optima.
 """
@@ -121,6 +123,25 @@ def _cmd_solve(args) -> int:
     return 0 if result.success else 1
 
 
+def _cmd_plan_surfacing(args) -> int:
+    from .auv_models import make_model, surfacing_problem
+
+    for label, value in (("--depth", args.depth), ("--pitch", args.pitch)):
+        if not math.isfinite(value):
+            raise CliError(f"{label} must be finite, got {value}")
+    problem = surfacing_problem(make_model(args.model), depth=args.depth, pitch_deg=args.pitch)
+    result = solve_bangbang(problem, options=_load_options(args.options), seed=args.seed)
+    if args.json:
+        print(json.dumps(result.to_dict()))
+    else:
+        print(_format_result(result))
+    if args.plot and result.success:
+        plot_result(result, args.plot)
+        if not args.json:
+            print(f"plot written to {args.plot}")
+    return 0 if result.success else 1
+
+
 def _cmd_benchmarks(args) -> int:
     options = _load_options(args.options)
     header = f"{'problem':<10} {'t_f (s)':>11} {'optimum':>10} {'diff':>9} {'N':>2} {'u0':>3} {'term. err':>9} {'time (s)':>8}"
@@ -150,6 +171,15 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--json", action="store_true", help="print the result as one JSON object")
     solve.add_argument("--plot", metavar="FILE.png", help="draw states and control against time")
     solve.set_defaults(func=_cmd_solve)
+    plan = sub.add_parser("plan-surfacing", help="minimum-time surfacing plan for an AUV model")
+    plan.add_argument("--model", default="paper", choices=["paper", "remus100"])
+    plan.add_argument("--depth", type=float, default=50.0, help="start depth (m, default 50)")
+    plan.add_argument("--pitch", type=float, default=10.0, help="pitch at the surface (deg, default 10)")
+    plan.add_argument("--seed", type=int, default=0)
+    plan.add_argument("--options", help="YAML file of solver options")
+    plan.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    plan.add_argument("--plot", metavar="FILE.png", help="draw fin, pitch, rate, speeds, x, depth")
+    plan.set_defaults(func=_cmd_plan_surfacing)
     bench = sub.add_parser("benchmarks", help="solve the paper's three benchmarks, compare with the optima")
     bench.add_argument("--seed", type=int, default=0)
     bench.add_argument("--options", help="YAML file of solver options")

@@ -45,3 +45,16 @@ def test_invalid_input_exits_nonzero_with_one_line(args, words):
     assert out.returncode != 0
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and words in lines[0]
+
+
+def test_plan_surfacing_json_paper_model():
+    out = run("plan-surfacing", "--model", "paper", "--depth", "50", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert data["success"] and len(data["arcs"]) == 2 and data["first_control"] == -1
+    assert abs(data["t_f"] - 21.87) < 0.05 and data["structures"]
+
+
+def test_plan_surfacing_rejects_bad_depth():
+    out = run("plan-surfacing", "--depth", "-3")
+    assert out.returncode == 2 and "below the surface" in out.stderr

@@ -195,8 +195,9 @@ def surfacing_problem(model: AUVModel, depth: float = 50.0, pitch_deg: float = 1
     ``arc_upper`` (s) bounds each arc: 30 s for the paper models (the paper's), 100 s for
     REMUS 100, which is about five times slower.
     """
+    remus = model.name == "remus100"
     if arc_upper is None:
-        arc_upper = 100.0 if model.name == "remus100" else 30.0
+        arc_upper = 100.0 if remus else 30.0
     if start is None:
         x0 = model.start.copy()
         x0[5] = depth
@@ -214,6 +215,8 @@ def surfacing_problem(model: AUVModel, depth: float = 50.0, pitch_deg: float = 1
         target=(0, 0, 0, np.deg2rad(pitch_deg), 0, 0), constrained=(3, 5), u_max=model.fin_limit,
         arc_bounds=(1e-6, arc_upper), path_lower={5: 0.0}, state_names=STATE_NAMES,
         state_units=("m/s", "m/s", "deg/s", "deg", "m", "m"), state_scale=(1, 1, deg, deg, 1, 1),
-        control_name="fin", control_scale=deg, control_unit="deg", terminal_tolerance=1e-6,
-        swarm_step=0.1, accurate_step=5e-3,
+        control_name="fin", control_scale=deg, control_unit="deg",
+        # REMUS's |w|, |q| terms are not smooth: fixed-step RK4 and DOP853 agree to ~1e-6 only
+        terminal_tolerance=1e-5 if remus else 1e-6, swarm_step=0.1,
+        accurate_step=2e-3 if remus else 5e-3,
         description=f"{model.description}: surface from {x0[5]:g} m at {pitch_deg:g} deg pitch")

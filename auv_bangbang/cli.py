@@ -110,7 +110,11 @@ def plot_result(result, path: str) -> None:
 
 def _cmd_solve(args) -> int:
     x0 = _parse_vector(args.x0) if args.x0 is not None else None
-    problem = make_problem(args.problem, x0=x0)
+    return _solve_and_report(make_problem(args.problem, x0=x0), args)
+
+
+def _solve_and_report(problem, args) -> int:
+    """Solve, print text or JSON, optionally plot; exit status 0 only on success."""
     result = solve_bangbang(problem, options=_load_options(args.options), seed=args.seed)
     if args.json:
         print(json.dumps(result.to_dict()))
@@ -130,16 +134,7 @@ def _cmd_plan_surfacing(args) -> int:
         if not math.isfinite(value):
             raise CliError(f"{label} must be finite, got {value}")
     problem = surfacing_problem(make_model(args.model), depth=args.depth, pitch_deg=args.pitch)
-    result = solve_bangbang(problem, options=_load_options(args.options), seed=args.seed)
-    if args.json:
-        print(json.dumps(result.to_dict()))
-    else:
-        print(_format_result(result))
-    if args.plot and result.success:
-        plot_result(result, args.plot)
-        if not args.json:
-            print(f"plot written to {args.plot}")
-    return 0 if result.success else 1
+    return _solve_and_report(problem, args)
 
 
 def _cmd_benchmarks(args) -> int:

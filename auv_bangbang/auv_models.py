@@ -19,11 +19,6 @@ import numpy as np
 from .integrate import CompiledDynamics, DivergenceError, simulate_arcs
 from .problem import BangBangProblem
 
-try:
-    import numba
-except ImportError:  # pragma: no cover
-    numba = None
-
 __all__ = ["AUVModel", "make_model", "MODELS", "surfacing_problem", "simulate_schedule",
            "TABLE_B1_PRINTED", "TABLE_B1_REPAIRED"]
 
@@ -40,7 +35,7 @@ TABLE_B1_REPAIRED[2, 2] = 6.4731e-3   # c3
 TABLE_B1_REPAIRED[0, 5] = 3.6413e-4   # a6
 TABLE_B1_REPAIRED[1, 10] = -6.3966e-8  # b11
 
-#: Validity box: beyond these the state counts as diverged (m/s, rad/s, rad).
+#: Validity box: beyond these speeds (m/s) or pitch rate (rad/s) the state counts as diverged.
 ABSURD_SPEED = 50.0
 ABSURD_RATE = 10.0
 

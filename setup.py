@@ -23,6 +23,7 @@ setup(
     entry_points={
         "console_scripts": [
             "auv-bangbang = auv_bangbang.cli:main",
+            "sim_node = sim_node.sim_node:main",
         ],
     },
 )

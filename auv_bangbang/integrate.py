@@ -26,7 +26,7 @@ except ImportError:  # pragma: no cover - exercised only without numba
     numba = None
     CPUDispatcher = ()
 
-__all__ = ["propagate_batch", "simulate_arcs", "ArcTrajectory", "CompiledDynamics", "compiled_dynamics",
+__all__ = ["propagate_batch", "rk4_steps", "simulate_arcs", "ArcTrajectory", "CompiledDynamics", "compiled_dynamics",
            "is_compiled", "DivergenceError"]
 
 
@@ -177,6 +177,61 @@ def _propagate_pointwise(rhs, x0, zeta, controls, max_step, lower, upper, has_pa
 
 
 _propagate_compiled = numba.njit(cache=False, nogil=True)(_propagate_pointwise) if numba else None
+
+
+def _rk4_steps_pointwise(rhs, x0, u, h, n_steps):
+    """``n_steps`` RK4 steps of ``h`` from ``x0`` with constant ``u``; states (n_steps + 1, n)."""
+    n = x0.shape[0]
+    out = np.empty((n_steps + 1, n))
+    x = x0.copy()
+    xs = np.empty(n)
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    out[0] = x
+    for i in range(n_steps):
+        rhs(x, u, k1)
+        for j in range(n):
+            xs[j] = x[j] + 0.5 * h * k1[j]
+        rhs(xs, u, k2)
+        for j in range(n):
+            xs[j] = x[j] + 0.5 * h * k2[j]
+        rhs(xs, u, k3)
+        for j in range(n):
+            xs[j] = x[j] + h * k3[j]
+        rhs(xs, u, k4)
+        for j in range(n):
+            x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        out[i + 1] = x
+    return out
+
+
+_rk4_steps_compiled = numba.njit(cache=False, nogil=True)(_rk4_steps_pointwise) if numba else None
+
+
+def rk4_steps(dynamics, x0, u: float, step: float, n_steps: int) -> np.ndarray:
+    """Fixed-step RK4 of one state with a constant control (the simulator's integrator).
+
+    Returns the states after 0..``n_steps`` steps of ``step`` seconds, shape
+    ``(n_steps + 1, n)``; a diverging run comes back with non-finite rows.
+    """
+    x0 = np.ascontiguousarray(x0, dtype=float).reshape(-1)
+    with np.errstate(all="ignore"):
+        if is_compiled(dynamics):
+            return _rk4_steps_compiled(dynamics.pointwise, x0, float(u), float(step), int(n_steps))
+        out = np.empty((int(n_steps) + 1, x0.size))
+        x = x0.copy()
+        out[0] = x
+        h = float(step)
+        for i in range(int(n_steps)):
+            k1 = dynamics(x[None], u)[0]
+            k2 = dynamics((x + 0.5 * h * k1)[None], u)[0]
+            k3 = dynamics((x + 0.5 * h * k2)[None], u)[0]
+            k4 = dynamics((x + h * k3)[None], u)[0]
+            x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            out[i + 1] = x
+        return out
 
 
 class CompiledDynamics:

@@ -1,0 +1,105 @@
+"""A client-side rclpy helper: its own context and domain, topic recorders, service calls.
+
+Used by the demo and the tests to talk to the nodes over real topics without touching the
+global rclpy context (several probes can live in one process, one per domain).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable, Optional
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+__all__ = ["RosProbe", "LATCHED"]
+
+#: The QoS of the planner's plan topics (late subscribers get the last message).
+LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                     reliability=ReliabilityPolicy.RELIABLE)
+
+
+class RosProbe:
+    """A node in a private context on ``domain_id``; ``records[topic]`` lists received messages."""
+
+    def __init__(self, domain_id: int, name: str = "auv_probe"):
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=int(domain_id))
+        self.node = Node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.records: dict[str, list] = {}
+        self.arrivals: dict[str, list] = {}
+        self._publishers = {}
+
+    def subscribe(self, topic: str, msg_type, qos=10, callback: Optional[Callable] = None) -> list:
+        """Record every message on ``topic`` (with its wall arrival time in ``arrivals``)."""
+        store = self.records.setdefault(topic, [])
+        arrivals = self.arrivals.setdefault(topic, [])
+
+        def on_message(msg):
+            store.append(msg)
+            arrivals.append(time.monotonic())
+            if callback is not None:
+                callback(msg)
+
+        self.node.create_subscription(msg_type, topic, on_message, qos)
+        return store
+
+    def publish(self, topic: str, msg) -> None:
+        if topic not in self._publishers:
+            self._publishers[topic] = self.node.create_publisher(type(msg), topic, 10)
+        self._publishers[topic].publish(msg)
+
+    def spin_for(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=min(0.05, max(0.0, deadline - time.monotonic())))
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float) -> bool:
+        """Spin until ``predicate()`` is true; False on timeout."""
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.05)
+        return True
+
+    def wait_for_publishers(self, topic: str, timeout: float) -> bool:
+        return self.spin_until(lambda: self.node.count_publishers(topic) > 0, timeout)
+
+    def call(self, srv_type, name: str, request, timeout: float = 30.0, wait_service: float = 30.0):
+        """Call a service and return the response; raises TimeoutError with the reason."""
+        client = self.node.create_client(srv_type, name)
+        try:
+            if not self.spin_until(client.service_is_ready, wait_service):
+                raise TimeoutError(f"service {name} not available after {wait_service:g} s")
+            future = client.call_async(request)
+            if not self.spin_until(future.done, timeout):
+                raise TimeoutError(f"service {name} did not answer within {timeout:g} s")
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def set_parameters(self, node_name: str, parameters: dict, timeout: float = 10.0):
+        """Set parameters on another node; returns the list of SetParametersResult."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        request = SetParameters.Request(
+            parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in parameters.items()])
+        return self.call(SetParameters, f"/{node_name}/set_parameters", request, timeout).results
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

@@ -24,6 +24,7 @@ setup(
         "console_scripts": [
             "auv-bangbang = auv_bangbang.cli:main",
             "sim_node = sim_node.sim_node:main",
+            "planner_node = auv_bangbang.planner_node:main",
         ],
     },
 )

@@ -182,13 +182,16 @@ def simulate_schedule(model: AUVModel, arcs, fins, start=None):
 
 
 def surfacing_problem(model: AUVModel, depth: float = 50.0, pitch_deg: float = 10.0, start=None,
-                      arc_upper=None) -> BangBangProblem:
-    """Minimum-time surfacing: from ``depth`` (m) to z = 0 with theta = ``pitch_deg``.
+                      arc_upper=None, arc_lower: float = 1e-6, target_depth: float = 0.0,
+                      tolerance=None) -> BangBangProblem:
+    """Minimum-time surfacing: from ``depth`` (m) to z = ``target_depth`` (default 0, the
+    surface) with theta = ``pitch_deg``.
 
     w, q and x are free at the end; depth must stay >= 0 until the end; fin +-fin_limit.
     The start speed is the model's default start unless ``start`` (6 numbers) is given.
-    ``arc_upper`` (s) bounds each arc: 30 s for the paper models (the paper's), 100 s for
-    REMUS 100, which is about five times slower.
+    ``arc_lower``/``arc_upper`` (s) bound each arc: upper 30 s for the paper models (the
+    paper's), 100 s for REMUS 100, which is about five times slower.  ``tolerance``: the
+    allowed terminal error (default 1e-6, REMUS 1e-4).
     """
     remus = model.name == "remus100"
     if arc_upper is None:
@@ -204,14 +207,24 @@ def surfacing_problem(model: AUVModel, depth: float = 50.0, pitch_deg: float = 1
         raise ValueError(f"surfacing: target pitch must be finite and within +-60 deg, got {pitch_deg}")
     if x0[5] <= 0:
         raise ValueError(f"surfacing: the start must be below the surface (depth > 0), got {x0[5]} m")
+    if not (np.isfinite(target_depth) and 0.0 <= target_depth < x0[5]):
+        raise ValueError(f"surfacing: the target depth must be in [0, start depth {x0[5]:g}) m, "
+                         f"got {target_depth}")
+    if not (np.isfinite(arc_lower) and np.isfinite(arc_upper) and 0 < arc_lower < arc_upper):
+        raise ValueError(f"surfacing: arc bounds must satisfy 0 < lower < upper, got {arc_lower}, {arc_upper}")
+    if tolerance is None:
+        # REMUS is open-loop unstable in heave-pitch: over ~50 s arcs fixed-step RK4 and
+        # DOP853 drift apart by ~3e-5 (m, rad), so its check uses 1e-4 (0.1 mm, 0.006 deg)
+        tolerance = 1e-4 if remus else 1e-6
+    if not (np.isfinite(tolerance) and tolerance > 0):
+        raise ValueError(f"surfacing: the terminal tolerance must be > 0, got {tolerance}")
     deg = 180.0 / np.pi
     return BangBangProblem(
         name=f"surfacing-{model.name}", dynamics=model.dynamics, x0=x0,
-        target=(0, 0, 0, np.deg2rad(pitch_deg), 0, 0), constrained=(3, 5), u_max=model.fin_limit,
-        arc_bounds=(1e-6, arc_upper), path_lower={5: 0.0}, state_names=STATE_NAMES,
+        target=(0, 0, 0, np.deg2rad(pitch_deg), 0, target_depth), constrained=(3, 5),
+        u_max=model.fin_limit, arc_bounds=(arc_lower, arc_upper), path_lower={5: 0.0}, state_names=STATE_NAMES,
         state_units=("m/s", "m/s", "deg/s", "deg", "m", "m"), state_scale=(1, 1, deg, deg, 1, 1),
         control_name="fin", control_scale=deg, control_unit="deg",
-        # REMUS's |w|, |q| terms are not smooth: fixed-step RK4 and DOP853 agree to ~1e-6 only
-        terminal_tolerance=1e-5 if remus else 1e-6, swarm_step=0.1,
+        terminal_tolerance=float(tolerance), swarm_step=0.1,
         accurate_step=2e-3 if remus else 5e-3,
-        description=f"{model.description}: surface from {x0[5]:g} m at {pitch_deg:g} deg pitch")
+        description=f"{model.description}: from {x0[5]:g} m to {target_depth:g} m at {pitch_deg:g} deg pitch")

@@ -359,13 +359,13 @@ class ArcTrajectory:
         """States at times ``t`` (s), shape ``(len(t), n)``; clipped to [0, t_f]."""
         t = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.final_time)
         out = np.empty((t.size, self.problem.n_states))
-        for i, ti in enumerate(t):
-            for t0, t1, dense, x_end in self._segments:
-                if ti <= t1 or (t0, t1) == tuple(self.boundaries[-2:]):
-                    out[i] = x_end if dense is None else dense(min(max(ti, t0), t1))
-                    break
-            else:
-                out[i] = self.final_state
+        out[:] = self.final_state
+        done = np.zeros(t.size, dtype=bool)
+        for t0, t1, dense, x_end in self._segments:
+            pick = ~done & (t <= t1)
+            if np.any(pick):
+                out[pick] = x_end if dense is None else dense(np.clip(t[pick], t0, t1)).T
+                done |= pick
         return out
 
 

@@ -71,6 +71,13 @@ class RosProbe:
     def wait_for_publishers(self, topic: str, timeout: float) -> bool:
         return self.spin_until(lambda: self.node.count_publishers(topic) > 0, timeout)
 
+    def wait_for_service(self, srv_type, name: str, timeout: float) -> bool:
+        client = self.node.create_client(srv_type, name)
+        try:
+            return self.spin_until(client.service_is_ready, timeout)
+        finally:
+            self.node.destroy_client(client)
+
     def call(self, srv_type, name: str, request, timeout: float = 30.0, wait_service: float = 30.0):
         """Call a service and return the response; raises TimeoutError with the reason."""
         client = self.node.create_client(srv_type, name)

@@ -285,7 +285,7 @@ def _verify(problem, arcs, controls):
     if problem.has_path_bounds:
         lo, hi = problem.path_bound_arrays()
         states = traj.sample(np.linspace(0.0, traj.final_time, 2001))
-        slack = 1e-6
+        slack = max(1e-6, problem.terminal_tolerance)  # the end state itself may miss by the tolerance
         path_ok = bool(np.all(states >= lo - slack) and np.all(states <= hi + slack))
     return traj, err, path_ok
 

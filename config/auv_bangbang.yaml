@@ -18,3 +18,26 @@ sim_node:
     stop_at_surface: true
     world_frame: odom_ned
     body_frame: base_link_frd
+    start_paused: false       # true: simulated time frozen until auv/sim/pause {data: false}
+
+planner_node:
+  ros__parameters:
+    target_depth: 0.0         # m: the nest
+    target_pitch_deg: 10.0    # deg at the nest
+    path_spacing: 0.1         # s between poses of the returned path
+    world_frame: odom_ned
+    # IPSO-SQP (paper: swarm 30, c1 = c2 = 2.1, arcs [1e-6, 30] s, stall 1e-4 over 10 iterations)
+    n_particles: 30
+    c1: 2.1
+    c2: 2.1
+    arc_lower: 1.0e-6         # s
+    arc_upper: 0.0            # s; 0 = model default (paper 30, remus100 100)
+    initial_switches: 1       # the paper starts at 4; 1 is the known answer's structure
+    max_switches: 3
+    stall_tol: 1.0e-4
+    stall_iterations: 10
+    max_iterations: 200
+    n_screen: 8
+    n_cuts: 1
+    seed: 0
+    time_budget: 30.0         # s of wall time per solve

@@ -17,6 +17,8 @@ are global):
 * subscribes ``auv/fin_cmd`` (``std_msgs/Float64``, rad): saturated at the fin limit; a
   non-finite command is ignored (throttled warning) and the last valid command is held.
 * service ``auv/sim/reset`` (``std_srvs/Trigger``): back to the initial state, fin neutral.
+* service ``auv/sim/pause`` (``std_srvs/SetBool``): data true freezes simulated time (the clock
+  and state are still republished), false resumes; ``start_paused`` starts frozen.
 
 On surfacing (depth reaches 0) the state is held at the surfacing point (``stop_at_surface``);
 on divergence (non-finite state, |u| or |w| > 50 m/s, |q| > 10 rad/s) integration stops at the
@@ -30,15 +32,15 @@ import time
 
 import numpy as np
 import rclpy
-from builtin_interfaces.msg import Time
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
-from std_srvs.srv import Trigger
+from std_srvs.srv import SetBool, Trigger
 
 from auv_bangbang.auv_models import ABSURD_RATE, ABSURD_SPEED
 from auv_bangbang.integrate import rk4_steps
+from auv_bangbang.ros_convert import pose_of, time_msg
 from auv_bangbang.ros_common import ERROR, MODEL_PARAMS, OK, Param, ParameterSet, diagnostic_array, \
     model_from_parameters, run_node
 from diagnostic_msgs.msg import DiagnosticArray
@@ -50,15 +52,12 @@ SIM_PARAMS = MODEL_PARAMS + (
           "into a whole number of steps no longer than this.", 1e-4, 0.1, read_only=True),
     Param("odom_rate", 20.0, "Odometry, state and clock publication rate (Hz of simulated time).", 1.0, 200.0),
     Param("real_time_factor", 1.0, "Simulated seconds per wall-clock second.", 0.1, 100.0),
+    Param("start_paused", False, "Start with simulated time frozen until auv/sim/pause is called "
+          "with data: false (lets a client plan before the vehicle moves).", read_only=True),
     Param("stop_at_surface", True, "Hold the state when the depth reaches 0 (the model is not valid above)."),
     Param("world_frame", "odom_ned", "Odometry header frame (world, NED)."),
     Param("body_frame", "base_link_frd", "Odometry child frame (body, forward-right-down)."),
 )
-
-
-def stamp_of(seconds: float) -> Time:
-    sec = int(math.floor(seconds))
-    return Time(sec=sec, nanosec=min(int(round((seconds - sec) * 1e9)), 999_999_999))
 
 
 def state_is_valid(x) -> bool:
@@ -79,6 +78,8 @@ class SimNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(Float64, "auv/fin_cmd", self._on_fin, 10)
         self.create_service(Trigger, "auv/sim/reset", self._on_reset)
+        self.create_service(SetBool, "auv/sim/pause", self._on_pause)
+        self.paused = self.params["start_paused"]
         self.ticks = 0          # simulated time = ticks * period
         self.time_offset = 0.0  # simulated time at the last period change
         self.event_time = None
@@ -131,6 +132,13 @@ class SimNode(Node):
         self._publish_diagnostics()
         return response
 
+    def _on_pause(self, request, response):
+        self.paused = bool(request.data)
+        response.success = True
+        response.message = f"{'paused' if self.paused else 'running'} at t = {self.sim_time:.3f} s"
+        self.get_logger().info(response.message)
+        return response
+
     def _on_fin(self, msg: Float64):
         value = msg.data
         if not math.isfinite(value):
@@ -141,6 +149,9 @@ class SimNode(Node):
         self.fin = min(max(value, -limit), limit)
 
     def _tick(self):
+        if self.paused:  # simulated time stands still; state and clock are republished
+            self._publish_state()
+            return
         t0 = self.sim_time
         if self.status == "running":
             n = max(1, math.ceil(self.period / self.params["integration_step"] - 1e-9))
@@ -177,16 +188,14 @@ class SimNode(Node):
     # ---- output ---------------------------------------------------------------------------
     def _publish_state(self):
         t = self.sim_time
-        stamp = stamp_of(t)
+        stamp = time_msg(t)
         self.clock_pub.publish(Clock(clock=stamp))
         u, w, q, theta, x, z = (float(v) for v in self.state)
         odom = Odometry()
         odom.header.stamp = stamp
         odom.header.frame_id = self.params["world_frame"]
         odom.child_frame_id = self.params["body_frame"]
-        odom.pose.pose.position.x, odom.pose.pose.position.z = x, z
-        odom.pose.pose.orientation.w = math.cos(theta / 2)
-        odom.pose.pose.orientation.y = math.sin(theta / 2)
+        odom.pose.pose = pose_of(x, z, theta)
         odom.twist.twist.linear.x, odom.twist.twist.linear.z = u, w
         odom.twist.twist.angular.y = q
         self.odom_pub.publish(odom)
@@ -198,13 +207,13 @@ class SimNode(Node):
         level = {"running": OK, "surfaced": OK, "diverged": ERROR}[self.status]
         message = self.status if not self.reason else f"{self.status}: {self.reason}"
         wall = time.monotonic() - self.wall_start
-        values = {"status": self.status, "sim_time": self.sim_time, "depth": float(self.state[5]),
+        values = {"status": self.status, "paused": self.paused, "sim_time": self.sim_time, "depth": float(self.state[5]),
                   "pitch_deg": math.degrees(self.state[3]), "surge": float(self.state[0]),
                   "fin_deg": math.degrees(self.fin), "model": self.model.name,
                   "real_time_factor_achieved": (self.sim_time - self.sim_start) / wall if wall > 0 else 0.0}
         if self.event_time is not None:
             values["event_time"] = self.event_time
-        self.diag_pub.publish(diagnostic_array(stamp_of(self.sim_time), "auv_bangbang: sim_node", level,
+        self.diag_pub.publish(diagnostic_array(time_msg(self.sim_time), "auv_bangbang: sim_node", level,
                                                message, values, hardware_id=self.model.name))
 
 

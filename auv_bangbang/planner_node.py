@@ -1,0 +1,231 @@
+"""``planner_node``: serves time-optimal surfacing plans computed by IPSO-SQP.
+
+* service ``auv/plan_surfacing`` (``nav_msgs/srv/GetPlan``):
+  - ``start``: an empty ``header.frame_id`` plans from the latest ``auv/odom`` (the live state,
+    velocities included; the plan is stamped with that odometry's time); otherwise the pose
+    (frame ``world_frame``) gives x, depth and pitch, at the start speed, w = q = 0, stamped now.
+  - ``goal``: an empty ``header.frame_id`` means the configured nest (``target_depth``,
+    ``target_pitch_deg``); otherwise its depth (z) and pitch are the target.
+  - ``tolerance``: the allowed terminal error (m, rad); 0 means the model's default.
+  - response: the planned ``nav_msgs/Path``, one pose every ``path_spacing`` s and one at t_f,
+    each stamped at plan start + t.  An empty path means failure; the reason is logged and
+    published on ``/diagnostics``.
+* latched (transient local, depth 1): ``auv/plan/path`` and ``auv/plan/fin_schedule``
+  (``trajectory_msgs/JointTrajectory``, joint ``stern_plane``, one point at the start and at every
+  switch).  A failed request leaves the last good plan in place.
+* ``/diagnostics`` after every request: outcome or reason, t_f, switch times, terminal error,
+  structures tried, solve wall time, seed.
+
+The solve runs in its own callback group under a multi-threaded executor, so odometry,
+parameter requests and diagnostics keep being served meanwhile.  Requests are served one at a
+time: a request that arrives during a solve waits and is answered after it.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry, Path
+from nav_msgs.srv import GetPlan
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.node import Node
+from trajectory_msgs.msg import JointTrajectory
+
+from .auv_models import simulate_schedule, surfacing_problem
+from .integrate import DivergenceError
+from .ros_common import ERROR, MODEL_PARAMS, OK, Param, ParameterSet, diagnostic_array, model_from_parameters, \
+    run_node
+from .ros_convert import odometry_state, path_message, pitch_of, pose_is_finite, schedule_message, seconds
+from .ros_probe import LATCHED
+from .solver import SolverOptions, solve_bangbang
+
+PLANNER_PARAMS = MODEL_PARAMS + (
+    Param("target_depth", 0.0, "Nest depth (m): the default goal.", 0.0, 1000.0),
+    Param("target_pitch_deg", 10.0, "Pitch at the nest (deg): the default goal.", -45.0, 45.0),
+    Param("path_spacing", 0.1, "Time between poses of the returned path (s).", 0.005, 5.0),
+    Param("world_frame", "odom_ned", "Frame of the plan and of given start poses."),
+    Param("n_particles", 30, "IPSO swarm size.", 2, 1000),
+    Param("c1", 2.1, "IPSO cognitive coefficient.", 0.0, 4.0),
+    Param("c2", 2.1, "IPSO social coefficient.", 0.0, 4.0),
+    Param("arc_lower", 1e-6, "Lower bound of every arc duration (s).", 0.0, 10.0),
+    Param("arc_upper", 0.0, "Upper bound of every arc duration (s); 0 = model default "
+          "(paper 30, remus100 100).", 0.0, 1000.0),
+    Param("initial_switches", 1, "Initial guess of the number of switches (paper Step 1).", 0, 20),
+    Param("max_switches", 3, "Largest number of switches searched.", 0, 20),
+    Param("stall_tol", 1e-4, "Swarm stops when the best cost changes less than this ...", 0.0, 1.0),
+    Param("stall_iterations", 10, "... over this many iterations.", 1, 1000),
+    Param("max_iterations", 200, "Swarm iteration limit per structure.", 1, 10000),
+    Param("n_screen", 8, "Personal bests screened by a cheap SLSQP per structure.", 1, 1000),
+    Param("n_cuts", 1, "Successive cuts per structure (searches below the structure's answer).", 0, 10),
+    Param("seed", 0, "Random seed of every solve (same request and seed -> same plan).", 0, 2**31 - 1),
+    Param("time_budget", 30.0, "Wall-time budget of one solve (s); the structure search stops there.",
+          0.1, 3600.0),
+)
+
+
+class PlanRequestError(ValueError):
+    """A request that cannot be planned; the message is the reason."""
+
+
+class PlannerNode(Node):
+    """Plans on request; publishes the latched plan and diagnostics."""
+
+    def __init__(self):
+        super().__init__("planner_node")
+        self.params = ParameterSet(self, PLANNER_PARAMS, check=self._check)
+        self.model = model_from_parameters(self.params.values)
+        self.odom = None
+        self.odom_lock = threading.Lock()
+        self.requests = 0
+        io_group = MutuallyExclusiveCallbackGroup()
+        self.path_pub = self.create_publisher(Path, "auv/plan/path", LATCHED)
+        self.schedule_pub = self.create_publisher(JointTrajectory, "auv/plan/fin_schedule", LATCHED)
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(Odometry, "auv/odom", self._on_odom, 10, callback_group=io_group)
+        self._warm_up()
+        self.create_service(GetPlan, "auv/plan_surfacing", self._on_request,
+                            callback_group=MutuallyExclusiveCallbackGroup())
+        self.get_logger().info(f"planning for model {self.model.name} ({self.model.description}); "
+                               "service auv/plan_surfacing ready")
+
+    @staticmethod
+    def _check(values):
+        model_from_parameters(values)
+        if values["arc_upper"] and values["arc_upper"] <= values["arc_lower"]:
+            raise ValueError("arc_upper must be 0 (model default) or above arc_lower")
+        if values["initial_switches"] > values["max_switches"]:
+            raise ValueError("initial_switches must not exceed max_switches")
+
+    def _warm_up(self):
+        """Compile the integrators now, not on the first request."""
+        started = time.perf_counter()
+        problem = surfacing_problem(self.model, depth=float(self.model.start[5]), start=self.model.start)
+        solve_bangbang(problem, seed=0, options=SolverOptions(max_iterations=1, n_screen=1, n_cuts=0,
+                                                              initial_switches=1, max_switches=1,
+                                                              first_signs=(1,), n_particles=2))
+        self.get_logger().info(f"integrators compiled in {time.perf_counter() - started:.1f} s")
+
+    def _on_odom(self, msg: Odometry):
+        with self.odom_lock:
+            self.odom = msg
+
+    def _options(self) -> SolverOptions:
+        p = self.params.values
+        return SolverOptions(n_particles=p["n_particles"], c1=p["c1"], c2=p["c2"],
+                             max_iterations=p["max_iterations"], stall_tol=p["stall_tol"],
+                             stall_iterations=p["stall_iterations"], initial_switches=p["initial_switches"],
+                             max_switches=p["max_switches"], n_screen=p["n_screen"], n_cuts=p["n_cuts"],
+                             time_budget=p["time_budget"])
+
+    # ---- request -> problem ---------------------------------------------------------------
+    def _start(self, request):
+        """(start state, plan start time s, description)."""
+        start = request.start
+        if not start.header.frame_id:
+            with self.odom_lock:
+                odom = self.odom
+            if odom is None:
+                raise PlanRequestError("no odometry received on auv/odom yet: give a start pose or "
+                                       "start the simulator")
+            x0 = odometry_state(odom)
+            if not np.all(np.isfinite(x0)):
+                raise PlanRequestError(f"the latest odometry is not finite: {x0.tolist()}")
+            return x0, seconds(odom.header.stamp), "live odometry"
+        if start.header.frame_id != self.params["world_frame"]:
+            raise PlanRequestError(f"start pose frame {start.header.frame_id!r} is not "
+                                   f"{self.params['world_frame']!r}")
+        if not pose_is_finite(start.pose):
+            raise PlanRequestError("start pose has non-finite numbers")
+        x0 = self.model.start.copy()
+        x0[1] = x0[2] = 0.0
+        x0[3] = pitch_of(start.pose.orientation)
+        x0[4], x0[5] = start.pose.position.x, start.pose.position.z
+        return x0, seconds(self.get_clock().now().to_msg()), "given pose"
+
+    def _problem(self, request, x0):
+        goal = request.goal
+        if goal.header.frame_id:
+            if not pose_is_finite(goal.pose):
+                raise PlanRequestError("goal pose has non-finite numbers")
+            depth, pitch_deg = goal.pose.position.z, math.degrees(pitch_of(goal.pose.orientation))
+        else:
+            depth, pitch_deg = self.params["target_depth"], self.params["target_pitch_deg"]
+        tol = float(request.tolerance)
+        if not math.isfinite(tol) or tol < 0:
+            raise PlanRequestError(f"tolerance must be finite and >= 0, got {tol}")
+        if x0[5] <= 0:
+            raise PlanRequestError(f"the start is at or above the surface (depth {x0[5]:.3f} m)")
+        if abs(x0[3]) >= math.radians(60):
+            raise PlanRequestError(f"start pitch {math.degrees(x0[3]):.1f} deg is outside +-60 deg")
+        p = self.params.values
+        try:
+            problem = surfacing_problem(self.model, start=x0, pitch_deg=pitch_deg, target_depth=depth,
+                                        arc_lower=max(p["arc_lower"], 1e-9), arc_upper=p["arc_upper"] or None,
+                                        tolerance=tol or None)
+        except ValueError as exc:
+            raise PlanRequestError(str(exc).replace("surfacing: ", "")) from None
+        try:  # a model that diverges from this start cannot be planned: say so at once
+            simulate_schedule(self.model, [min(2.0, problem.arc_bounds[1])], [0.0], start=x0)
+        except DivergenceError as exc:
+            raise PlanRequestError(f"the model diverges from this start: {exc}") from None
+        return problem
+
+    # ---- service ----------------------------------------------------------------------------
+    def _on_request(self, request, response):
+        self.requests += 1
+        started = time.perf_counter()
+        seed = self.params["seed"]
+        values = {"request": self.requests, "seed": seed, "model": self.model.name}
+        try:
+            x0, t0, origin = self._start(request)
+            values.update(start_state=x0, start_origin=origin, plan_stamp=t0)
+            problem = self._problem(request, x0)
+            result = solve_bangbang(problem, options=self._options(), seed=seed)
+            values.update(structures_tried=len(result.structures), nfev=result.nfev)
+            if not result.success:
+                raise PlanRequestError(f"no plan: {result.message}")
+        except PlanRequestError as exc:
+            values["solve_time"] = time.perf_counter() - started
+            self.get_logger().warn(f"request {self.requests} failed: {exc}")
+            self._diagnose(ERROR, str(exc), values)
+            response.plan = Path()
+            return response
+        except Exception as exc:  # noqa: BLE001 - the node must survive any request
+            values["solve_time"] = time.perf_counter() - started
+            self.get_logger().error(f"request {self.requests} failed unexpectedly: {exc!r}")
+            self._diagnose(ERROR, f"internal error: {exc!r}", values)
+            response.plan = Path()
+            return response
+        frame = self.params["world_frame"]
+        spacing = self.params["path_spacing"]
+        times = np.append(np.arange(0.0, result.t_f, spacing), result.t_f)
+        path = path_message(t0, times, result.sample(times), frame)
+        schedule = schedule_message(t0, result.switch_times, result.controls, frame)
+        self.path_pub.publish(path)
+        self.schedule_pub.publish(schedule)
+        values.update(t_f=result.t_f, switch_times=result.switch_times,
+                      fins_deg=np.degrees(result.controls), terminal_error=result.terminal_error,
+                      solve_time=time.perf_counter() - started)
+        message = (f"plan found: t_f {result.t_f:.4f} s, {result.n_switches} switch(es) at "
+                   f"{np.round(result.switch_times, 4).tolist()} s")
+        self.get_logger().info(f"request {self.requests}: {message} ({values['solve_time']:.2f} s)")
+        self._diagnose(OK, message, values)
+        response.plan = path
+        return response
+
+    def _diagnose(self, level, message, values):
+        self.diag_pub.publish(diagnostic_array(self.get_clock().now().to_msg(), "auv_bangbang: planner_node",
+                                               level, message, values, hardware_id=self.model.name))
+
+
+def main(args=None) -> int:
+    return run_node(PlannerNode, args, executor_factory=lambda: MultiThreadedExecutor(num_threads=3))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,104 @@
+"""Conversions between ROS messages and the model state [u, w, q, theta, x, z].
+
+Frames: world ``odom_ned`` (x forward track, z down = depth), body ``base_link_frd``.  A pose
+carries (x, 0, z) and the pitch quaternion (cos theta/2, 0, sin theta/2, 0); a twist (u, 0, w)
+and (0, q, 0).  Messages only: no node, usable from any rclpy code.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import Pose, PoseStamped
+from nav_msgs.msg import Odometry, Path
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+__all__ = ["FIN_JOINT", "time_msg", "seconds", "pitch_of", "pose_of", "odometry_state", "pose_is_finite",
+           "path_message", "path_profile", "schedule_message", "schedule_of"]
+
+FIN_JOINT = "stern_plane"
+
+
+def time_msg(t: float) -> Time:
+    sec = int(math.floor(t))
+    return Time(sec=sec, nanosec=min(int(round((t - sec) * 1e9)), 999_999_999))
+
+
+def duration_msg(t: float) -> Duration:
+    sec = int(math.floor(t))
+    return Duration(sec=sec, nanosec=min(int(round((t - sec) * 1e9)), 999_999_999))
+
+
+def seconds(stamp) -> float:
+    """Seconds of a Time or Duration message."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def pitch_of(q) -> float:
+    """Pitch (rad, nose-up positive in FRD/NED) of a geometry_msgs Quaternion."""
+    s = 2.0 * (q.w * q.y - q.z * q.x)
+    return math.asin(max(-1.0, min(1.0, s)))
+
+
+def pose_of(x: float, z: float, theta: float) -> Pose:
+    pose = Pose()
+    pose.position.x, pose.position.z = float(x), float(z)
+    pose.orientation.w, pose.orientation.y = math.cos(theta / 2), math.sin(theta / 2)
+    return pose
+
+
+def pose_is_finite(pose: Pose) -> bool:
+    p, o = pose.position, pose.orientation
+    return all(math.isfinite(v) for v in (p.x, p.y, p.z, o.x, o.y, o.z, o.w))
+
+
+def odometry_state(msg: Odometry) -> np.ndarray:
+    """[u, w, q, theta, x, z] of an Odometry message (may hold non-finite values: check)."""
+    pose, twist = msg.pose.pose, msg.twist.twist
+    theta = pitch_of(pose.orientation) if pose_is_finite(pose) else float("nan")
+    return np.array([twist.linear.x, twist.linear.z, twist.angular.y, theta, pose.position.x,
+                     pose.position.z], dtype=float)
+
+
+def path_message(t0: float, times, states, frame: str) -> Path:
+    """A Path stamped at ``t0`` (s) with one pose per sample (stamp t0 + t)."""
+    path = Path()
+    path.header.stamp = time_msg(t0)
+    path.header.frame_id = frame
+    for t, x in zip(times, states):
+        ps = PoseStamped(pose=pose_of(x[4], x[5], x[3]))
+        ps.header.stamp = time_msg(t0 + float(t))
+        ps.header.frame_id = frame
+        path.poses.append(ps)
+    return path
+
+
+def path_profile(path: Path):
+    """(times s since the path's stamp, pitch rad, depth m) arrays of a Path."""
+    t0 = seconds(path.header.stamp)
+    times = np.array([seconds(p.header.stamp) - t0 for p in path.poses])
+    pitch = np.array([pitch_of(p.pose.orientation) for p in path.poses])
+    depth = np.array([p.pose.position.z for p in path.poses])
+    return times, pitch, depth
+
+
+def schedule_message(t0: float, switch_times, fins, frame: str) -> JointTrajectory:
+    """Fin schedule: one point at the start and one at every switch (``time_from_start``)."""
+    msg = JointTrajectory(joint_names=[FIN_JOINT])
+    msg.header.stamp = time_msg(t0)
+    msg.header.frame_id = frame
+    for t, fin in zip([0.0, *switch_times], fins):
+        msg.points.append(JointTrajectoryPoint(positions=[float(fin)], time_from_start=duration_msg(float(t))))
+    return msg
+
+
+def schedule_of(msg: JointTrajectory):
+    """(start times s since the stamp, fin angles rad) of a fin schedule."""
+    if FIN_JOINT not in msg.joint_names:
+        raise ValueError(f"fin schedule has no joint {FIN_JOINT!r}")
+    j = list(msg.joint_names).index(FIN_JOINT)
+    times = np.array([seconds(p.time_from_start) for p in msg.points])
+    fins = np.array([p.positions[j] for p in msg.points])
+    return times, fins

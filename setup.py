@@ -25,6 +25,7 @@ setup(
             "auv-bangbang = auv_bangbang.cli:main",
             "sim_node = sim_node.sim_node:main",
             "planner_node = auv_bangbang.planner_node:main",
+            "pid_node = auv_bangbang.pid_node:main",
         ],
     },
 )

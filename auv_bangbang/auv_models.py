@@ -19,7 +19,7 @@ import numpy as np
 from .integrate import CompiledDynamics, DivergenceError, simulate_arcs
 from .problem import BangBangProblem
 
-__all__ = ["AUVModel", "make_model", "MODELS", "surfacing_problem", "simulate_schedule",
+__all__ = ["AUVModel", "make_model", "MODELS", "surfacing_problem", "simulate_schedule", "SURFACING_SEARCH",
            "TABLE_B1_PRINTED", "TABLE_B1_REPAIRED"]
 
 STATE_NAMES = ("surge u", "heave w", "pitch rate q", "pitch theta", "x", "depth z")
@@ -179,6 +179,12 @@ def simulate_schedule(model: AUVModel, arcs, fins, start=None):
         raise DivergenceError(f"{model.name}: state left the validity box (|speed| > {ABSURD_SPEED} m/s "
                               f"or |q| > {ABSURD_RATE} rad/s)")
     return traj
+
+
+#: Structure search used for surfacing by the planner and ``tune-pid`` (SolverOptions fields): the
+#: answer has one switch, so start there and search up to 3 with fewer screening starts; about
+#: 4x faster than the paper's search from 4 switches, same answer (21.8674 s on ``paper``).
+SURFACING_SEARCH = dict(initial_switches=1, max_switches=3, n_screen=8, n_cuts=1)
 
 
 def surfacing_problem(model: AUVModel, depth: float = 50.0, pitch_deg: float = 10.0, start=None,

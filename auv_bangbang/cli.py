@@ -6,6 +6,8 @@ prints the structure, arcs, switch times, t_f, terminal error and wall time.
 minimum-time surfacing of an AUV model (same output contract).
 ``auv-bangbang benchmarks [--seed N]`` solves the paper's three problems and
 prints them against the verified optima.
+``auv-bangbang tune-pid [--model paper] [--depth 50] [--seed N] [--json] [--write FILE.yaml]
+[--plot FILE.png]`` tunes the pitch PID on the surfacing plan and compares the paper's gains.
 """
 
 from __future__ import annotations
@@ -154,6 +156,100 @@ def _cmd_benchmarks(args) -> int:
     return 0 if ok else 1
 
 
+def _cmd_tune_pid(args) -> int:
+    from .auv_models import SURFACING_SEARCH, make_model, surfacing_problem
+    from .pid import MODES, PAPER_GAINS, Reference, simulate_tracking, tune_pid
+
+    if not (math.isfinite(args.depth) and args.depth > 0):
+        raise CliError(f"--depth must be a positive number, got {args.depth}")
+    if not (math.isfinite(args.rate) and 1.0 <= args.rate <= 1000.0):
+        raise CliError(f"--rate must be in [1, 1000] Hz, got {args.rate}")
+    model = make_model(args.model)
+    plan = solve_bangbang(surfacing_problem(model, depth=args.depth), options=SolverOptions(**SURFACING_SEARCH),
+                          seed=args.seed)
+    if not plan.success:
+        print(f"auv-bangbang: no surfacing plan: {plan.message}", file=sys.stderr)
+        return 1
+    reference = Reference.from_result(plan)
+    start = plan.problem.x0
+    period = 1.0 / args.rate
+    tuned = tune_pid(model, reference, start=start, mode=args.mode, seed=args.seed, control_period=period)
+    common = dict(start=start, control_period=period, extra_time=10.0)
+    runs = {"tuned": simulate_tracking(model, reference, tuned.x, mode=args.mode, **common),
+            "paper": simulate_tracking(model, reference, PAPER_GAINS, mode=args.mode, **common)}
+    modes = {}
+    for mode in MODES:
+        run = simulate_tracking(model, reference, tuned.x, mode=mode, **common)
+        hit = run.surfacing()
+        modes[mode] = dict(ise=run.ise, max_abs_error_deg=math.degrees(run.max_abs_error),
+                           surfacing_time=hit[0] if hit else None,
+                           pitch_at_surface_deg=math.degrees(hit[1][3]) if hit else None)
+    report = dict(model=model.name, depth=args.depth, mode=args.mode, seed=args.seed, rate=args.rate,
+                  planned_t_f=plan.t_f, switch_times=plan.switch_times.tolist(), gains=tuned.gains,
+                  ise=tuned.ise, max_abs_error=tuned.max_abs_error,
+                  max_abs_error_deg=math.degrees(tuned.max_abs_error),
+                  paper_gains=dict(zip(("kp", "ki", "kd"), PAPER_GAINS)), ise_paper_gains=runs["paper"].ise,
+                  max_abs_error_paper_gains=runs["paper"].max_abs_error, closed_loop_runs=tuned.nfev,
+                  modes_with_tuned_gains=modes)
+    if args.json:
+        print(json.dumps(report))
+    else:
+        g = tuned.gains
+        print(f"plan: {model.name} from {args.depth:g} m, t_f {plan.t_f:.4f} s, switches {np.round(plan.switch_times, 4).tolist()}")
+        print(f"tuned gains ({args.mode}, seed {args.seed}, {args.rate:g} Hz): Kp {g['kp']:.4f}  Ki {g['ki']:.4f}  Kd {g['kd']:.4f}")
+        print(f"ISE tuned {tuned.ise:.6g} rad^2 s (max |e| {math.degrees(tuned.max_abs_error):.3f} deg)")
+        print(f"ISE paper gains (-600, 0, -285.2014) {runs['paper'].ise:.6g} rad^2 s "
+              f"(max |e| {math.degrees(runs['paper'].max_abs_error):.3f} deg)")
+        print("modes with the tuned gains: ISE, surfacing time, pitch at the surface")
+        for mode, m in modes.items():
+            when = "not surfaced" if m["surfacing_time"] is None else \
+                f"{m['surfacing_time']:.3f} s, {m['pitch_at_surface_deg']:.3f} deg"
+            print(f"  {mode:<16} {m['ise']:.6g}  {when}")
+    if args.write:
+        params = {"pid_node": {"ros__parameters": dict(mode=args.mode, kp=tuned.gains["kp"], ki=tuned.gains["ki"],
+                                                       kd=tuned.gains["kd"], control_rate=float(args.rate))}}
+        import yaml
+
+        with open(args.write, "w") as handle:
+            handle.write(f"# tuned by: auv-bangbang tune-pid --model {model.name} --depth {args.depth:g} "
+                         f"--seed {args.seed} (ISE {tuned.ise:.6g} rad^2 s)\n")
+            yaml.safe_dump(params, handle, sort_keys=False)
+        if not args.json:
+            print(f"parameters written to {args.write}")
+    if args.plot:
+        _plot_tracking(runs, reference, args.plot)
+        if not args.json:
+            print(f"plot written to {args.plot}")
+    return 0 if tuned.success and tuned.ise <= runs["paper"].ise else 1
+
+
+def _plot_tracking(runs, reference, path):
+    """Tracking error, pitch, depth and fin against time (the paper's Figs. 13-15)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(4, 1, sharex=True, figsize=(7, 8))
+    t = reference.times
+    axes[1].plot(t, np.degrees(reference.pitch), "k--", label="planned")
+    for label, run in runs.items():
+        axes[0].plot(run.times, np.degrees(run.error), label=f"{label} gains (ISE {run.ise:.3g})")
+        axes[1].plot(run.times, np.degrees(run.states[:, 3]), label=label)
+        axes[2].plot(run.times, run.states[:, 5], label=label)
+        axes[3].step(run.times, np.degrees(run.fin), where="post", label=label)
+    for ax, name in zip(axes, ("pitch error (deg)", "pitch (deg)", "depth (m)", "fin (deg)")):
+        ax.set_ylabel(name)
+        ax.grid(True, alpha=0.3)
+        ax.axvline(reference.final_time, color="0.6", lw=0.8)
+    axes[0].legend(fontsize=8)
+    axes[2].invert_yaxis()
+    axes[-1].set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="auv-bangbang",
                                      description="Time-optimal bang-bang control by IPSO-SQP.")
@@ -179,6 +275,17 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--seed", type=int, default=0)
     bench.add_argument("--options", help="YAML file of solver options")
     bench.set_defaults(func=_cmd_benchmarks)
+    tune = sub.add_parser("tune-pid", help="tune the pitch PID gains on the surfacing plan (IPSO-SQP, ISE)")
+    tune.add_argument("--model", default="paper", choices=["paper", "remus100"])
+    tune.add_argument("--depth", type=float, default=50.0, help="start depth (m, default 50)")
+    tune.add_argument("--mode", default="pid", choices=["pid", "feedforward_pid"],
+                      help="controller the gains are tuned for (default pid, the paper's)")
+    tune.add_argument("--rate", type=float, default=20.0, help="control rate (Hz, default 20, as pid_node)")
+    tune.add_argument("--seed", type=int, default=0)
+    tune.add_argument("--json", action="store_true", help="print the report as one JSON object")
+    tune.add_argument("--write", metavar="FILE.yaml", help="write a ROS parameters file for pid_node")
+    tune.add_argument("--plot", metavar="FILE.png", help="draw tracking error, pitch, depth and fin")
+    tune.set_defaults(func=_cmd_tune_pid)
     return parser
 
 

@@ -22,6 +22,7 @@ sim_node:
 
 planner_node:
   ros__parameters:
+    use_sim_time: true        # stamps of plans from a given pose follow sim_node's /clock
     target_depth: 0.0         # m: the nest
     target_pitch_deg: 10.0    # deg at the nest
     path_spacing: 0.1         # s between poses of the returned path
@@ -41,3 +42,19 @@ planner_node:
     n_cuts: 1
     seed: 0
     time_budget: 30.0         # s of wall time per solve
+
+pid_node:
+  ros__parameters:
+    use_sim_time: true        # control rate and timeouts in simulated time (sim_node's /clock)
+    mode: pid                 # pid | feedforward | feedforward_pid
+    # gains from `auv-bangbang tune-pid` (paper model, 50 m, seed 0, 20 Hz): ISE 2.70e-4 rad^2 s
+    # against 1.29e-2 for the paper's (-600, 0, -285.2014)
+    kp: -1000.0
+    ki: 0.0
+    kd: -54.3724
+    derivative_tau: 0.0       # s
+    fin_limit_deg: 7.0
+    idle_fin_deg: 0.0
+    control_rate: 20.0        # Hz
+    odom_timeout: 0.5         # s
+    surface_depth: 0.0        # m

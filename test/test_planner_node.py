@@ -11,7 +11,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 
-from auv_bangbang.auv_models import make_model, surfacing_problem
+from auv_bangbang.auv_models import SURFACING_SEARCH, make_model, surfacing_problem
 from auv_bangbang.ros_convert import path_profile, pose_of, schedule_of, seconds
 from auv_bangbang.ros_probe import LATCHED
 from auv_bangbang.solver import SolverOptions, solve_bangbang
@@ -19,7 +19,7 @@ from auv_bangbang.solver import SolverOptions, solve_bangbang
 STARTUP = 60.0
 SOLVE = 60.0
 # the planner's configured search (config/auv_bangbang.yaml)
-PLANNER_OPTIONS = SolverOptions(initial_switches=1, max_switches=3, n_screen=8, n_cuts=1, time_budget=30.0)
+PLANNER_OPTIONS = SolverOptions(**SURFACING_SEARCH, time_budget=30.0)
 
 
 def pose_request(depth=50.0, pitch_deg=0.0, x=0.0, goal=None):

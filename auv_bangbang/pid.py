@@ -1,0 +1,313 @@
+"""Pitch programming (the paper's Section 5): a discrete PID on the pitch error and its tuning.
+
+Sign convention: the error is ``e = theta_d - theta`` (rad) and the fin command is
+``fin = ff + kp e + ki integral(e) - kd d(theta)/dt`` (rad), clamped to +-limit.  A positive fin
+pitches the nose DOWN, so a vehicle below its reference pitch (e > 0) needs a negative fin: the
+gains are negative (the paper's Kp = -600, Ki = 0, Kd = -285.2014).
+
+* Derivative on the measurement (no kick when the reference jumps), optionally low-pass
+  filtered with time constant ``derivative_tau`` (s).
+* Anti-windup by clamping (conditional integration): the integral only grows while the output
+  is not saturated, or while the error drives it out of saturation.
+* Modes: ``pid`` (the paper), ``feedforward`` (play the planned bang-bang fin schedule),
+  ``feedforward_pid`` (the schedule plus the PID correction).
+
+:func:`simulate_tracking` runs a model in closed loop (the controller at ``control_period``
+with zero-order hold, RK4 substeps of at most ``step``); :func:`tune_pid` finds the gains by
+IPSO then SLSQP, minimising ISE = integral of e(t)^2 over the plan (Eq. 20).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+from scipy.optimize import OptimizeResult, minimize
+
+from .integrate import is_compiled
+from .ipso import as_generator, ipso_minimize
+
+try:
+    import numba
+except ImportError:  # pragma: no cover
+    numba = None
+
+__all__ = ["PAPER_GAINS", "MODES", "PitchPID", "Reference", "TrackingRun", "PIDTuningResult",
+           "simulate_tracking", "tracking_cost", "tune_pid"]
+
+#: The paper's gains (Kp, Ki, Kd) for the paper model.
+PAPER_GAINS = (-600.0, 0.0, -285.2014)
+MODES = ("pid", "feedforward", "feedforward_pid")
+_MODE_CODE = {"pid": 0, "feedforward": 1, "feedforward_pid": 2}
+
+
+def _pid_update(mem, e, meas, ff, dt, kp, ki, kd, limit, tau):
+    """One PID step; ``mem`` = [integral, previous measurement, filtered derivative, started].
+
+    Returns the clamped fin command and updates ``mem`` in place.
+    """
+    if mem[3] == 0.0:
+        mem[1] = meas
+        mem[2] = 0.0
+        mem[3] = 1.0
+    raw = -(meas - mem[1]) / dt
+    mem[1] = meas
+    if tau > 0.0:
+        mem[2] += dt / (tau + dt) * (raw - mem[2])
+    else:
+        mem[2] = raw
+    unclamped = ff + kp * e + ki * (mem[0] + e * dt) + kd * mem[2]
+    out = min(max(unclamped, -limit), limit)
+    # conditional integration: integrate unless saturated and the error pushes further out
+    if out == unclamped or (unclamped > limit and ki * e < 0.0) or (unclamped < -limit and ki * e > 0.0):
+        mem[0] += e * dt
+    return out
+
+
+_pid_update_compiled = numba.njit(cache=False)(_pid_update) if numba else _pid_update
+
+
+@dataclass
+class PitchPID:
+    """The fin PID of the module docstring; ``update()`` once per control period ``dt`` (s)."""
+
+    kp: float
+    ki: float
+    kd: float
+    limit: float
+    derivative_tau: float = 0.0
+
+    def __post_init__(self):
+        for name in ("kp", "ki", "kd", "limit", "derivative_tau"):
+            if not np.isfinite(getattr(self, name)):
+                raise ValueError(f"PID {name} must be finite")
+        if not self.limit > 0 or self.derivative_tau < 0:
+            raise ValueError("PID limit must be > 0 and derivative_tau >= 0")
+        self.memory = np.zeros(4)
+
+    def reset(self) -> None:
+        """Forget the integral and the derivative history."""
+        self.memory[:] = 0.0
+
+    @property
+    def integral(self) -> float:
+        """Integral of the error (rad s)."""
+        return float(self.memory[0])
+
+    def update(self, theta_ref: float, theta: float, dt: float, feedforward: float = 0.0) -> float:
+        """Fin command (rad) for reference and measured pitch (rad) after ``dt`` s."""
+        if not (np.isfinite(theta_ref) and np.isfinite(theta) and np.isfinite(feedforward) and dt > 0):
+            raise ValueError("PID update needs finite pitch, reference, feedforward and dt > 0")
+        return float(_pid_update(self.memory, theta_ref - theta, theta, feedforward, dt, self.kp,
+                                 self.ki, self.kd, self.limit, self.derivative_tau))
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The plan as the controller sees it: pitch profile and fin schedule over [0, t_f]."""
+
+    times: np.ndarray       # s, increasing, from 0
+    pitch: np.ndarray       # rad
+    switch_times: np.ndarray  # s: start of every arc (first 0)
+    fins: np.ndarray        # rad, one per arc
+
+    @classmethod
+    def from_result(cls, result, spacing: float = 0.05) -> "Reference":
+        times = np.append(np.arange(0.0, result.t_f, spacing), result.t_f)
+        return cls(times=times, pitch=result.sample(times)[:, 3],
+                   switch_times=np.concatenate([[0.0], result.switch_times]), fins=np.asarray(result.controls))
+
+    @property
+    def final_time(self) -> float:
+        return float(self.times[-1])
+
+    def pitch_at(self, t) -> np.ndarray:
+        return np.interp(t, self.times, self.pitch)
+
+    def fin_at(self, t) -> np.ndarray:
+        idx = np.searchsorted(self.switch_times, np.asarray(t, dtype=float), side="right") - 1
+        return self.fins[np.clip(idx, 0, self.fins.size - 1)]
+
+
+def _closed_loop(rhs, x0, ref_pitch, ref_fin, n_plan, gains, limit, period, substeps, tau, mode, record):
+    """Batched closed-loop RK4: returns (ise, max |e|, trajectory of member 0 (n+1, 9) or empty).
+
+    Control instants 0..n_plan track the plan (ISE over them); later ones hold the fin neutral.
+    """
+    n_batch = gains.shape[0]
+    n_ctrl = ref_pitch.shape[0] - 1
+    n = x0.shape[0]
+    h = period / substeps
+    ise = np.zeros(n_batch)
+    worst = np.zeros(n_batch)
+    traj = np.zeros((n_ctrl + 1 if record else 0, 9))
+    x = np.empty(n)
+    xs = np.empty(n)
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    mem = np.zeros(4)
+    for b in range(n_batch):
+        kp, ki, kd = gains[b, 0], gains[b, 1], gains[b, 2]
+        for j in range(n):
+            x[j] = x0[j]
+        mem[:] = 0.0
+        for i in range(n_ctrl + 1):
+            e = ref_pitch[i] - x[3]
+            ff = ref_fin[i] if mode >= 1 else 0.0
+            if i > n_plan:
+                fin = 0.0
+            elif mode == 1:
+                fin = min(max(ff, -limit), limit)
+            else:
+                fin = _pid_update_compiled(mem, e, x[3], ff, period, kp, ki, kd, limit, tau)
+            if record and b == 0:
+                traj[i, 0] = i * period
+                for j in range(n):
+                    traj[i, 1 + j] = x[j]
+                traj[i, 7] = fin
+                traj[i, 8] = e
+            # trapezoid-free rectangle rule at the control instants (the error is sampled there)
+            if i < n_plan:
+                ise[b] += e * e * period
+            if i <= n_plan and abs(e) > worst[b]:
+                worst[b] = abs(e)
+            if i == n_ctrl:
+                break
+            for _ in range(substeps):
+                rhs(x, fin, k1)
+                for j in range(n):
+                    xs[j] = x[j] + 0.5 * h * k1[j]
+                rhs(xs, fin, k2)
+                for j in range(n):
+                    xs[j] = x[j] + 0.5 * h * k2[j]
+                rhs(xs, fin, k3)
+                for j in range(n):
+                    xs[j] = x[j] + h * k3[j]
+                rhs(xs, fin, k4)
+                for j in range(n):
+                    x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+            if not np.isfinite(x[0]) or abs(x[0]) > 50.0 or abs(x[2]) > 10.0:
+                ise[b] = np.inf
+                worst[b] = np.inf
+                break
+    return ise, worst, traj
+
+
+_closed_loop_compiled = numba.njit(cache=False, nogil=True)(_closed_loop) if numba else None
+
+
+@dataclass(frozen=True)
+class TrackingRun:
+    """One closed-loop run: samples at the control instants."""
+
+    times: np.ndarray      # s
+    states: np.ndarray     # (N, 6) [u, w, q, theta, x, z]
+    fin: np.ndarray        # rad
+    error: np.ndarray      # rad, theta_d - theta
+    ise: float             # rad^2 s
+    max_abs_error: float   # rad
+
+    def surfacing(self):
+        """(time s, state) where the depth first reaches 0 (linear interpolation), or None."""
+        z = self.states[:, 5]
+        below = np.nonzero(z <= 0.0)[0]
+        if below.size == 0 or below[0] == 0:
+            return None
+        i = below[0]
+        a = z[i - 1] / (z[i - 1] - z[i])
+        return (float(self.times[i - 1] + a * (self.times[i] - self.times[i - 1])),
+                self.states[i - 1] + a * (self.states[i] - self.states[i - 1]))
+
+
+def _grid(reference: Reference, period: float, extra_time: float):
+    n_plan = max(1, int(np.ceil(reference.final_time / period - 1e-9)))
+    n_total = n_plan + int(np.ceil(max(extra_time, 0.0) / period - 1e-9))
+    t = np.arange(n_total + 1) * period
+    return (t, np.ascontiguousarray(reference.pitch_at(t)), np.ascontiguousarray(reference.fin_at(t), dtype=float),
+            n_plan)
+
+
+def _run(model, reference, gains, start, mode, period, step, tau, record, extra_time=0.0):
+    if mode not in MODES:
+        raise ValueError(f"PID mode must be one of {MODES}, got {mode!r}")
+    if not (period > 0 and step > 0):
+        raise ValueError("control_period and step must be > 0")
+    if not is_compiled(model.dynamics):  # pragma: no cover - models are always compiled with numba
+        raise ValueError("closed-loop simulation needs compiled model dynamics")
+    t, ref_pitch, ref_fin, n_plan = _grid(reference, period, extra_time)
+    x0 = np.ascontiguousarray(model.start if start is None else start, dtype=float)
+    substeps = max(1, int(np.ceil(period / step - 1e-9)))
+    gains = np.ascontiguousarray(np.atleast_2d(gains), dtype=float)
+    with np.errstate(all="ignore"):
+        return _closed_loop_compiled(model.dynamics.pointwise, x0, ref_pitch, ref_fin, n_plan, gains,
+                                     float(model.fin_limit), float(period), substeps, float(tau),
+                                     _MODE_CODE[mode], record)
+
+
+def tracking_cost(model, reference: Reference, gains, *, start=None, mode: str = "pid",
+                  control_period: float = 0.05, step: float = 0.005, derivative_tau: float = 0.0):
+    """ISE (rad^2 s) and max |e| (rad) for a batch of gains ``(B, 3)``; inf if the run diverges."""
+    ise, worst, _ = _run(model, reference, gains, start, mode, control_period, step, derivative_tau, False)
+    return ise, worst
+
+
+def simulate_tracking(model, reference: Reference, gains=PAPER_GAINS, *, start=None, mode: str = "pid",
+                      control_period: float = 0.05, step: float = 0.005, derivative_tau: float = 0.0,
+                      extra_time: float = 0.0) -> TrackingRun:
+    """Closed-loop run of ``model`` tracking ``reference`` over its duration, then ``extra_time``
+    (s) with the fin neutral (as pid_node does after a plan ends); ISE and max |e| over the plan."""
+    ise, worst, traj = _run(model, reference, gains, start, mode, control_period, step, derivative_tau, True,
+                            extra_time)
+    return TrackingRun(times=traj[:, 0], states=traj[:, 1:7], fin=traj[:, 7], error=traj[:, 8],
+                       ise=float(ise[0]), max_abs_error=float(worst[0]))
+
+
+class PIDTuningResult(OptimizeResult):
+    """Result of :func:`tune_pid`: ``gains`` {kp, ki, kd}, ``x`` (same, array), ``ise``
+    (rad^2 s), ``max_abs_error`` (rad), ``swarm_ise`` (after IPSO), ``history`` (swarm best ISE
+    per iteration), ``nfev`` (closed-loop runs), ``success``, ``message``, ``seed``."""
+
+
+def tune_pid(model, reference: Reference, *, start=None, mode: str = "pid", bounds=((-1000.0, 0.0),) * 3,
+             n_particles: int = 30, c1: float = 2.1, c2: float = 2.1, max_iterations: int = 100,
+             stall_tol: float = 1e-9, stall_iterations: int = 15, control_period: float = 0.05,
+             step: float = 0.005, derivative_tau: float = 0.0, seed=None,
+             rng: Optional[np.random.Generator] = None) -> PIDTuningResult:
+    """Gains minimising ISE: IPSO over the gain box (paper: swarm 30, c1 = c2 = 2.1,
+    [-1000, 0]^3), then SLSQP from the swarm's best.  ``seed`` or ``rng`` makes it reproducible."""
+    lower = np.array([b[0] for b in bounds], dtype=float)
+    upper = np.array([b[1] for b in bounds], dtype=float)
+    if lower.shape != (3,) or np.any(upper <= lower):
+        raise ValueError("tune_pid: bounds must be three (low, high) pairs with low < high")
+    kwargs = dict(start=start, mode=mode, control_period=control_period, step=step, derivative_tau=derivative_tau)
+    nfev = 0
+
+    def objective(gains):
+        nonlocal nfev
+        nfev += len(gains)
+        return tracking_cost(model, reference, gains, **kwargs)[0]
+
+    generator = as_generator(rng if rng is not None else seed)
+    swarm = ipso_minimize(objective, lower, upper, n_particles=n_particles, c1=c1, c2=c2,
+                          max_iterations=max_iterations, stall_tol=stall_tol,
+                          stall_iterations=stall_iterations, rng=generator)
+    scale = upper - lower
+
+    def scaled(z):  # SLSQP on gains scaled to [0, 1]: the box is 1000 wide
+        return float(objective((lower + z * scale)[None, :])[0])
+
+    local = minimize(scaled, (swarm.x - lower) / scale, method="SLSQP", bounds=[(0.0, 1.0)] * 3,
+                     options=dict(maxiter=100, ftol=1e-12, eps=1e-7))
+    best = lower + np.clip(local.x, 0.0, 1.0) * scale
+    best_ise = scaled(np.clip(local.x, 0.0, 1.0))
+    if not best_ise <= swarm.fun:  # SLSQP never makes it worse
+        best, best_ise = swarm.x, float(swarm.fun)
+    ise, worst = tracking_cost(model, reference, best[None, :], **kwargs)
+    success = bool(np.isfinite(ise[0]))
+    return PIDTuningResult(success=success, message="gains found" if success else "every run diverged",
+                           x=best, gains=dict(kp=float(best[0]), ki=float(best[1]), kd=float(best[2])),
+                           ise=float(ise[0]), max_abs_error=float(worst[0]), swarm_ise=float(swarm.fun),
+                           history=swarm.history, nit=int(swarm.nit), nfev=int(nfev), seed=seed, mode=mode)

@@ -1,0 +1,90 @@
+"""The fin PID (clamping, anti-windup, derivative filter) and its IPSO-SQP tuning."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from auv_bangbang.auv_models import SURFACING_SEARCH, make_model, surfacing_problem
+from auv_bangbang.cli import main as cli_main
+from auv_bangbang.pid import PAPER_GAINS, PitchPID, Reference, simulate_tracking, tracking_cost, tune_pid
+from auv_bangbang.solver import SolverOptions, solve_bangbang
+
+DT = 0.05
+
+
+def test_output_is_clamped_to_the_fin_limit():
+    pid = PitchPID(kp=-600.0, ki=0.0, kd=0.0, limit=0.1)
+    assert pid.update(0.5, 0.0, DT) == -0.1
+    assert pid.update(-0.5, 0.0, DT) == 0.1
+    assert pid.update(1e-5, 0.0, DT) == pytest.approx(-600 * 1e-5)
+
+
+def test_anti_windup_keeps_the_integral_bounded_through_a_long_saturation():
+    pid = PitchPID(kp=-1.0, ki=-2.0, kd=0.0, limit=0.1)
+    for _ in range(2000):  # 100 s saturated at -limit
+        assert pid.update(1.0, 0.0, DT) == -0.1
+    # a naive integrator would hold 100 rad s and stay saturated for about as long again
+    assert abs(pid.integral) < 0.1
+    assert pid.update(-0.02, 0.0, DT) > -0.1  # it leaves saturation at the first opposite error
+    assert pid.update(-0.2, 0.0, DT) == 0.1
+
+
+def test_derivative_acts_on_the_measurement_and_can_be_filtered():
+    raw = PitchPID(kp=0.0, ki=0.0, kd=-1.0, limit=10.0)
+    raw.update(0.0, 0.0, DT)
+    assert raw.update(1.0, 0.0, DT) == 0.0  # a reference step gives no derivative kick
+    assert raw.update(1.0, 0.01, DT) == pytest.approx(0.01 / DT)  # -kd * dtheta/dt
+    filtered = PitchPID(kp=0.0, ki=0.0, kd=-1.0, limit=10.0, derivative_tau=0.2)
+    filtered.update(0.0, 0.0, DT)
+    first = filtered.update(0.0, 0.01, DT)
+    assert first == pytest.approx(0.01 / DT * DT / (0.2 + DT))  # first-order low-pass
+    second = filtered.update(0.0, 0.01, DT)  # measurement steady again: the kick decays
+    assert 0 < second < first
+    with pytest.raises(ValueError, match="finite"):
+        raw.update(math.nan, 0.0, DT)
+
+
+@pytest.fixture(scope="module")
+def paper_plan():
+    model = make_model("paper")
+    result = solve_bangbang(surfacing_problem(model), options=SolverOptions(**SURFACING_SEARCH), seed=0)
+    assert result.success
+    return model, Reference.from_result(result), result
+
+
+def test_tuning_beats_the_start_and_the_paper_gains_and_is_reproducible(paper_plan):
+    model, reference, _ = paper_plan
+    tuned = tune_pid(model, reference, seed=4, max_iterations=40)
+    paper_ise = tracking_cost(model, reference, np.array([PAPER_GAINS]))[0][0]
+    assert tuned.success and tuned.ise < tuned.history[0]  # better than the initial swarm's best
+    assert tuned.ise <= paper_ise
+    assert paper_ise == pytest.approx(0.0129, rel=0.02)  # the paper's gains at 20 Hz
+    assert all(-1000.0 <= g <= 0.0 for g in tuned.x)
+    again = tune_pid(model, reference, seed=4, max_iterations=40)
+    assert again.gains == tuned.gains and again.ise == tuned.ise
+
+
+def test_tracking_runs_surface_near_the_plan(paper_plan):
+    model, reference, result = paper_plan
+    for mode in ("pid", "feedforward", "feedforward_pid"):
+        run = simulate_tracking(model, reference, (-1000.0, 0.0, -54.37), mode=mode, extra_time=5.0)
+        when, state = run.surfacing()
+        assert when == pytest.approx(result.t_f, abs=0.2), mode
+        assert math.degrees(state[3]) == pytest.approx(10.0, abs=0.5), mode
+    # a run of the plain schedule replays the plan within the 20 Hz switch quantisation
+    assert run.max_abs_error < math.radians(1.0)
+
+
+def test_tune_pid_command_line(tmp_path, capsys):
+    out = tmp_path / "pid.yaml"
+    assert cli_main(["tune-pid", "--json", "--seed", "1", "--write", str(out)]) == 0
+    report = json.loads(capsys.readouterr().out)
+    for key in ("gains", "ise", "ise_paper_gains", "max_abs_error", "planned_t_f"):
+        assert key in report
+    assert set(report["gains"]) == {"kp", "ki", "kd"} and report["ise"] <= report["ise_paper_gains"]
+    params = yaml.safe_load(out.read_text())["pid_node"]["ros__parameters"]
+    assert params["kp"] == report["gains"]["kp"] and params["mode"] == "pid"
+    assert cli_main(["tune-pid", "--depth", "nan"]) == 2

@@ -173,8 +173,10 @@ def _cmd_tune_pid(args) -> int:
     reference = Reference.from_result(plan)
     start = plan.problem.x0
     period = 1.0 / args.rate
-    tuned = tune_pid(model, reference, start=start, mode=args.mode, seed=args.seed, control_period=period)
-    common = dict(start=start, control_period=period, extra_time=10.0)
+    delayed = not args.ideal_loop
+    tuned = tune_pid(model, reference, start=start, mode=args.mode, seed=args.seed, control_period=period,
+                     delayed=delayed)
+    common = dict(start=start, control_period=period, extra_time=10.0, delayed=delayed)
     runs = {"tuned": simulate_tracking(model, reference, tuned.x, mode=args.mode, **common),
             "paper": simulate_tracking(model, reference, PAPER_GAINS, mode=args.mode, **common)}
     modes = {}
@@ -185,6 +187,7 @@ def _cmd_tune_pid(args) -> int:
                            surfacing_time=hit[0] if hit else None,
                            pitch_at_surface_deg=math.degrees(hit[1][3]) if hit else None)
     report = dict(model=model.name, depth=args.depth, mode=args.mode, seed=args.seed, rate=args.rate,
+                  loop="ideal" if args.ideal_loop else "one-period measurement delay",
                   planned_t_f=plan.t_f, switch_times=plan.switch_times.tolist(), gains=tuned.gains,
                   ise=tuned.ise, max_abs_error=tuned.max_abs_error,
                   max_abs_error_deg=math.degrees(tuned.max_abs_error),
@@ -196,6 +199,7 @@ def _cmd_tune_pid(args) -> int:
     else:
         g = tuned.gains
         print(f"plan: {model.name} from {args.depth:g} m, t_f {plan.t_f:.4f} s, switches {np.round(plan.switch_times, 4).tolist()}")
+        print(f"loop: {report['loop']}")
         print(f"tuned gains ({args.mode}, seed {args.seed}, {args.rate:g} Hz): Kp {g['kp']:.4f}  Ki {g['ki']:.4f}  Kd {g['kd']:.4f}")
         print(f"ISE tuned {tuned.ise:.6g} rad^2 s (max |e| {math.degrees(tuned.max_abs_error):.3f} deg)")
         print(f"ISE paper gains (-600, 0, -285.2014) {runs['paper'].ise:.6g} rad^2 s "
@@ -212,7 +216,7 @@ def _cmd_tune_pid(args) -> int:
 
         with open(args.write, "w") as handle:
             handle.write(f"# tuned by: auv-bangbang tune-pid --model {model.name} --depth {args.depth:g} "
-                         f"--seed {args.seed} (ISE {tuned.ise:.6g} rad^2 s)\n")
+                         f"--seed {args.seed} --mode {args.mode} (ISE {tuned.ise:.6g} rad^2 s, {report['loop']})\n")
             yaml.safe_dump(params, handle, sort_keys=False)
         if not args.json:
             print(f"parameters written to {args.write}")
@@ -224,7 +228,7 @@ def _cmd_tune_pid(args) -> int:
 
 
 def _plot_tracking(runs, reference, path):
-    """Tracking error, pitch, depth and fin against time (the paper's Figs. 13-15)."""
+    """Tracking error, pitch, depth and fin against time (the paper's Figs. 13-15), to surfacing."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -234,10 +238,13 @@ def _plot_tracking(runs, reference, path):
     t = reference.times
     axes[1].plot(t, np.degrees(reference.pitch), "k--", label="planned")
     for label, run in runs.items():
-        axes[0].plot(run.times, np.degrees(run.error), label=f"{label} gains (ISE {run.ise:.3g})")
-        axes[1].plot(run.times, np.degrees(run.states[:, 3]), label=label)
-        axes[2].plot(run.times, run.states[:, 5], label=label)
-        axes[3].step(run.times, np.degrees(run.fin), where="post", label=label)
+        hit = run.surfacing()
+        keep = run.times <= (hit[0] if hit else np.inf)
+        t_run, states = run.times[keep], run.states[keep]
+        axes[0].plot(t_run, np.degrees(run.error[keep]), label=f"{label} gains (ISE {run.ise:.3g})")
+        axes[1].plot(t_run, np.degrees(states[:, 3]), label=label)
+        axes[2].plot(t_run, states[:, 5], label=label)
+        axes[3].step(t_run, np.degrees(run.fin[keep]), where="post", label=label)
     for ax, name in zip(axes, ("pitch error (deg)", "pitch (deg)", "depth (m)", "fin (deg)")):
         ax.set_ylabel(name)
         ax.grid(True, alpha=0.3)
@@ -281,6 +288,9 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument("--mode", default="pid", choices=["pid", "feedforward_pid"],
                       help="controller the gains are tuned for (default pid, the paper's)")
     tune.add_argument("--rate", type=float, default=20.0, help="control rate (Hz, default 20, as pid_node)")
+    tune.add_argument("--ideal-loop", action="store_true",
+                      help="tune for a controller that sees the pitch at once (default: one control period "
+                           "late, as pid_node over topics)")
     tune.add_argument("--seed", type=int, default=0)
     tune.add_argument("--json", action="store_true", help="print the report as one JSON object")
     tune.add_argument("--write", metavar="FILE.yaml", help="write a ROS parameters file for pid_node")

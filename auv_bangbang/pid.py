@@ -130,10 +130,11 @@ class Reference:
         return self.fins[np.clip(idx, 0, self.fins.size - 1)]
 
 
-def _closed_loop(rhs, x0, ref_pitch, ref_fin, n_plan, gains, limit, period, substeps, tau, mode, record):
+def _closed_loop(rhs, x0, ref_pitch, ref_fin, n_plan, gains, limit, period, substeps, tau, mode, record, delayed):
     """Batched closed-loop RK4: returns (ise, max |e|, trajectory of member 0 (n+1, 9) or empty).
 
     Control instants 0..n_plan track the plan (ISE over them); later ones hold the fin neutral.
+    With ``delayed`` the controller sees the pitch measured one period earlier (a networked loop).
     """
     n_batch = gains.shape[0]
     n_ctrl = ref_pitch.shape[0] - 1
@@ -154,15 +155,19 @@ def _closed_loop(rhs, x0, ref_pitch, ref_fin, n_plan, gains, limit, period, subs
         for j in range(n):
             x[j] = x0[j]
         mem[:] = 0.0
+        seen = x0[3]
         for i in range(n_ctrl + 1):
+            measured = seen if delayed else x[3]
+            seen = x[3]
             e = ref_pitch[i] - x[3]
+            ec = ref_pitch[i] - measured
             ff = ref_fin[i] if mode >= 1 else 0.0
             if i > n_plan:
                 fin = 0.0
             elif mode == 1:
                 fin = min(max(ff, -limit), limit)
             else:
-                fin = _pid_update_compiled(mem, e, x[3], ff, period, kp, ki, kd, limit, tau)
+                fin = _pid_update_compiled(mem, ec, measured, ff, period, kp, ki, kd, limit, tau)
             if record and b == 0:
                 traj[i, 0] = i * period
                 for j in range(n):
@@ -230,7 +235,7 @@ def _grid(reference: Reference, period: float, extra_time: float):
             n_plan)
 
 
-def _run(model, reference, gains, start, mode, period, step, tau, record, extra_time=0.0):
+def _run(model, reference, gains, start, mode, period, step, tau, record, extra_time=0.0, delayed=False):
     if mode not in MODES:
         raise ValueError(f"PID mode must be one of {MODES}, got {mode!r}")
     if not (period > 0 and step > 0):
@@ -244,23 +249,26 @@ def _run(model, reference, gains, start, mode, period, step, tau, record, extra_
     with np.errstate(all="ignore"):
         return _closed_loop_compiled(model.dynamics.pointwise, x0, ref_pitch, ref_fin, n_plan, gains,
                                      float(model.fin_limit), float(period), substeps, float(tau),
-                                     _MODE_CODE[mode], record)
+                                     _MODE_CODE[mode], record, bool(delayed))
 
 
 def tracking_cost(model, reference: Reference, gains, *, start=None, mode: str = "pid",
-                  control_period: float = 0.05, step: float = 0.005, derivative_tau: float = 0.0):
+                  control_period: float = 0.05, step: float = 0.005, derivative_tau: float = 0.0,
+                  delayed: bool = False):
     """ISE (rad^2 s) and max |e| (rad) for a batch of gains ``(B, 3)``; inf if the run diverges."""
-    ise, worst, _ = _run(model, reference, gains, start, mode, control_period, step, derivative_tau, False)
+    ise, worst, _ = _run(model, reference, gains, start, mode, control_period, step, derivative_tau, False,
+                         delayed=delayed)
     return ise, worst
 
 
 def simulate_tracking(model, reference: Reference, gains=PAPER_GAINS, *, start=None, mode: str = "pid",
                       control_period: float = 0.05, step: float = 0.005, derivative_tau: float = 0.0,
-                      extra_time: float = 0.0) -> TrackingRun:
+                      extra_time: float = 0.0, delayed: bool = False) -> TrackingRun:
     """Closed-loop run of ``model`` tracking ``reference`` over its duration, then ``extra_time``
-    (s) with the fin neutral (as pid_node does after a plan ends); ISE and max |e| over the plan."""
+    (s) with the fin neutral (as pid_node does after a plan ends); ISE and max |e| over the plan.
+    ``delayed``: the controller sees the pitch one control period late, as over topics."""
     ise, worst, traj = _run(model, reference, gains, start, mode, control_period, step, derivative_tau, True,
-                            extra_time)
+                            extra_time, delayed)
     return TrackingRun(times=traj[:, 0], states=traj[:, 1:7], fin=traj[:, 7], error=traj[:, 8],
                        ise=float(ise[0]), max_abs_error=float(worst[0]))
 
@@ -274,7 +282,7 @@ class PIDTuningResult(OptimizeResult):
 def tune_pid(model, reference: Reference, *, start=None, mode: str = "pid", bounds=((-1000.0, 0.0),) * 3,
              n_particles: int = 30, c1: float = 2.1, c2: float = 2.1, max_iterations: int = 100,
              stall_tol: float = 1e-9, stall_iterations: int = 15, control_period: float = 0.05,
-             step: float = 0.005, derivative_tau: float = 0.0, seed=None,
+             step: float = 0.005, derivative_tau: float = 0.0, delayed: bool = False, seed=None,
              rng: Optional[np.random.Generator] = None) -> PIDTuningResult:
     """Gains minimising ISE: IPSO over the gain box (paper: swarm 30, c1 = c2 = 2.1,
     [-1000, 0]^3), then SLSQP from the swarm's best.  ``seed`` or ``rng`` makes it reproducible."""
@@ -282,7 +290,8 @@ def tune_pid(model, reference: Reference, *, start=None, mode: str = "pid", boun
     upper = np.array([b[1] for b in bounds], dtype=float)
     if lower.shape != (3,) or np.any(upper <= lower):
         raise ValueError("tune_pid: bounds must be three (low, high) pairs with low < high")
-    kwargs = dict(start=start, mode=mode, control_period=control_period, step=step, derivative_tau=derivative_tau)
+    kwargs = dict(start=start, mode=mode, control_period=control_period, step=step, derivative_tau=derivative_tau,
+                  delayed=delayed)
     nfev = 0
 
     def objective(gains):

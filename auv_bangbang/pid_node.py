@@ -65,7 +65,7 @@ class PidNode(Node):
         self.schedule = None      # (stamp s, start times s, fins rad)
         self.theta = None         # last valid measured pitch (rad)
         self.depth = None
-        self.odom_time = None     # ROS time (s) the last valid odometry arrived
+        self.odom_time = None     # ROS time (s) of the last valid odometry
         self.last_tick = None
         self.state = "waiting for a plan"
         self.error = float("nan")
@@ -145,10 +145,12 @@ class PidNode(Node):
         if not pose_is_finite(pose):
             self.get_logger().warn("ignoring odometry with a non-finite pose", throttle_duration_sec=2.0)
             return
+        stamp = seconds(msg.header.stamp)
         with self.lock:
             self.theta = pitch_of(pose.orientation)
             self.depth = pose.position.z
-            self.odom_time = self._now()
+            # age from the message's own stamp (simulated time); unstamped: from its arrival
+            self.odom_time = stamp if stamp > 0 else self._now()
 
     # ---- control --------------------------------------------------------------------------
     def _command(self, now: float):
@@ -194,8 +196,10 @@ class PidNode(Node):
         self.fin = fin
         self.fin_pub.publish(Float64(data=float(fin)))
         if state != self.state:
-            log = self.get_logger().warn if state.startswith("failsafe") else self.get_logger().info
-            log(f"{self.state} -> {state}")
+            if state.startswith("failsafe"):  # rclpy wants one severity per call site
+                self.get_logger().warn(f"{self.state} -> {state}")
+            else:
+                self.get_logger().info(f"{self.state} -> {state}")
             self.state = state
             self._publish_diagnostics()
 

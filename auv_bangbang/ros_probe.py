@@ -49,10 +49,17 @@ class RosProbe:
         self.node.create_subscription(msg_type, topic, on_message, qos)
         return store
 
-    def publish(self, topic: str, msg) -> None:
+    def advertise(self, topic: str, msg_type, qos=10, wait: float = 0.0):
+        """Create the publisher for ``topic`` now; with ``wait`` (s), spin until a subscriber matched."""
         if topic not in self._publishers:
-            self._publishers[topic] = self.node.create_publisher(type(msg), topic, 10)
-        self._publishers[topic].publish(msg)
+            self._publishers[topic] = self.node.create_publisher(msg_type, topic, qos)
+        publisher = self._publishers[topic]
+        if wait > 0 and not self.spin_until(lambda: publisher.get_subscription_count() > 0, wait):
+            raise TimeoutError(f"no subscriber matched {topic} within {wait:g} s")
+        return publisher
+
+    def publish(self, topic: str, msg) -> None:
+        self.advertise(topic, type(msg)).publish(msg)
 
     def spin_for(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds

@@ -47,11 +47,12 @@ pid_node:
   ros__parameters:
     use_sim_time: true        # control rate and timeouts in simulated time (sim_node's /clock)
     mode: pid                 # pid | feedforward | feedforward_pid
-    # gains from `auv-bangbang tune-pid` (paper model, 50 m, seed 0, 20 Hz): ISE 2.70e-4 rad^2 s
-    # against 1.29e-2 for the paper's (-600, 0, -285.2014)
+    # gains from `auv-bangbang tune-pid` (paper model, 50 m, seed 0, 20 Hz, one-period loop delay):
+    # ISE 2.62e-4 rad^2 s against 1.15e-2 for the paper's (-600, 0, -285.2014).  For
+    # feedforward_pid, `tune-pid --mode feedforward_pid` gives (-442.1063, -637.9255, -33.5897).
     kp: -1000.0
-    ki: 0.0
-    kd: -54.3724
+    ki: -21.6994
+    kd: -94.7236
     derivative_tau: 0.0       # s
     fin_limit_deg: 7.0
     idle_fin_deg: 0.0

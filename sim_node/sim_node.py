@@ -189,7 +189,6 @@ class SimNode(Node):
     def _publish_state(self):
         t = self.sim_time
         stamp = time_msg(t)
-        self.clock_pub.publish(Clock(clock=stamp))
         u, w, q, theta, x, z = (float(v) for v in self.state)
         odom = Odometry()
         odom.header.stamp = stamp
@@ -202,6 +201,8 @@ class SimNode(Node):
         msg = Float64MultiArray(data=[t, u, w, q, theta, x, z, float(self.fin)])
         msg.layout.dim = [MultiArrayDimension(label=STATE_LAYOUT, size=8, stride=8)]
         self.state_pub.publish(msg)
+        # the clock last: a controller woken by it finds this step's odometry already sent
+        self.clock_pub.publish(Clock(clock=stamp))
 
     def _publish_diagnostics(self):
         level = {"running": OK, "surfaced": OK, "diverged": ERROR}[self.status]

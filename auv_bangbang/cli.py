@@ -6,6 +6,8 @@ prints the structure, arcs, switch times, t_f, terminal error and wall time.
 minimum-time surfacing of an AUV model (same output contract).
 ``auv-bangbang benchmarks [--seed N]`` solves the paper's three problems and
 prints them against the verified optima.
+``auv-bangbang demo [--model paper|remus100] [--depth 50] [--rtf 10] [--out DIR]`` runs the
+whole mission over ROS (see :mod:`auv_bangbang.mission`).
 ``auv-bangbang tune-pid [--model paper] [--depth 50] [--seed N] [--json] [--write FILE.yaml]
 [--plot FILE.png]`` tunes the pitch PID on the surfacing plan and compares the paper's gains.
 """
@@ -156,6 +158,18 @@ def _cmd_benchmarks(args) -> int:
     return 0 if ok else 1
 
 
+def _cmd_demo(args) -> int:
+    from .mission import run_demo
+
+    if not (math.isfinite(args.depth) and args.depth > 0):
+        raise CliError(f"--depth must be a positive number, got {args.depth}")
+    if not (math.isfinite(args.rtf) and 0.1 <= args.rtf <= 100):
+        raise CliError(f"--rtf must be in [0.1, 100], got {args.rtf}")
+    out = args.out or f"out/demo-{args.model}"
+    return run_demo(args.model, args.depth, args.rtf, out, mode=args.mode, tune=not args.no_tune, seed=args.seed,
+                    print_fn=lambda line: print(line, flush=True))
+
+
 def _cmd_tune_pid(args) -> int:
     from .auv_models import SURFACING_SEARCH, make_model, surfacing_problem
     from .pid import MODES, PAPER_GAINS, Reference, simulate_tracking, tune_pid
@@ -282,6 +296,16 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--seed", type=int, default=0)
     bench.add_argument("--options", help="YAML file of solver options")
     bench.set_defaults(func=_cmd_benchmarks)
+    demo = sub.add_parser("demo", help="the whole surfacing mission: sim_node, planner_node, pid_node over ROS")
+    demo.add_argument("--model", default="paper", choices=["paper", "remus100"])
+    demo.add_argument("--depth", type=float, default=50.0, help="start depth (m, default 50)")
+    demo.add_argument("--rtf", type=float, default=10.0, help="real-time factor of the simulation (default 10)")
+    demo.add_argument("--out", metavar="DIR", help="output directory (default out/demo-MODEL)")
+    demo.add_argument("--mode", default="feedforward_pid", choices=["pid", "feedforward", "feedforward_pid"],
+                      help="pid_node mode (default feedforward_pid; pid is the paper's)")
+    demo.add_argument("--no-tune", action="store_true", help="keep pid_node's configured gains (paper model, pid)")
+    demo.add_argument("--seed", type=int, default=0, help="seed of the PID tuning (the planner has its own)")
+    demo.set_defaults(func=_cmd_demo)
     tune = sub.add_parser("tune-pid", help="tune the pitch PID gains on the surfacing plan (IPSO-SQP, ISE)")
     tune.add_argument("--model", default="paper", choices=["paper", "remus100"])
     tune.add_argument("--depth", type=float, default=50.0, help="start depth (m, default 50)")

@@ -16,9 +16,11 @@
 * ``/diagnostics`` after every request: outcome or reason, t_f, switch times, terminal error,
   structures tried, solve wall time, seed.
 
-The solve runs in its own callback group under a multi-threaded executor, so odometry,
-parameter requests and diagnostics keep being served meanwhile.  Requests are served one at a
-time: a request that arrives during a solve waits and is answered after it.
+The solve runs in a worker process (:mod:`auv_bangbang.planning`), waited for in its own
+callback group under a multi-threaded executor, so odometry, parameter requests and diagnostics
+keep being served meanwhile and the solve does not compete for the interpreter lock.  Requests
+are served one at a time: a request that arrives during a solve waits and is answered after it.
+A solve that exceeds ``time_budget`` + 30 s is abandoned (the worker is restarted) with a reason.
 """
 
 from __future__ import annotations
@@ -36,13 +38,12 @@ from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory
 
-from .auv_models import simulate_schedule, surfacing_problem
-from .integrate import DivergenceError
+from .auv_models import surfacing_problem
+from .planning import PlanWorker, SurfacingRequest
 from .ros_common import ERROR, MODEL_PARAMS, OK, Param, ParameterSet, diagnostic_array, model_from_parameters, \
-    run_node
+    parse_constants, run_node
 from .ros_convert import odometry_state, path_message, pitch_of, pose_is_finite, schedule_message, seconds
 from .ros_probe import LATCHED
-from .solver import SolverOptions, solve_bangbang
 
 PLANNER_PARAMS = MODEL_PARAMS + (
     Param("target_depth", 0.0, "Nest depth (m): the default goal.", 0.0, 1000.0),
@@ -79,6 +80,7 @@ class PlannerNode(Node):
         super().__init__("planner_node")
         self.params = ParameterSet(self, PLANNER_PARAMS, check=self._check)
         self.model = model_from_parameters(self.params.values)
+        self.constants = parse_constants(self.params["model_constants"])
         self.odom = None
         self.odom_lock = threading.Lock()
         self.requests = 0
@@ -102,25 +104,31 @@ class PlannerNode(Node):
             raise ValueError("initial_switches must not exceed max_switches")
 
     def _warm_up(self):
-        """Compile the integrators now, not on the first request."""
-        started = time.perf_counter()
-        problem = surfacing_problem(self.model, depth=float(self.model.start[5]), start=self.model.start)
-        solve_bangbang(problem, seed=0, options=SolverOptions(max_iterations=1, n_screen=1, n_cuts=0,
-                                                              initial_switches=1, max_switches=1,
-                                                              first_signs=(1,), n_particles=2))
-        self.get_logger().info(f"integrators compiled in {time.perf_counter() - started:.1f} s")
+        """Start the solver process and compile its integrators now, not on the first request."""
+        self.worker = PlanWorker()
+        seconds_taken = self.worker.warm_up(self._request(self.model.start, self.params["target_pitch_deg"],
+                                                          self.params["target_depth"], None))
+        self.get_logger().info(f"solver process ready, integrators compiled in {seconds_taken:.1f} s")
+
+    def destroy_node(self):
+        self.worker.shutdown()
+        return super().destroy_node()
 
     def _on_odom(self, msg: Odometry):
         with self.odom_lock:
             self.odom = msg
 
-    def _options(self) -> SolverOptions:
+    def _request(self, x0, pitch_deg, depth, tolerance) -> SurfacingRequest:
         p = self.params.values
-        return SolverOptions(n_particles=p["n_particles"], c1=p["c1"], c2=p["c2"],
-                             max_iterations=p["max_iterations"], stall_tol=p["stall_tol"],
-                             stall_iterations=p["stall_iterations"], initial_switches=p["initial_switches"],
-                             max_switches=p["max_switches"], n_screen=p["n_screen"], n_cuts=p["n_cuts"],
-                             time_budget=p["time_budget"])
+        options = dict(n_particles=p["n_particles"], c1=p["c1"], c2=p["c2"], max_iterations=p["max_iterations"],
+                       stall_tol=p["stall_tol"], stall_iterations=p["stall_iterations"],
+                       initial_switches=p["initial_switches"], max_switches=p["max_switches"],
+                       n_screen=p["n_screen"], n_cuts=p["n_cuts"], time_budget=p["time_budget"])
+        return SurfacingRequest(model=self.model.name, constants=self.constants, fin_limit=self.model.fin_limit,
+                                start=tuple(float(v) for v in x0), pitch_deg=float(pitch_deg),
+                                target_depth=float(depth), arc_lower=max(p["arc_lower"], 1e-9),
+                                arc_upper=p["arc_upper"] or None, tolerance=tolerance, options=options,
+                                seed=p["seed"], spacing=p["path_spacing"])
 
     # ---- request -> problem ---------------------------------------------------------------
     def _start(self, request):
@@ -147,7 +155,7 @@ class PlannerNode(Node):
         x0[4], x0[5] = start.pose.position.x, start.pose.position.z
         return x0, seconds(self.get_clock().now().to_msg()), "given pose"
 
-    def _problem(self, request, x0):
+    def _job(self, request, x0) -> SurfacingRequest:
         goal = request.goal
         if goal.header.frame_id:
             if not pose_is_finite(goal.pose):
@@ -162,18 +170,13 @@ class PlannerNode(Node):
             raise PlanRequestError(f"the start is at or above the surface (depth {x0[5]:.3f} m)")
         if abs(x0[3]) >= math.radians(60):
             raise PlanRequestError(f"start pitch {math.degrees(x0[3]):.1f} deg is outside +-60 deg")
-        p = self.params.values
-        try:
-            problem = surfacing_problem(self.model, start=x0, pitch_deg=pitch_deg, target_depth=depth,
-                                        arc_lower=max(p["arc_lower"], 1e-9), arc_upper=p["arc_upper"] or None,
-                                        tolerance=tol or None)
+        request = self._request(x0, pitch_deg, depth, tol or None)
+        try:  # the same checks the worker makes, answered at once
+            surfacing_problem(self.model, start=x0, pitch_deg=pitch_deg, target_depth=depth,
+                              arc_lower=request.arc_lower, arc_upper=request.arc_upper, tolerance=request.tolerance)
         except ValueError as exc:
             raise PlanRequestError(str(exc).replace("surfacing: ", "")) from None
-        try:  # a model that diverges from this start cannot be planned: say so at once
-            simulate_schedule(self.model, [min(2.0, problem.arc_bounds[1])], [0.0], start=x0)
-        except DivergenceError as exc:
-            raise PlanRequestError(f"the model diverges from this start: {exc}") from None
-        return problem
+        return request
 
     # ---- service ----------------------------------------------------------------------------
     def _on_request(self, request, response):
@@ -184,11 +187,14 @@ class PlannerNode(Node):
         try:
             x0, t0, origin = self._start(request)
             values.update(start_state=x0, start_origin=origin, plan_stamp=t0)
-            problem = self._problem(request, x0)
-            result = solve_bangbang(problem, options=self._options(), seed=seed)
-            values.update(structures_tried=len(result.structures), nfev=result.nfev)
-            if not result.success:
-                raise PlanRequestError(f"no plan: {result.message}")
+            job = self._job(request, x0)
+            try:
+                result = self.worker.solve(job, timeout=self.params["time_budget"] + 30.0)
+            except RuntimeError as exc:
+                raise PlanRequestError(str(exc)) from None
+            values.update(structures_tried=result["structures"], nfev=result["nfev"])
+            if not result["success"]:
+                raise PlanRequestError(f"no plan: {result['message']}")
         except PlanRequestError as exc:
             values["solve_time"] = time.perf_counter() - started
             self.get_logger().warn(f"request {self.requests} failed: {exc}")
@@ -202,17 +208,15 @@ class PlannerNode(Node):
             response.plan = Path()
             return response
         frame = self.params["world_frame"]
-        spacing = self.params["path_spacing"]
-        times = np.append(np.arange(0.0, result.t_f, spacing), result.t_f)
-        path = path_message(t0, times, result.sample(times), frame)
-        schedule = schedule_message(t0, result.switch_times, result.controls, frame)
+        path = path_message(t0, result["times"], result["states"], frame)
+        schedule = schedule_message(t0, result["switch_times"], result["controls"], frame)
         self.path_pub.publish(path)
         self.schedule_pub.publish(schedule)
-        values.update(t_f=result.t_f, switch_times=result.switch_times,
-                      fins_deg=np.degrees(result.controls), terminal_error=result.terminal_error,
-                      solve_time=time.perf_counter() - started)
-        message = (f"plan found: t_f {result.t_f:.4f} s, {result.n_switches} switch(es) at "
-                   f"{np.round(result.switch_times, 4).tolist()} s")
+        values.update(t_f=result["t_f"], switch_times=result["switch_times"],
+                      fins_deg=np.degrees(result["controls"]), terminal_error=result["terminal_error"],
+                      solve_time=time.perf_counter() - started, solver_wall_time=result["wall_time"])
+        message = (f"plan found: t_f {result['t_f']:.4f} s, {len(result['switch_times'])} switch(es) at "
+                   f"{np.round(result['switch_times'], 4).tolist()} s")
         self.get_logger().info(f"request {self.requests}: {message} ({values['solve_time']:.2f} s)")
         self._diagnose(OK, message, values)
         response.plan = path

@@ -21,7 +21,7 @@ from rclpy.executors import ExternalShutdownException
 
 from .auv_models import MODELS, AUVModel, make_model
 
-__all__ = ["Param", "ParameterSet", "MODEL_PARAMS", "model_from_parameters", "diagnostic_array",
+__all__ = ["Param", "ParameterSet", "MODEL_PARAMS", "model_from_parameters", "parse_constants", "diagnostic_array",
            "run_node", "OK", "WARN", "ERROR"]
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
@@ -164,7 +164,7 @@ MODEL_PARAMS = (
 )
 
 
-def _parse_constants(entries) -> dict:
+def parse_constants(entries) -> dict:
     constants = {}
     for entry in entries:
         if not entry.strip():
@@ -184,7 +184,7 @@ def _parse_constants(entries) -> dict:
 
 def model_from_parameters(values: dict) -> AUVModel:
     """The configured model and its start state; raises ValueError with a reason."""
-    constants = _parse_constants(values["model_constants"])
+    constants = parse_constants(values["model_constants"])
     model = make_model(values["model"], fin_limit=np.deg2rad(values["fin_limit_deg"]), **constants)
     start = model.start.copy()
     if values["start_speed"] > 0:

@@ -11,7 +11,7 @@ verifies it with an adaptive high-accuracy integrator.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Optional
 
 import numpy as np

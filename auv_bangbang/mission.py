@@ -1,0 +1,380 @@
+"""The end-to-end surfacing mission, the ROS way: three node processes, a plan, PID tracking.
+
+:class:`Mission` starts ``sim_node`` (paused at the start state), ``planner_node`` and
+``pid_node`` as separate processes on a private ROS domain with localhost discovery and
+simulated time, records the topics it needs through a :class:`~auv_bangbang.ros_probe.RosProbe`,
+and offers the mission's steps (plan, tune, go, wait, stop) so tests can add their own between
+them (replanning, killing the planner).  :func:`run_demo` is the ``auv-bangbang demo`` command:
+the whole mission, a summary table, plots, CSV data and ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from contextlib import ExitStack
+from pathlib import Path as FilePath
+from typing import Callable, Optional
+
+import numpy as np
+
+from .launcher import NodeProcess, clean_shared_memory, share_dir
+
+__all__ = ["Mission", "MissionSummary", "run_demo"]
+
+STAGE_TIMEOUT = 90.0  # s of wall time for start-up and for a plan
+
+
+class MissionError(RuntimeError):
+    """A stage of the mission failed; the message says which and why."""
+
+
+class Mission:
+    """The three nodes and a recording client on one private domain.
+
+    ``model``, ``depth`` (m) and ``rtf`` (real-time factor) configure the run; ``mode`` is the
+    pid_node mode; ``log_dir`` receives each node's log; ``progress`` (a callable taking one
+    line) reports stages.
+    """
+
+    def __init__(self, model: str = "paper", depth: float = 50.0, rtf: float = 10.0,
+                 mode: str = "feedforward_pid", log_dir: Optional[str] = None,
+                 progress: Optional[Callable[[str], None]] = None, domain: Optional[int] = None):
+        if not (math.isfinite(depth) and depth > 0):
+            raise ValueError(f"depth must be a positive number of metres, got {depth}")
+        if not (math.isfinite(rtf) and 0.1 <= rtf <= 100):
+            raise ValueError(f"the real-time factor must be in [0.1, 100], got {rtf}")
+        self.model, self.depth, self.rtf, self.mode = model, float(depth), float(rtf), mode
+        self.log_dir = log_dir
+        self.progress = progress or (lambda line: None)
+        self.fixed_domain = domain
+        self.started_wall = time.monotonic()
+        self.stack = ExitStack()
+        self.nodes: dict[str, NodeProcess] = {}
+        self.probe = None
+        self.plan_path = None
+        self.plan_stamp = None
+        self.planner_values = {}
+        self.gains = None
+
+    # ---- processes ----------------------------------------------------------------------
+    def say(self, stage: str, text: str = "") -> None:
+        self.progress(f"[{time.monotonic() - self.started_wall:6.1f} s] {stage:<9} {text}")
+
+    def _parameters(self, name: str) -> dict:
+        common = {"model": self.model, "start_depth": self.depth}
+        if name == "sim_node":
+            return {**common, "real_time_factor": self.rtf, "start_paused": True}
+        if name == "planner_node":
+            return common
+        return {"mode": self.mode}
+
+    def start_node(self, name: str) -> NodeProcess:
+        config = share_dir() / "config" / "auv_bangbang.yaml"
+        node = NodeProcess(name, self.domain, [config], self._parameters(name), log_dir=self.log_dir).start()
+        self.nodes[name] = node
+        return node
+
+    def __enter__(self):
+        from .ros_probe import RosProbe
+
+        if self.fixed_domain is None:
+            from domain_coordinator import domain_id
+
+            self.domain = self.stack.enter_context(domain_id())
+        else:
+            self.domain = self.fixed_domain
+        self.say("start", f"ROS_DOMAIN_ID {self.domain}, model {self.model}, {self.depth:g} m, "
+                          f"real-time factor {self.rtf:g}, pid mode {self.mode}")
+        for name in ("sim_node", "planner_node", "pid_node"):
+            self.start_node(name)
+        self.stack.callback(self.stop)
+        self.probe = RosProbe(self.domain, name="auv_mission")
+        self.stack.callback(self.probe.close)
+        self._record()
+        self._wait_ready()
+        return self
+
+    def __exit__(self, *exc):
+        self.stack.close()
+
+    def _record(self):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from nav_msgs.msg import Path
+        from std_msgs.msg import Float64MultiArray
+        from trajectory_msgs.msg import JointTrajectory
+
+        from .ros_probe import LATCHED
+
+        self.states = self.probe.subscribe("/auv/state", Float64MultiArray)
+        self.diagnostics = self.probe.subscribe("/diagnostics", DiagnosticArray)
+        self.paths = self.probe.subscribe("/auv/plan/path", Path, LATCHED)
+        self.schedules = self.probe.subscribe("/auv/plan/fin_schedule", JointTrajectory, LATCHED)
+
+    def _wait_ready(self):
+        from nav_msgs.srv import GetPlan
+
+        probe = self.probe
+        checks = [("sim_node", lambda: len(self.states) > 0),
+                  ("planner_node", lambda: probe.wait_for_service(GetPlan, "/auv/plan_surfacing", 0.05)),
+                  ("pid_node", lambda: probe.node.count_subscribers("/auv/plan/path") > 0
+                   and probe.node.count_publishers("/auv/fin_cmd") > 0)]
+        for name, ready in checks:
+            node = self.nodes[name]
+            if not probe.spin_until(lambda: ready() or not node.running, STAGE_TIMEOUT) or not node.running:
+                raise MissionError(f"{name} did not start (exit code {node.returncode}):\n{node.log()}")
+            self.say("ready", name)
+
+    def stop(self) -> None:
+        """Stop every node (SIGINT, then harder) and clean shared memory."""
+        for node in self.nodes.values():
+            node.stop()
+        clean_shared_memory()
+
+    # ---- steps --------------------------------------------------------------------------
+    def sim_status(self, prefix: str):
+        return [s for m in self.diagnostics for s in m.status
+                if "sim_node" in s.name and s.message.startswith(prefix)]
+
+    def last_state(self):
+        return self.states[-1].data if self.states else None
+
+    def plan(self, timeout: float = STAGE_TIMEOUT):
+        """Ask the planner for a plan from the live state; returns the Path (raises on failure)."""
+        from nav_msgs.srv import GetPlan
+
+        from .ros_convert import path_profile, seconds
+
+        self.say("plan", "calling /auv/plan_surfacing (start: live odometry)")
+        before = len(self.diagnostics)
+        path = self.probe.call(GetPlan, "/auv/plan_surfacing", GetPlan.Request(), timeout=timeout,
+                               wait_service=timeout).plan
+        self.probe.spin_until(lambda: self._planner_status(before), 5.0)
+        status = self._planner_status(before)
+        if not path.poses:
+            reason = status[-1].message if status else "no reason published"
+            raise MissionError(f"the planner returned no plan: {reason}")
+        self.planner_values = {kv.key: kv.value for kv in status[-1].values} if status else {}
+        self.plan_path, self.plan_stamp = path, seconds(path.header.stamp)
+        times, _, _ = path_profile(path)
+        self.say("plan", f"t_f {times[-1]:.3f} s, switches at {self.planner_values.get('switch_times', '?')} s, "
+                         f"solved in {float(self.planner_values.get('solve_time', 'nan')):.2f} s")
+        return path
+
+    @property
+    def planned_t_f(self) -> float:
+        from .ros_convert import seconds
+
+        return seconds(self.plan_path.poses[-1].header.stamp) - self.plan_stamp
+
+    def _planner_status(self, since: int):
+        return [s for m in self.diagnostics[since:] for s in m.status if "planner_node" in s.name]
+
+    def tune(self, seed: int = 0):
+        """Tune the PID on the current plan (IPSO-SQP, ISE) and set the gains on pid_node."""
+        from .auv_models import make_model
+        from .pid import Reference, tune_pid
+        from .ros_convert import path_profile, schedule_of, seconds
+
+        times, pitch, _ = path_profile(self.plan_path)
+        if not self.probe.spin_until(lambda: any(abs(seconds(m.header.stamp) - self.plan_stamp) < 1e-6
+                                                 for m in self.schedules), 5.0):
+            raise MissionError("the plan's fin schedule did not arrive")
+        schedule = next(m for m in reversed(self.schedules) if abs(seconds(m.header.stamp) - self.plan_stamp) < 1e-6)
+        starts, fins = schedule_of(schedule)
+        start = np.array(self.last_state()[1:7])
+        model = make_model(self.model)
+        reference = Reference(times=times, pitch=pitch, switch_times=starts, fins=fins)
+        period = 1.0 / 20.0
+        started = time.perf_counter()
+        tuned = tune_pid(model, reference, start=start, mode=self.mode if self.mode != "feedforward" else "pid",
+                         seed=seed, control_period=period, delayed=True)
+        self.gains = dict(tuned.gains, ise=tuned.ise, tune_time=time.perf_counter() - started)
+        results = self.probe.set_parameters("pid_node", {k: tuned.gains[k] for k in ("kp", "ki", "kd")})
+        if not all(r.successful for r in results):
+            raise MissionError(f"pid_node refused the tuned gains: {[r.reason for r in results]}")
+        self.say("tune", f"kp {tuned.gains['kp']:.2f} ki {tuned.gains['ki']:.2f} kd {tuned.gains['kd']:.2f}, "
+                         f"ISE {tuned.ise:.3g} rad^2 s ({self.gains['tune_time']:.1f} s)")
+        return tuned
+
+    def go(self) -> None:
+        """Unfreeze the simulated clock: the vehicle starts and the PID tracks."""
+        from std_srvs.srv import SetBool
+
+        self.probe.spin_for(0.3)  # let pid_node take the latched plan first
+        if not self.probe.call(SetBool, "/auv/sim/pause", SetBool.Request(data=False)).success:
+            raise MissionError("sim_node did not resume")
+        self.say("go", "simulated time running")
+
+    def wait_surfaced(self, sim_timeout: float, on_progress: Optional[Callable[[], None]] = None) -> bool:
+        """Spin until the vehicle surfaces, diverges, or ``sim_timeout`` s of simulated time pass."""
+        t_start = self.last_state()[0]
+        next_report = time.monotonic()
+        wall_limit = time.monotonic() + sim_timeout / self.rtf * 3 + 30
+
+        def done():
+            nonlocal next_report
+            if on_progress is not None:
+                on_progress()
+            state = self.last_state()
+            if time.monotonic() >= next_report:
+                next_report += 1.0
+                self.say("track", f"sim t = {state[0] - (self.plan_stamp or 0):6.2f} s  depth {state[6]:7.2f} m  "
+                                  f"pitch {math.degrees(state[4]):6.2f} deg  fin {math.degrees(state[7]):5.2f} deg")
+            return (self.sim_status("surfaced") or self.sim_status("diverged")
+                    or state[0] - t_start > sim_timeout or time.monotonic() > wall_limit)
+
+        self.probe.spin_until(done, sim_timeout / self.rtf * 3 + 60)
+        surfaced = bool(self.sim_status("surfaced"))
+        self.say("end", "surfaced" if surfaced else ("diverged" if self.sim_status("diverged") else "timeout"))
+        self.probe.spin_for(0.3)
+        return surfaced
+
+    # ---- results ------------------------------------------------------------------------
+    def summary(self, target_pitch_deg: float = 10.0) -> "MissionSummary":
+        return MissionSummary.from_mission(self, target_pitch_deg)
+
+
+class MissionSummary:
+    """The mission's figures and data (SI; degrees where the key says so)."""
+
+    def __init__(self, values: dict, run: np.ndarray, plan: np.ndarray):
+        self.values, self.run, self.plan = values, run, plan
+
+    @classmethod
+    def from_mission(cls, mission: Mission, target_pitch_deg: float) -> "MissionSummary":
+        from .ros_convert import path_profile
+
+        times, pitch, depth = path_profile(mission.plan_path)
+        xs = np.array([p.pose.position.x for p in mission.plan_path.poses])
+        t0 = mission.plan_stamp
+        t_f = float(times[-1])
+        data = np.array([m.data for m in mission.states])
+        data = data[data[:, 0] >= t0 - 1e-9]
+        rel = data[:, 0] - t0
+        surfaced = mission.sim_status("surfaced")
+        event = {kv.key: kv.value for kv in surfaced[0].values} if surfaced else {}
+        t_surf = float(event["event_time"]) - t0 if surfaced else None
+        end = t_surf if t_surf is not None else t_f
+        reference = np.interp(rel, times, pitch)
+        error = reference - data[:, 4]
+        window = (rel <= min(end, t_f) + 1e-9)
+        err_deg = np.degrees(error[window])
+        depth_at_tf = float(np.interp(t_f, rel, data[:, 6]))
+        pv = mission.planner_values
+        values = dict(
+            model=mission.model, depth=mission.depth, real_time_factor=mission.rtf, pid_mode=mission.mode,
+            surfaced=bool(surfaced), planned_t_f=t_f,
+            planned_switch_times=[float(v) for v in pv.get("switch_times", "[]").strip("[]").split(",") if v.strip()],
+            surfacing_time=t_surf,
+            surfacing_time_error=None if t_surf is None else t_surf - t_f,
+            pitch_at_surface_deg=float(event["pitch_deg"]) if surfaced else None,
+            target_pitch_deg=target_pitch_deg,
+            max_abs_pitch_error_deg=float(np.max(np.abs(err_deg))) if err_deg.size else None,
+            rms_pitch_error_deg=float(np.sqrt(np.mean(err_deg ** 2))) if err_deg.size else None,
+            terminal_depth_error=abs(depth_at_tf),
+            solve_time=float(pv["solve_time"]) if "solve_time" in pv else None,
+            seed=int(pv["seed"]) if "seed" in pv else None,
+            gains=mission.gains,
+        )
+        values["within_tolerance"] = bool(
+            surfaced and abs(values["pitch_at_surface_deg"] - target_pitch_deg) <= 2.0
+            and abs(t_surf - t_f) <= 0.05 * t_f)
+        run = np.column_stack([rel, data[:, 1:8], reference, error])
+        plan = np.column_stack([times, pitch, depth, xs])
+        return cls(values, run, plan)
+
+    def table(self) -> str:
+        v = self.values
+
+        def num(x, fmt):
+            return "-" if x is None else format(x, fmt)
+
+        rows = [("planned t_f (s)", num(v["planned_t_f"], ".3f")),
+                ("planned switch times (s)", ", ".join(f"{t:.3f}" for t in v["planned_switch_times"]) or "-"),
+                ("achieved surfacing time (s)", num(v["surfacing_time"], ".3f")),
+                ("pitch at the surface (deg)", f"{num(v['pitch_at_surface_deg'], '.2f')} (target {v['target_pitch_deg']:g})"),
+                ("max |pitch error| (deg)", num(v["max_abs_pitch_error_deg"], ".3f")),
+                ("RMS pitch error (deg)", num(v["rms_pitch_error_deg"], ".3f")),
+                ("depth at planned t_f (m)", num(v["terminal_depth_error"], ".3f")),
+                ("plan solve time (s)", num(v["solve_time"], ".2f")),
+                ("surfaced within tolerance", "yes" if v["within_tolerance"] else "NO")]
+        width = max(len(r[0]) for r in rows)
+        return "\n".join(f"  {name:<{width}}  {value}" for name, value in rows)
+
+    def write(self, out: FilePath) -> None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "summary.json").write_text(json.dumps(self.values, indent=2) + "\n")
+        with open(out / "run.csv", "w", newline="") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(["t_s", "u_mps", "w_mps", "q_radps", "theta_rad", "x_m", "z_m", "fin_rad",
+                             "theta_ref_rad", "pitch_error_rad"])
+            writer.writerows(np.round(self.run, 9).tolist())
+        with open(out / "plan.csv", "w", newline="") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(["t_s", "theta_rad", "z_m", "x_m"])
+            writer.writerows(np.round(self.plan, 9).tolist())
+        self.plot(out / "mission.png")
+
+    def plot(self, path: FilePath) -> None:
+        """Fin, pitch vs reference, pitch rate, surge, depth, heave, x and the tracking error."""
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        end = self.values["surfacing_time"]
+        run = self.run if end is None else self.run[self.run[:, 0] <= end + 0.5]  # the state is held after
+        t = run[:, 0]
+        deg = 180.0 / math.pi
+        panels = [("fin (deg)", run[:, 7] * deg, None), ("pitch (deg)", run[:, 4] * deg, self.plan[:, 1] * deg),
+                  ("pitch rate (deg/s)", run[:, 3] * deg, None), ("surge u (m/s)", run[:, 1], None),
+                  ("depth (m)", run[:, 6], self.plan[:, 2]), ("heave w (m/s)", run[:, 2], None),
+                  ("x (m)", run[:, 5], self.plan[:, 3]), ("pitch error (deg)", run[:, 9] * deg, None)]
+        fig, axes = plt.subplots(4, 2, sharex=True, figsize=(11, 9))
+        for ax, (label, values, planned) in zip(axes.T.ravel(), panels):
+            if label.startswith("fin"):
+                ax.step(t, values, where="post", label="commanded (applied)")
+            else:
+                ax.plot(t, values, label="vehicle")
+            if planned is not None:
+                ax.plot(self.plan[:, 0], planned, "k--", lw=1, label="plan")
+                ax.legend(fontsize=8)
+            ax.set_ylabel(label)
+            ax.grid(True, alpha=0.3)
+        axes.T.ravel()[4].invert_yaxis()
+        for ax in axes[-1]:
+            ax.set_xlabel("time since plan start (s)")
+        v = self.values
+        fig.suptitle(f"{v['model']}: surfacing from {v['depth']:g} m, planned t_f {v['planned_t_f']:.2f} s, "
+                     f"surfaced {'at ' + format(v['surfacing_time'], '.2f') + ' s' if v['surfaced'] else 'NO'}, "
+                     f"pid mode {v['pid_mode']}")
+        fig.tight_layout()
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+
+
+def run_demo(model: str = "paper", depth: float = 50.0, rtf: float = 10.0, out: str = "out/demo",
+             mode: str = "feedforward_pid", tune: bool = True, seed: int = 0, print_fn=print) -> int:
+    """The ``auv-bangbang demo`` command; returns the exit status (0: surfaced within tolerance)."""
+    out_dir = FilePath(out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        with Mission(model, depth, rtf, mode, log_dir=str(out_dir / "logs"), progress=print_fn) as mission:
+            mission.plan()
+            if tune and mode != "feedforward":
+                mission.tune(seed)
+            mission.go()
+            mission.wait_surfaced(sim_timeout=1.5 * mission.planned_t_f + 10.0)
+            summary = mission.summary()
+    except MissionError as exc:
+        print_fn(f"auv-bangbang demo: {exc}")
+        return 1
+    summary.write(out_dir)
+    print_fn("\nmission summary")
+    print_fn(summary.table())
+    print_fn(f"\nwritten: {out_dir / 'summary.json'}, {out_dir / 'run.csv'}, {out_dir / 'plan.csv'}, "
+             f"{out_dir / 'mission.png'}, logs in {out_dir / 'logs'}")
+    return 0 if summary.values["within_tolerance"] else 1

@@ -1,0 +1,122 @@
+"""Surfacing plans computed in a worker process (no rclpy).
+
+A node's executor threads and the solver would share one interpreter lock: with odometry
+arriving at a few hundred messages a second the solve slowed down 20-70 times in measurements.
+:class:`PlanWorker` runs :func:`solve_surfacing` in a separate process instead, with the model
+compiled once per process, so the node keeps serving at full speed and the solve does too.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from typing import Optional
+
+import numpy as np
+
+__all__ = ["SurfacingRequest", "solve_surfacing", "PlanWorker"]
+
+
+@dataclass(frozen=True)
+class SurfacingRequest:
+    """Everything a worker needs to plan (plain data, picklable).  Units: SI, radians."""
+
+    model: str
+    constants: dict
+    fin_limit: float
+    start: tuple            # [u, w, q, theta, x, z]
+    pitch_deg: float
+    target_depth: float = 0.0
+    arc_lower: float = 1e-6
+    arc_upper: Optional[float] = None
+    tolerance: Optional[float] = None
+    options: dict = field(default_factory=dict)  # SolverOptions fields
+    seed: int = 0
+    spacing: float = 0.1    # s between returned samples
+
+
+_MODELS: dict = {}
+
+
+def _model(request: SurfacingRequest):
+    from .auv_models import make_model
+
+    key = (request.model, tuple(sorted(request.constants.items())), request.fin_limit)
+    if key not in _MODELS:
+        _MODELS[key] = make_model(request.model, fin_limit=request.fin_limit, **request.constants)
+    return _MODELS[key]
+
+
+def solve_surfacing(request: SurfacingRequest) -> dict:
+    """Plan one request; returns plain data (``success``, ``message``, ``t_f``, ``arcs``,
+    ``controls``, ``switch_times``, ``terminal_error``, ``structures``, ``nfev``, ``times``,
+    ``states`` sampled every ``spacing`` s plus t_f, ``wall_time``)."""
+    from .auv_models import simulate_schedule, surfacing_problem
+    from .integrate import DivergenceError
+    from .solver import SolverOptions, solve_bangbang
+
+    started = time.perf_counter()
+    model = _model(request)
+    start = np.asarray(request.start, dtype=float)
+    out = dict(success=False, message="", structures=0, nfev=0, t_f=float("inf"))
+    try:
+        problem = surfacing_problem(model, start=start, pitch_deg=request.pitch_deg,
+                                    target_depth=request.target_depth, arc_lower=request.arc_lower,
+                                    arc_upper=request.arc_upper, tolerance=request.tolerance)
+    except ValueError as exc:
+        out.update(message=str(exc), wall_time=time.perf_counter() - started)
+        return out
+    try:  # a model that diverges from this start cannot be planned: say so at once
+        simulate_schedule(model, [min(2.0, problem.arc_bounds[1])], [0.0], start=start)
+    except DivergenceError as exc:
+        out.update(message=f"the model diverges from this start: {exc}", wall_time=time.perf_counter() - started)
+        return out
+    result = solve_bangbang(problem, options=SolverOptions(**request.options), seed=request.seed)
+    out.update(success=bool(result.success), message=result.message, structures=len(result.structures),
+               nfev=int(result.nfev), wall_time=time.perf_counter() - started)
+    if result.success:
+        times = np.append(np.arange(0.0, result.t_f, request.spacing), result.t_f)
+        out.update(t_f=float(result.t_f), arcs=result.arcs.tolist(), controls=result.controls.tolist(),
+                   switch_times=result.switch_times.tolist(), terminal_error=float(result.terminal_error),
+                   times=times.tolist(), states=result.sample(times).tolist())
+    return out
+
+
+class PlanWorker:
+    """One solver process; :meth:`solve` blocks the calling thread only (no interpreter lock held)."""
+
+    def __init__(self):
+        self._pool = None
+        self._start()
+
+    def _start(self):
+        # spawn: never fork a process that runs DDS threads
+        self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+
+    def warm_up(self, request: SurfacingRequest, timeout: float = 300.0) -> float:
+        """Compile the integrators in the worker with a tiny solve; returns the seconds taken."""
+        started = time.perf_counter()
+        tiny = dict(max_iterations=1, n_screen=1, n_cuts=0, initial_switches=1, max_switches=1,
+                    first_signs=(1,), n_particles=2)
+        self.solve(SurfacingRequest(**{**asdict(request), "options": tiny}), timeout)
+        return time.perf_counter() - started
+
+    def solve(self, request: SurfacingRequest, timeout: float) -> dict:
+        """The worker's answer; on a timeout or a dead worker, a fresh worker and RuntimeError."""
+        future = self._pool.submit(solve_surfacing, request)
+        try:
+            return future.result(timeout=timeout)
+        except Exception as exc:  # noqa: BLE001 - timeout, broken pool, pickling: restart, report
+            self.shutdown()
+            self._start()
+            raise RuntimeError(f"solver worker failed: {exc!r}") from None
+
+    def shutdown(self):
+        if self._pool is not None:
+            for process in list(getattr(self._pool, "_processes", {}).values()):
+                if process.is_alive():
+                    process.kill()
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None

@@ -188,9 +188,10 @@ def _cmd_tune_pid(args) -> int:
     start = plan.problem.x0
     period = 1.0 / args.rate
     delayed = not args.ideal_loop
+    rate = not args.no_reference_rate
     tuned = tune_pid(model, reference, start=start, mode=args.mode, seed=args.seed, control_period=period,
-                     delayed=delayed)
-    common = dict(start=start, control_period=period, extra_time=10.0, delayed=delayed)
+                     delayed=delayed, reference_rate=rate)
+    common = dict(start=start, control_period=period, extra_time=10.0, delayed=delayed, reference_rate=rate)
     runs = {"tuned": simulate_tracking(model, reference, tuned.x, mode=args.mode, **common),
             "paper": simulate_tracking(model, reference, PAPER_GAINS, mode=args.mode, **common)}
     modes = {}
@@ -201,7 +202,7 @@ def _cmd_tune_pid(args) -> int:
                            surfacing_time=hit[0] if hit else None,
                            pitch_at_surface_deg=math.degrees(hit[1][3]) if hit else None)
     report = dict(model=model.name, depth=args.depth, mode=args.mode, seed=args.seed, rate=args.rate,
-                  loop="ideal" if args.ideal_loop else "one-period measurement delay",
+                  loop="ideal" if args.ideal_loop else "one-period measurement delay", reference_rate=rate,
                   planned_t_f=plan.t_f, switch_times=plan.switch_times.tolist(), gains=tuned.gains,
                   ise=tuned.ise, max_abs_error=tuned.max_abs_error,
                   max_abs_error_deg=math.degrees(tuned.max_abs_error),
@@ -225,7 +226,8 @@ def _cmd_tune_pid(args) -> int:
             print(f"  {mode:<16} {m['ise']:.6g}  {when}")
     if args.write:
         params = {"pid_node": {"ros__parameters": dict(mode=args.mode, kp=tuned.gains["kp"], ki=tuned.gains["ki"],
-                                                       kd=tuned.gains["kd"], control_rate=float(args.rate))}}
+                                                       kd=tuned.gains["kd"], reference_rate=rate,
+                                                       control_rate=float(args.rate))}}
         import yaml
 
         with open(args.write, "w") as handle:
@@ -301,8 +303,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--depth", type=float, default=50.0, help="start depth (m, default 50)")
     demo.add_argument("--rtf", type=float, default=10.0, help="real-time factor of the simulation (default 10)")
     demo.add_argument("--out", metavar="DIR", help="output directory (default out/demo-MODEL)")
-    demo.add_argument("--mode", default="feedforward_pid", choices=["pid", "feedforward", "feedforward_pid"],
-                      help="pid_node mode (default feedforward_pid; pid is the paper's)")
+    demo.add_argument("--mode", default="auto", choices=["auto", "pid", "feedforward", "feedforward_pid"],
+                      help="pid_node mode; auto (default) tunes pid and feedforward_pid and keeps the one "
+                           "whose simulated loop surfaces closest to the target")
     demo.add_argument("--no-tune", action="store_true", help="keep pid_node's configured gains (paper model, pid)")
     demo.add_argument("--seed", type=int, default=0, help="seed of the PID tuning (the planner has its own)")
     demo.set_defaults(func=_cmd_demo)
@@ -315,6 +318,8 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument("--ideal-loop", action="store_true",
                       help="tune for a controller that sees the pitch at once (default: one control period "
                            "late, as pid_node over topics)")
+    tune.add_argument("--no-reference-rate", action="store_true",
+                      help="derivative on the measured pitch only (default: plus the plan's pitch rate)")
     tune.add_argument("--seed", type=int, default=0)
     tune.add_argument("--json", action="store_true", help="print the report as one JSON object")
     tune.add_argument("--write", metavar="FILE.yaml", help="write a ROS parameters file for pid_node")

@@ -35,12 +35,12 @@ class Mission:
     """The three nodes and a recording client on one private domain.
 
     ``model``, ``depth`` (m) and ``rtf`` (real-time factor) configure the run; ``mode`` is the
-    pid_node mode; ``log_dir`` receives each node's log; ``progress`` (a callable taking one
+    pid_node mode (``auto``: chosen by :meth:`tune`); ``log_dir`` receives each node's log; ``progress`` (a callable taking one
     line) reports stages.
     """
 
     def __init__(self, model: str = "paper", depth: float = 50.0, rtf: float = 10.0,
-                 mode: str = "feedforward_pid", log_dir: Optional[str] = None,
+                 mode: str = "auto", log_dir: Optional[str] = None,
                  progress: Optional[Callable[[str], None]] = None, domain: Optional[int] = None):
         if not (math.isfinite(depth) and depth > 0):
             raise ValueError(f"depth must be a positive number of metres, got {depth}")
@@ -58,6 +58,7 @@ class Mission:
         self.plan_stamp = None
         self.planner_values = {}
         self.gains = None
+        self.active_mode = "pid" if mode == "auto" else mode
 
     # ---- processes ----------------------------------------------------------------------
     def say(self, stage: str, text: str = "") -> None:
@@ -66,10 +67,10 @@ class Mission:
     def _parameters(self, name: str) -> dict:
         common = {"model": self.model, "start_depth": self.depth}
         if name == "sim_node":
-            return {**common, "real_time_factor": self.rtf, "start_paused": True}
+            return {**common, "real_time_factor": self.rtf, "start_paused": True, "lockstep": True}
         if name == "planner_node":
             return common
-        return {"mode": self.mode}
+        return {"mode": "pid" if self.mode == "auto" else self.mode}
 
     def start_node(self, name: str) -> NodeProcess:
         config = share_dir() / "config" / "auv_bangbang.yaml"
@@ -175,7 +176,7 @@ class Mission:
     def tune(self, seed: int = 0):
         """Tune the PID on the current plan (IPSO-SQP, ISE) and set the gains on pid_node."""
         from .auv_models import make_model
-        from .pid import Reference, tune_pid
+        from .pid import Reference, simulate_tracking, tune_pid
         from .ros_convert import path_profile, schedule_of, seconds
 
         times, pitch, _ = path_profile(self.plan_path)
@@ -189,13 +190,30 @@ class Mission:
         reference = Reference(times=times, pitch=pitch, switch_times=starts, fins=fins)
         period = 1.0 / 20.0
         started = time.perf_counter()
-        tuned = tune_pid(model, reference, start=start, mode=self.mode if self.mode != "feedforward" else "pid",
-                         seed=seed, control_period=period, delayed=True)
-        self.gains = dict(tuned.gains, ise=tuned.ise, tune_time=time.perf_counter() - started)
-        results = self.probe.set_parameters("pid_node", {k: tuned.gains[k] for k in ("kp", "ki", "kd")})
+        # "auto": both controllers, with and without the plan's pitch rate in the derivative; keep
+        # the one whose offline closed loop surfaces closest to the target pitch and time
+        modes = ("pid", "feedforward_pid") if self.mode == "auto" else (self.mode,)
+        candidates = []
+        for mode in modes:
+            for rate in (True, False):
+                tuned = tune_pid(model, reference, start=start, mode=mode, seed=seed, control_period=period,
+                                 delayed=True, reference_rate=rate, max_iterations=60)
+                run = simulate_tracking(model, reference, tuned.x, start=start, mode=mode, control_period=period,
+                                        delayed=True, reference_rate=rate, extra_time=10.0)
+                hit = run.surfacing()
+                miss = (abs(math.degrees(hit[1][3]) - math.degrees(pitch[-1]))
+                        + 10.0 * abs(hit[0] - times[-1]) / times[-1]) if hit else math.inf
+                candidates.append((miss, tuned.ise, mode, tuned))
+        miss, _, mode, tuned = min(candidates, key=lambda c: (c[0], c[1]))
+        self.active_mode = mode
+        self.gains = dict(tuned.gains, mode=mode, reference_rate=tuned.reference_rate, ise=tuned.ise,
+                          tune_time=time.perf_counter() - started)
+        results = self.probe.set_parameters("pid_node", {**{k: tuned.gains[k] for k in ("kp", "ki", "kd")},
+                                                         "reference_rate": tuned.reference_rate, "mode": mode})
         if not all(r.successful for r in results):
             raise MissionError(f"pid_node refused the tuned gains: {[r.reason for r in results]}")
-        self.say("tune", f"kp {tuned.gains['kp']:.2f} ki {tuned.gains['ki']:.2f} kd {tuned.gains['kd']:.2f}, "
+        self.say("tune", f"{mode}: kp {tuned.gains['kp']:.2f} ki {tuned.gains['ki']:.2f} kd {tuned.gains['kd']:.2f}, "
+                         f"reference rate {'on' if tuned.reference_rate else 'off'}, "
                          f"ISE {tuned.ise:.3g} rad^2 s ({self.gains['tune_time']:.1f} s)")
         return tuned
 
@@ -276,7 +294,7 @@ class MissionSummary:
             rms_pitch_error_deg=float(np.sqrt(np.mean(err_deg ** 2))) if err_deg.size else None,
             terminal_depth_error=abs(depth_at_tf),
             solve_time=float(pv["solve_time"]) if "solve_time" in pv else None,
-            seed=int(pv["seed"]) if "seed" in pv else None,
+            seed=int(pv["seed"]) if "seed" in pv else None, pid_mode_used=mission.active_mode,
             gains=mission.gains,
         )
         values["within_tolerance"] = bool(
@@ -350,14 +368,14 @@ class MissionSummary:
         v = self.values
         fig.suptitle(f"{v['model']}: surfacing from {v['depth']:g} m, planned t_f {v['planned_t_f']:.2f} s, "
                      f"surfaced {'at ' + format(v['surfacing_time'], '.2f') + ' s' if v['surfaced'] else 'NO'}, "
-                     f"pid mode {v['pid_mode']}")
+                     f"pid mode {v['pid_mode_used']}")
         fig.tight_layout()
         fig.savefig(path, dpi=100)
         plt.close(fig)
 
 
 def run_demo(model: str = "paper", depth: float = 50.0, rtf: float = 10.0, out: str = "out/demo",
-             mode: str = "feedforward_pid", tune: bool = True, seed: int = 0, print_fn=print) -> int:
+             mode: str = "auto", tune: bool = True, seed: int = 0, print_fn=print) -> int:
     """The ``auv-bangbang demo`` command; returns the exit status (0: surfaced within tolerance)."""
     out_dir = FilePath(out)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -6,7 +6,10 @@ pitches the nose DOWN, so a vehicle below its reference pitch (e > 0) needs a ne
 gains are negative (the paper's Kp = -600, Ki = 0, Kd = -285.2014).
 
 * Derivative on the measurement (no kick when the reference jumps), optionally low-pass
-  filtered with time constant ``derivative_tau`` (s).
+  filtered with time constant ``derivative_tau`` (s), plus ``kd`` times the reference's own
+  rate when it is known (the plan's smooth pitch rate).  Without that term a steadily rising
+  reference needs a standing error to balance ``kd`` times the pitch rate, and every replan
+  from the live state (error back to zero) kicks the fin to the opposite limit.
 * Anti-windup by clamping (conditional integration): the integral only grows while the output
   is not saturated, or while the error drives it out of saturation.
 * Modes: ``pid`` (the paper), ``feedforward`` (play the planned bang-bang fin schedule),
@@ -42,7 +45,7 @@ MODES = ("pid", "feedforward", "feedforward_pid")
 _MODE_CODE = {"pid": 0, "feedforward": 1, "feedforward_pid": 2}
 
 
-def _pid_update(mem, e, meas, ff, dt, kp, ki, kd, limit, tau):
+def _pid_update(mem, e, meas, ff, dt, kp, ki, kd, limit, tau, ref_rate):
     """One PID step; ``mem`` = [integral, previous measurement, filtered derivative, started].
 
     Returns the clamped fin command and updates ``mem`` in place.
@@ -57,7 +60,7 @@ def _pid_update(mem, e, meas, ff, dt, kp, ki, kd, limit, tau):
         mem[2] += dt / (tau + dt) * (raw - mem[2])
     else:
         mem[2] = raw
-    unclamped = ff + kp * e + ki * (mem[0] + e * dt) + kd * mem[2]
+    unclamped = ff + kp * e + ki * (mem[0] + e * dt) + kd * (mem[2] + ref_rate)
     out = min(max(unclamped, -limit), limit)
     # conditional integration: integrate unless saturated and the error pushes further out
     if out == unclamped or (unclamped > limit and ki * e < 0.0) or (unclamped < -limit and ki * e > 0.0):
@@ -95,12 +98,14 @@ class PitchPID:
         """Integral of the error (rad s)."""
         return float(self.memory[0])
 
-    def update(self, theta_ref: float, theta: float, dt: float, feedforward: float = 0.0) -> float:
-        """Fin command (rad) for reference and measured pitch (rad) after ``dt`` s."""
-        if not (np.isfinite(theta_ref) and np.isfinite(theta) and np.isfinite(feedforward) and dt > 0):
-            raise ValueError("PID update needs finite pitch, reference, feedforward and dt > 0")
+    def update(self, theta_ref: float, theta: float, dt: float, feedforward: float = 0.0,
+               reference_rate: float = 0.0) -> float:
+        """Fin command (rad) for reference and measured pitch (rad) after ``dt`` s;
+        ``reference_rate`` (rad/s) is the reference's pitch rate, 0 if unknown."""
+        if not all(np.isfinite(v) for v in (theta_ref, theta, feedforward, reference_rate)) or not dt > 0:
+            raise ValueError("PID update needs finite pitch, reference, rate, feedforward and dt > 0")
         return float(_pid_update(self.memory, theta_ref - theta, theta, feedforward, dt, self.kp,
-                                 self.ki, self.kd, self.limit, self.derivative_tau))
+                                 self.ki, self.kd, self.limit, self.derivative_tau, reference_rate))
 
 
 @dataclass(frozen=True)
@@ -122,6 +127,10 @@ class Reference:
     def final_time(self) -> float:
         return float(self.times[-1])
 
+    def pitch_rate_at(self, t) -> np.ndarray:
+        """The reference's pitch rate (rad/s), from the profile's samples."""
+        return np.interp(t, self.times, np.gradient(self.pitch, self.times))
+
     def pitch_at(self, t) -> np.ndarray:
         return np.interp(t, self.times, self.pitch)
 
@@ -130,7 +139,8 @@ class Reference:
         return self.fins[np.clip(idx, 0, self.fins.size - 1)]
 
 
-def _closed_loop(rhs, x0, ref_pitch, ref_fin, n_plan, gains, limit, period, substeps, tau, mode, record, delayed):
+def _closed_loop(rhs, x0, ref_pitch, ref_rate, ref_fin, n_plan, gains, limit, period, substeps, tau, mode, record,
+                 delayed):
     """Batched closed-loop RK4: returns (ise, max |e|, trajectory of member 0 (n+1, 9) or empty).
 
     Control instants 0..n_plan track the plan (ISE over them); later ones hold the fin neutral.
@@ -167,7 +177,7 @@ def _closed_loop(rhs, x0, ref_pitch, ref_fin, n_plan, gains, limit, period, subs
             elif mode == 1:
                 fin = min(max(ff, -limit), limit)
             else:
-                fin = _pid_update_compiled(mem, ec, measured, ff, period, kp, ki, kd, limit, tau)
+                fin = _pid_update_compiled(mem, ec, measured, ff, period, kp, ki, kd, limit, tau, ref_rate[i])
             if record and b == 0:
                 traj[i, 0] = i * period
                 for j in range(n):
@@ -235,7 +245,8 @@ def _grid(reference: Reference, period: float, extra_time: float):
             n_plan)
 
 
-def _run(model, reference, gains, start, mode, period, step, tau, record, extra_time=0.0, delayed=False):
+def _run(model, reference, gains, start, mode, period, step, tau, record, extra_time=0.0, delayed=False,
+         reference_rate=True):
     if mode not in MODES:
         raise ValueError(f"PID mode must be one of {MODES}, got {mode!r}")
     if not (period > 0 and step > 0):
@@ -243,32 +254,35 @@ def _run(model, reference, gains, start, mode, period, step, tau, record, extra_
     if not is_compiled(model.dynamics):  # pragma: no cover - models are always compiled with numba
         raise ValueError("closed-loop simulation needs compiled model dynamics")
     t, ref_pitch, ref_fin, n_plan = _grid(reference, period, extra_time)
+    ref_rate = np.ascontiguousarray(np.where(t <= reference.final_time, reference.pitch_rate_at(t), 0.0)
+                                    if reference_rate else np.zeros_like(t))
     x0 = np.ascontiguousarray(model.start if start is None else start, dtype=float)
     substeps = max(1, int(np.ceil(period / step - 1e-9)))
     gains = np.ascontiguousarray(np.atleast_2d(gains), dtype=float)
     with np.errstate(all="ignore"):
-        return _closed_loop_compiled(model.dynamics.pointwise, x0, ref_pitch, ref_fin, n_plan, gains,
+        return _closed_loop_compiled(model.dynamics.pointwise, x0, ref_pitch, ref_rate, ref_fin, n_plan, gains,
                                      float(model.fin_limit), float(period), substeps, float(tau),
                                      _MODE_CODE[mode], record, bool(delayed))
 
 
 def tracking_cost(model, reference: Reference, gains, *, start=None, mode: str = "pid",
                   control_period: float = 0.05, step: float = 0.005, derivative_tau: float = 0.0,
-                  delayed: bool = False):
+                  delayed: bool = False, reference_rate: bool = True):
     """ISE (rad^2 s) and max |e| (rad) for a batch of gains ``(B, 3)``; inf if the run diverges."""
     ise, worst, _ = _run(model, reference, gains, start, mode, control_period, step, derivative_tau, False,
-                         delayed=delayed)
+                         delayed=delayed, reference_rate=reference_rate)
     return ise, worst
 
 
 def simulate_tracking(model, reference: Reference, gains=PAPER_GAINS, *, start=None, mode: str = "pid",
                       control_period: float = 0.05, step: float = 0.005, derivative_tau: float = 0.0,
-                      extra_time: float = 0.0, delayed: bool = False) -> TrackingRun:
+                      extra_time: float = 0.0, delayed: bool = False, reference_rate: bool = True) -> TrackingRun:
     """Closed-loop run of ``model`` tracking ``reference`` over its duration, then ``extra_time``
     (s) with the fin neutral (as pid_node does after a plan ends); ISE and max |e| over the plan.
-    ``delayed``: the controller sees the pitch one control period late, as over topics."""
+    ``delayed``: the controller sees the pitch one control period late, as over topics;
+    ``reference_rate``: the derivative term includes the plan's pitch rate (pid_node's default)."""
     ise, worst, traj = _run(model, reference, gains, start, mode, control_period, step, derivative_tau, True,
-                            extra_time, delayed)
+                            extra_time, delayed, reference_rate)
     return TrackingRun(times=traj[:, 0], states=traj[:, 1:7], fin=traj[:, 7], error=traj[:, 8],
                        ise=float(ise[0]), max_abs_error=float(worst[0]))
 
@@ -282,7 +296,8 @@ class PIDTuningResult(OptimizeResult):
 def tune_pid(model, reference: Reference, *, start=None, mode: str = "pid", bounds=((-1000.0, 0.0),) * 3,
              n_particles: int = 30, c1: float = 2.1, c2: float = 2.1, max_iterations: int = 100,
              stall_tol: float = 1e-9, stall_iterations: int = 15, control_period: float = 0.05,
-             step: float = 0.005, derivative_tau: float = 0.0, delayed: bool = False, seed=None,
+             step: float = 0.005, derivative_tau: float = 0.0, delayed: bool = False,
+             reference_rate: bool = True, seed=None,
              rng: Optional[np.random.Generator] = None) -> PIDTuningResult:
     """Gains minimising ISE: IPSO over the gain box (paper: swarm 30, c1 = c2 = 2.1,
     [-1000, 0]^3), then SLSQP from the swarm's best.  ``seed`` or ``rng`` makes it reproducible."""
@@ -291,7 +306,7 @@ def tune_pid(model, reference: Reference, *, start=None, mode: str = "pid", boun
     if lower.shape != (3,) or np.any(upper <= lower):
         raise ValueError("tune_pid: bounds must be three (low, high) pairs with low < high")
     kwargs = dict(start=start, mode=mode, control_period=control_period, step=step, derivative_tau=derivative_tau,
-                  delayed=delayed)
+                  delayed=delayed, reference_rate=reference_rate)
     nfev = 0
 
     def objective(gains):
@@ -319,4 +334,5 @@ def tune_pid(model, reference: Reference, *, start=None, mode: str = "pid", boun
     return PIDTuningResult(success=success, message="gains found" if success else "every run diverged",
                            x=best, gains=dict(kp=float(best[0]), ki=float(best[1]), kd=float(best[2])),
                            ise=float(ise[0]), max_abs_error=float(worst[0]), swarm_ise=float(swarm.fun),
-                           history=swarm.history, nit=int(swarm.nit), nfev=int(nfev), seed=seed, mode=mode)
+                           history=swarm.history, nit=int(swarm.nit), nfev=int(nfev), seed=seed, mode=mode,
+                           reference_rate=bool(reference_rate))

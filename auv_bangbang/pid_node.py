@@ -43,6 +43,8 @@ PID_PARAMS = (
           "positive fin pitches the nose down).", -GAIN_LIMIT, GAIN_LIMIT),
     Param("ki", PAPER_GAINS[1], "Integral gain (1/s).", -GAIN_LIMIT, GAIN_LIMIT),
     Param("kd", PAPER_GAINS[2], "Derivative gain on the measured pitch (s).", -GAIN_LIMIT, GAIN_LIMIT),
+    Param("reference_rate", True, "Add kd times the plan's pitch rate to the derivative on the "
+          "measurement (derivative of the error for a smooth plan; no standing error, no kick on a replan)."),
     Param("derivative_tau", 0.0, "Low-pass time constant of the derivative (s); 0 = unfiltered.", 0.0, 10.0),
     Param("fin_limit_deg", 7.0, "Fin command limit (deg).", 0.5, 45.0),
     Param("idle_fin_deg", 0.0, "Fin before a plan, after it ends and on the failsafe (deg).", -45.0, 45.0),
@@ -61,8 +63,9 @@ class PidNode(Node):
         self.lock = threading.Lock()
         self.pid = PitchPID(0.0, 0.0, 0.0, 1.0)
         self._apply_gains()
-        self.plan = None          # (stamp s, times s, pitch rad)
+        self.plan = None          # (stamp s, times s, pitch rad, pitch rate rad/s)
         self.schedule = None      # (stamp s, start times s, fins rad)
+        self.complete = None      # the latest (plan, schedule) pair with matching stamps
         self.theta = None         # last valid measured pitch (rad)
         self.depth = None
         self.odom_time = None     # ROS time (s) of the last valid odometry
@@ -124,7 +127,7 @@ class PidNode(Node):
             return
         with self.lock:
             replacing = self.plan is not None
-            self.plan = (seconds(msg.header.stamp), times, pitch)
+            self.plan = (seconds(msg.header.stamp), times, pitch, np.gradient(pitch, times))
         self.get_logger().info(f"{'new' if replacing else 'plan'}: {len(times)} poses, t_f {times[-1]:.3f} s, "
                                f"starting at t = {self.plan[0]:.3f} s")
 
@@ -164,27 +167,36 @@ class PidNode(Node):
             return self.idle_fin, "waiting for a plan"
         if self.depth <= p["surface_depth"]:
             return self.idle_fin, "surfaced"
-        stamp, times, pitch = self.plan
+        active = self._active_plan(p["mode"])
+        if active is None:
+            return self.idle_fin, "waiting for the plan's fin schedule"
+        (stamp, times, pitch, self.plan_rate), schedule = active
         tau = now - stamp
         if tau < 0:
             return self.idle_fin, "plan starts in the future"
         if tau > times[-1]:
             return self.idle_fin, "plan complete"
         reference = float(np.interp(tau, times, pitch))
+        reference_rate = float(np.interp(tau, times, self.plan_rate)) if p["reference_rate"] else 0.0
         self.error = reference - self.theta
         feedforward = 0.0
         if p["mode"] != "pid":
-            if self.schedule is None or abs(self.schedule[0] - stamp) > 1e-6:
-                if p["mode"] == "feedforward":
-                    return self.idle_fin, "waiting for the plan's fin schedule"
-            else:
-                _, starts, fins = self.schedule
-                feedforward = float(fins[max(0, np.searchsorted(starts, tau, side="right") - 1)])
+            _, starts, fins = schedule
+            feedforward = float(fins[max(0, np.searchsorted(starts, tau, side="right") - 1)])
         if p["mode"] == "feedforward":
             limit = math.radians(p["fin_limit_deg"])
             return min(max(feedforward, -limit), limit), "tracking"
         dt = now - self.last_tick if self.last_tick is not None and now > self.last_tick else 1.0 / p["control_rate"]
-        return self.pid.update(reference, self.theta, dt, feedforward), "tracking"
+        return self.pid.update(reference, self.theta, dt, feedforward, reference_rate), "tracking"
+
+    def _active_plan(self, mode):
+        """(path, schedule) to follow.  The feed-forward modes need both halves of one plan (same
+        stamp): until a new path's schedule arrives, the previous complete plan stays active."""
+        if mode == "pid":
+            return self.plan, None
+        if self.schedule is not None and abs(self.schedule[0] - self.plan[0]) < 1e-6:
+            self.complete = (self.plan, self.schedule)
+        return self.complete
 
     def _tick(self):
         now = self._now()

@@ -210,8 +210,8 @@ class PlannerNode(Node):
         frame = self.params["world_frame"]
         path = path_message(t0, result["times"], result["states"], frame)
         schedule = schedule_message(t0, result["switch_times"], result["controls"], frame)
+        self.schedule_pub.publish(schedule)  # the schedule first: controllers pair it with the path
         self.path_pub.publish(path)
-        self.schedule_pub.publish(schedule)
         values.update(t_f=result["t_f"], switch_times=result["switch_times"],
                       fins_deg=np.degrees(result["controls"]), terminal_error=result["terminal_error"],
                       solve_time=time.perf_counter() - started, solver_wall_time=result["wall_time"])

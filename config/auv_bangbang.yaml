@@ -15,6 +15,8 @@ sim_node:
     integration_step: 0.005   # s (RK4)
     odom_rate: 20.0           # Hz of simulated time
     real_time_factor: 1.0     # simulated s per wall s
+    lockstep: false           # true: each step waits for a fin command (controller at odom_rate)
+    lockstep_timeout: 0.5     # s of wall time
     stop_at_surface: true
     world_frame: odom_ned
     body_frame: base_link_frd
@@ -47,12 +49,13 @@ pid_node:
   ros__parameters:
     use_sim_time: true        # control rate and timeouts in simulated time (sim_node's /clock)
     mode: pid                 # pid | feedforward | feedforward_pid
-    # gains from `auv-bangbang tune-pid` (paper model, 50 m, seed 0, 20 Hz, one-period loop delay):
-    # ISE 2.62e-4 rad^2 s against 1.15e-2 for the paper's (-600, 0, -285.2014).  For
-    # feedforward_pid, `tune-pid --mode feedforward_pid` gives (-442.1063, -637.9255, -33.5897).
-    kp: -1000.0
-    ki: -21.6994
-    kd: -94.7236
+    # gains from `auv-bangbang tune-pid` (paper model, 50 m, seed 0, 20 Hz, one-period loop delay,
+    # derivative plus the plan's pitch rate): ISE 1.71e-8 rad^2 s against 7.69e-5 for the paper's
+    # (-600, 0, -285.2014); it surfaces at 21.868 s (plan 21.867) with 9.999 deg.
+    kp: -313.2759
+    ki: -694.9364
+    kd: -974.6753
+    reference_rate: true      # derivative term includes the plan's pitch rate
     derivative_tau: 0.0       # s
     fin_limit_deg: 7.0
     idle_fin_deg: 0.0

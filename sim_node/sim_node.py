@@ -53,6 +53,10 @@ SIM_PARAMS = MODEL_PARAMS + (
     Param("real_time_factor", 1.0, "Simulated seconds per wall-clock second.", 0.1, 100.0),
     Param("start_paused", False, "Start with simulated time frozen until auv/sim/pause is called "
           "with data: false (lets a client plan before the vehicle moves).", read_only=True),
+    Param("lockstep", False, "Advance a step only once a fin command arrived after the previous one "
+          "(or lockstep_timeout passed): a controller at the odometry rate then closes the loop "
+          "without transport jitter, whatever the real-time factor."),
+    Param("lockstep_timeout", 0.5, "Longest wait for a fin command in lockstep (s of wall time).", 0.001, 10.0),
     Param("stop_at_surface", True, "Hold the state when the depth reaches 0 (the model is not valid above)."),
     Param("world_frame", "odom_ned", "Odometry header frame (world, NED)."),
     Param("body_frame", "base_link_frd", "Odometry child frame (body, forward-right-down)."),
@@ -79,6 +83,8 @@ class SimNode(Node):
         self.create_service(Trigger, "auv/sim/reset", self._on_reset)
         self.create_service(SetBool, "auv/sim/pause", self._on_pause)
         self.paused = self.params["start_paused"]
+        self.commanded = False
+        self.last_step_wall = time.monotonic()
         self.ticks = 0          # simulated time = ticks * period
         self.time_offset = 0.0  # simulated time at the last period change
         self.event_time = None
@@ -146,11 +152,17 @@ class SimNode(Node):
             return
         limit = self.model.fin_limit
         self.fin = min(max(value, -limit), limit)
+        self.commanded = True
 
     def _tick(self):
         if self.paused:  # simulated time stands still; state and clock are republished
             self._publish_state()
             return
+        if self.params["lockstep"] and not self.commanded:
+            if time.monotonic() - self.last_step_wall < self.params["lockstep_timeout"]:
+                return  # wait for the controller's answer to the last step
+        self.commanded = False
+        self.last_step_wall = time.monotonic()
         t0 = self.sim_time
         if self.status == "running":
             n = max(1, math.ceil(self.period / self.params["integration_step"] - 1e-9))

@@ -61,7 +61,11 @@ def test_tuning_beats_the_start_and_the_paper_gains_and_is_reproducible(paper_pl
     paper_ise = tracking_cost(model, reference, np.array([PAPER_GAINS]))[0][0]
     assert tuned.success and tuned.ise < tuned.history[0]  # better than the initial swarm's best
     assert tuned.ise <= paper_ise
-    assert paper_ise == pytest.approx(0.0129, rel=0.02)  # the paper's gains at 20 Hz
+    # the paper's gains at 20 Hz: with the plan's pitch rate in the derivative (the error's
+    # derivative) they track well; on the measured pitch alone they hold a standing error
+    assert paper_ise == pytest.approx(1.67e-6, rel=0.05)
+    plain = tracking_cost(model, reference, np.array([PAPER_GAINS]), reference_rate=False)[0][0]
+    assert plain == pytest.approx(0.0129, rel=0.02)
     assert all(-1000.0 <= g <= 0.0 for g in tuned.x)
     again = tune_pid(model, reference, seed=4, max_iterations=40)
     assert again.gains == tuned.gains and again.ise == tuned.ise

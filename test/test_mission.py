@@ -1,0 +1,119 @@
+"""End-to-end missions: every node a separate process, everything over topics and services."""
+
+import json
+import math
+
+import pytest
+from nav_msgs.msg import Odometry
+from nav_msgs.srv import GetPlan
+
+from auv_bangbang.cli import main as cli_main
+from auv_bangbang.launcher import NodeProcess
+from auv_bangbang.mission import Mission
+from auv_bangbang.ros_convert import pose_of, seconds
+from auv_bangbang.ros_probe import RosProbe
+
+from conftest import CONFIG
+
+
+def check_surfaced(summary, planned_t_f=None):
+    v = summary.values
+    assert v["surfaced"], v
+    assert v["pitch_at_surface_deg"] == pytest.approx(10.0, abs=2.0)
+    assert v["surfacing_time"] == pytest.approx(planned_t_f or v["planned_t_f"], rel=0.05)
+
+
+# the paper model's full mission is the demo test below
+@pytest.mark.parametrize("model, t_f", [("remus100", 63.595)])
+def test_full_mission(tmp_path, model, t_f):
+    with Mission(model, 50.0, rtf=10.0, log_dir=str(tmp_path)) as mission:
+        mission.plan()
+        mission.tune(seed=0)
+        mission.go()
+        assert mission.wait_surfaced(sim_timeout=1.5 * mission.planned_t_f + 10)
+        summary = mission.summary()
+    assert summary.values["planned_t_f"] == pytest.approx(t_f, abs=0.01)
+    check_surfaced(summary)
+    assert summary.values["max_abs_pitch_error_deg"] < 2.0
+    for node in mission.nodes.values():
+        assert not node.running  # stopped cleanly
+        assert node.returncode == 0, node.log()
+
+
+def test_replanning_mid_mission(tmp_path):
+    with Mission("paper", 50.0, rtf=2.0, log_dir=str(tmp_path)) as mission:
+        first = mission.plan()
+        mission.tune(seed=0)
+        mission.go()
+        assert mission.probe.spin_until(lambda: mission.last_state()[0] - mission.plan_stamp > 6.0, 30.0)
+        second = mission.plan()  # from the live state, while the vehicle climbs
+        assert seconds(second.header.stamp) > seconds(first.header.stamp) + 5.0
+        assert second.poses[0].pose.position.z < 45.0
+        assert mission.wait_surfaced(sim_timeout=30.0)
+        summary = mission.summary()
+        pid_log = mission.nodes["pid_node"].log()
+    assert "new:" in pid_log  # the PID switched to the second plan
+    # judged against the first plan's schedule: the vehicle still surfaces on time and level
+    planned_end = seconds(first.poses[-1].header.stamp)
+    surfacing = summary.values["surfacing_time"] + mission.plan_stamp
+    assert summary.values["surfaced"] and surfacing == pytest.approx(planned_end, abs=0.05 * 21.87)
+    assert summary.values["pitch_at_surface_deg"] == pytest.approx(10.0, abs=2.0)
+
+
+def test_planner_killed_and_restarted_mid_mission(tmp_path):
+    with Mission("paper", 50.0, rtf=2.0, log_dir=str(tmp_path)) as mission:
+        mission.plan()
+        mission.tune(seed=0)
+        mission.go()
+        assert mission.probe.spin_until(lambda: mission.last_state()[0] - mission.plan_stamp > 4.0, 30.0)
+        mission.nodes["planner_node"].kill()
+        restarted = mission.start_node("planner_node")
+        assert mission.wait_surfaced(sim_timeout=40.0)  # the PID keeps tracking the latched plan
+        summary = mission.summary()
+        request = GetPlan.Request()
+        request.start.header.frame_id = "odom_ned"
+        request.start.pose = pose_of(0.0, 50.0, 0.0)
+        answer = mission.probe.call(GetPlan, "/auv/plan_surfacing", request, timeout=60, wait_service=90)
+        assert len(answer.plan.poses) > 100 and restarted.running  # and the new planner serves
+    check_surfaced(summary)
+
+
+def test_two_runs_on_separate_domains_do_not_see_each_other(tmp_path):
+    from domain_coordinator import domain_id
+
+    with domain_id() as first, domain_id() as second:
+        assert first != second
+        nodes = [NodeProcess("sim_node", d, [CONFIG], {"start_depth": depth, "start_paused": True},
+                             log_dir=str(tmp_path)).start() for d, depth in ((first, 30.0), (second, 70.0))]
+        try:
+            for d, depth in ((first, 30.0), (second, 70.0)):
+                with RosProbe(d) as probe:
+                    odom = probe.subscribe("/auv/odom", Odometry)
+                    assert probe.spin_until(lambda: len(odom) > 5, 30.0)
+                    probe.spin_for(0.5)
+                    assert probe.node.count_publishers("/auv/odom") == 1
+                    assert {m.pose.pose.position.z for m in odom} == {depth}
+        finally:
+            for node in nodes:
+                node.stop()
+
+
+def test_demo_command_writes_its_outputs(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert cli_main(["demo", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "mission summary" in printed and "surfaced within tolerance    yes" in printed
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("surfaced", "planned_t_f", "surfacing_time", "pitch_at_surface_deg", "max_abs_pitch_error_deg",
+                "solve_time"):
+        assert key in summary
+    assert summary["surfaced"] and math.isfinite(summary["solve_time"])
+    # the paper model's mission: surfaced within 2 deg of 10 deg and within 5 % of the planned t_f
+    assert summary["planned_t_f"] == pytest.approx(21.8674, abs=1e-3)
+    assert summary["pitch_at_surface_deg"] == pytest.approx(10.0, abs=2.0)
+    assert summary["surfacing_time"] == pytest.approx(summary["planned_t_f"], rel=0.05)
+    assert summary["within_tolerance"] and summary["max_abs_pitch_error_deg"] < 2.0
+    assert (out / "mission.png").stat().st_size > 10_000
+    rows = (out / "run.csv").read_text().splitlines()
+    assert rows[0].startswith("t_s,") and len(rows) > 100
+    assert cli_main(["demo", "--rtf", "0"]) == 2

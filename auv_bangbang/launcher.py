@@ -73,12 +73,14 @@ class NodeProcess:
 
     def __init__(self, name: str, domain_id: int, params_files: Sequence[str] = (),
                  parameters: Optional[dict] = None, log_dir: Optional[str] = None,
-                 env: Optional[dict] = None):
+                 env: Optional[dict] = None, executable: Optional[str] = None):
         if name not in NODE_MODULES:
             raise ValueError(f"unknown node {name!r}; choose one of {sorted(NODE_MODULES)}")
         self.name = name
         self.domain_id = int(domain_id)
-        self.command = [sys.executable, "-m", NODE_MODULES[name], "--ros-args"]
+        # an installed executable (e.g. install/auv_bangbang/lib/auv_bangbang/sim_node) or the module
+        start = [str(executable)] if executable else [sys.executable, "-m", NODE_MODULES[name]]
+        self.command = start + ["--ros-args"]
         for path in params_files:
             self.command += ["--params-file", str(path)]
         self.env = ros_environment(self.domain_id, env)

@@ -181,10 +181,12 @@ def simulate_schedule(model: AUVModel, arcs, fins, start=None):
     return traj
 
 
-#: Structure search used for surfacing by the planner and ``tune-pid`` (SolverOptions fields): the
-#: answer has one switch, so start there and search up to 3 with fewer screening starts; about
-#: 4x faster than the paper's search from 4 switches, same answer (21.8674 s on ``paper``).
-SURFACING_SEARCH = dict(initial_switches=1, max_switches=3, n_screen=8, n_cuts=1)
+#: Structure search used for surfacing by the planner and ``tune-pid`` (SolverOptions fields).
+#: Surfacing starts nose-up (first fin negative) with one switch, so start there, search up to 3
+#: switches, screen 4 personal bests and skip the per-structure cuts (later structures are still
+#: cut at the incumbent): about 8x faster than the paper's search from 4 switches, the same answers
+#: in the checks (paper from 30/50/80 m, remus100 from 50 m; 6/6 seeds at 50 m).
+SURFACING_SEARCH = dict(initial_switches=1, max_switches=3, n_screen=4, n_cuts=0, first_signs=(-1, 1))
 
 
 def surfacing_problem(model: AUVModel, depth: float = 50.0, pitch_deg: float = 10.0, start=None,

@@ -170,6 +170,15 @@ class Mission:
 
         return seconds(self.plan_path.poses[-1].header.stamp) - self.plan_stamp
 
+    def planned_switch_times(self) -> list:
+        """Switch times (s from the plan's start) of the current plan's fin schedule."""
+        from .ros_convert import schedule_of, seconds
+
+        for msg in reversed(self.schedules):
+            if abs(seconds(msg.header.stamp) - self.plan_stamp) < 1e-6:
+                return [float(t) for t in schedule_of(msg)[0][1:]]
+        return []
+
     def _planner_status(self, since: int):
         return [s for m in self.diagnostics[since:] for s in m.status if "planner_node" in s.name]
 
@@ -285,7 +294,7 @@ class MissionSummary:
         values = dict(
             model=mission.model, depth=mission.depth, real_time_factor=mission.rtf, pid_mode=mission.mode,
             surfaced=bool(surfaced), planned_t_f=t_f,
-            planned_switch_times=[float(v) for v in pv.get("switch_times", "[]").strip("[]").split(",") if v.strip()],
+            planned_switch_times=mission.planned_switch_times(),
             surfacing_time=t_surf,
             surfacing_time_error=None if t_surf is None else t_surf - t_f,
             pitch_at_surface_deg=float(event["pitch_deg"]) if surfaced else None,

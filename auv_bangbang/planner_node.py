@@ -61,8 +61,9 @@ PLANNER_PARAMS = MODEL_PARAMS + (
     Param("stall_tol", 1e-4, "Swarm stops when the best cost changes less than this ...", 0.0, 1.0),
     Param("stall_iterations", 10, "... over this many iterations.", 1, 1000),
     Param("max_iterations", 200, "Swarm iteration limit per structure.", 1, 10000),
-    Param("n_screen", 8, "Personal bests screened by a cheap SLSQP per structure.", 1, 1000),
-    Param("n_cuts", 1, "Successive cuts per structure (searches below the structure's answer).", 0, 10),
+    Param("first_signs", [-1.0, 1.0], "First control signs to search, in order (-1: nose-up fin first)."),
+    Param("n_screen", 4, "Personal bests screened by a cheap SLSQP per structure.", 1, 1000),
+    Param("n_cuts", 0, "Successive cuts per structure (searches below the structure's answer).", 0, 10),
     Param("seed", 0, "Random seed of every solve (same request and seed -> same plan).", 0, 2**31 - 1),
     Param("time_budget", 30.0, "Wall-time budget of one solve (s); the structure search stops there.",
           0.1, 3600.0),
@@ -102,6 +103,9 @@ class PlannerNode(Node):
             raise ValueError("arc_upper must be 0 (model default) or above arc_lower")
         if values["initial_switches"] > values["max_switches"]:
             raise ValueError("initial_switches must not exceed max_switches")
+        signs = values["first_signs"]
+        if not signs or any(v not in (-1.0, 1.0) for v in signs) or len(set(signs)) != len(signs):
+            raise ValueError(f"first_signs must list -1 and/or 1 once each, got {signs}")
 
     def _warm_up(self):
         """Start the solver process and compile its integrators now, not on the first request."""
@@ -123,7 +127,8 @@ class PlannerNode(Node):
         options = dict(n_particles=p["n_particles"], c1=p["c1"], c2=p["c2"], max_iterations=p["max_iterations"],
                        stall_tol=p["stall_tol"], stall_iterations=p["stall_iterations"],
                        initial_switches=p["initial_switches"], max_switches=p["max_switches"],
-                       n_screen=p["n_screen"], n_cuts=p["n_cuts"], time_budget=p["time_budget"])
+                       n_screen=p["n_screen"], n_cuts=p["n_cuts"], time_budget=p["time_budget"],
+                       first_signs=tuple(int(v) for v in p["first_signs"]))
         return SurfacingRequest(model=self.model.name, constants=self.constants, fin_limit=self.model.fin_limit,
                                 start=tuple(float(v) for v in x0), pitch_deg=float(pitch_deg),
                                 target_depth=float(depth), arc_lower=max(p["arc_lower"], 1e-9),

@@ -40,8 +40,9 @@ planner_node:
     stall_tol: 1.0e-4
     stall_iterations: 10
     max_iterations: 200
-    n_screen: 8
-    n_cuts: 1
+    first_signs: [-1.0, 1.0]  # -1: nose-up fin first (the surfacing answer), then +1
+    n_screen: 4
+    n_cuts: 0
     seed: 0
     time_budget: 30.0         # s of wall time per solve
 

@@ -85,6 +85,7 @@ class SimNode(Node):
         self.paused = self.params["start_paused"]
         self.commanded = False
         self.last_step_wall = time.monotonic()
+        self.last_paused_publish = 0.0
         self.ticks = 0          # simulated time = ticks * period
         self.time_offset = 0.0  # simulated time at the last period change
         self.event_time = None
@@ -155,8 +156,10 @@ class SimNode(Node):
         self.commanded = True
 
     def _tick(self):
-        if self.paused:  # simulated time stands still; state and clock are republished
-            self._publish_state()
+        if self.paused:  # simulated time stands still; state and clock are republished at 10 Hz
+            if time.monotonic() - self.last_paused_publish >= 0.1:
+                self.last_paused_publish = time.monotonic()
+                self._publish_state()
             return
         if self.params["lockstep"] and not self.commanded:
             if time.monotonic() - self.last_step_wall < self.params["lockstep_timeout"]:

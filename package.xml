@@ -19,7 +19,12 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- numba is optional at run time: without it the solver uses its numpy integrator -->
+  <exec_depend>python3-numba</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>domain_coordinator</exec_depend>  <!-- the demo's private ROS_DOMAIN_ID -->
+  <exec_depend>ament_index_python</exec_depend>
+  <!-- numba compiles the integrators; without it the solver falls back to numpy, the PID tuner needs it -->
 
   <test_depend>python3-pytest</test_depend>
 

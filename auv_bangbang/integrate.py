@@ -86,6 +86,27 @@ def _propagate_batched(f, x0, zeta, controls, max_step, lower, upper, has_path, 
     return x, violation, last
 
 
+def _rk4_inplace(rhs, x, u, h, xs, k1, k2, k3, k4):
+    """One classical RK4 step of ``h`` with control ``u``, updating ``x`` in place (scratch arrays given)."""
+    n = x.shape[0]
+    rhs(x, u, k1)
+    for j in range(n):
+        xs[j] = x[j] + 0.5 * h * k1[j]
+    rhs(xs, u, k2)
+    for j in range(n):
+        xs[j] = x[j] + 0.5 * h * k2[j]
+    rhs(xs, u, k3)
+    for j in range(n):
+        xs[j] = x[j] + h * k3[j]
+    rhs(xs, u, k4)
+    for j in range(n):
+        x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+
+
+#: The compiled kernels' RK4 step (inlined into them by numba).
+rk4_inplace = numba.njit(inline="always")(_rk4_inplace) if numba else _rk4_inplace
+
+
 def _propagate_pointwise(rhs, x0, zeta, controls, max_step, lower, upper, has_path, shared_steps,
                          free_last, target, weights, penalty, norm_form):
     """Compiled twin of :func:`_propagate_batched` for a pointwise ``rhs(x, u, out)``.
@@ -135,18 +156,7 @@ def _propagate_pointwise(rhs, x0, zeta, controls, max_step, lower, upper, has_pa
             h = dt / m
             u = controls[k]
             for _ in range(m):
-                rhs(x, u, k1)
-                for j in range(n):
-                    xs[j] = x[j] + 0.5 * h * k1[j]
-                rhs(xs, u, k2)
-                for j in range(n):
-                    xs[j] = x[j] + 0.5 * h * k2[j]
-                rhs(xs, u, k3)
-                for j in range(n):
-                    xs[j] = x[j] + h * k3[j]
-                rhs(xs, u, k4)
-                for j in range(n):
-                    x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+                rk4_inplace(rhs, x, u, h, xs, k1, k2, k3, k4)
                 if has_path:
                     s = 0.0
                     for j in range(n):
@@ -191,18 +201,7 @@ def _rk4_steps_pointwise(rhs, x0, u, h, n_steps):
     k4 = np.empty(n)
     out[0] = x
     for i in range(n_steps):
-        rhs(x, u, k1)
-        for j in range(n):
-            xs[j] = x[j] + 0.5 * h * k1[j]
-        rhs(xs, u, k2)
-        for j in range(n):
-            xs[j] = x[j] + 0.5 * h * k2[j]
-        rhs(xs, u, k3)
-        for j in range(n):
-            xs[j] = x[j] + h * k3[j]
-        rhs(xs, u, k4)
-        for j in range(n):
-            x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        rk4_inplace(rhs, x, u, h, xs, k1, k2, k3, k4)
         out[i + 1] = x
     return out
 

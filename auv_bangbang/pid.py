@@ -28,7 +28,7 @@ from typing import Optional
 import numpy as np
 from scipy.optimize import OptimizeResult, minimize
 
-from .integrate import is_compiled
+from .integrate import is_compiled, rk4_inplace
 from .ipso import as_generator, ipso_minimize
 
 try:
@@ -192,18 +192,7 @@ def _closed_loop(rhs, x0, ref_pitch, ref_rate, ref_fin, n_plan, gains, limit, pe
             if i == n_ctrl:
                 break
             for _ in range(substeps):
-                rhs(x, fin, k1)
-                for j in range(n):
-                    xs[j] = x[j] + 0.5 * h * k1[j]
-                rhs(xs, fin, k2)
-                for j in range(n):
-                    xs[j] = x[j] + 0.5 * h * k2[j]
-                rhs(xs, fin, k3)
-                for j in range(n):
-                    xs[j] = x[j] + h * k3[j]
-                rhs(xs, fin, k4)
-                for j in range(n):
-                    x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+                rk4_inplace(rhs, x, fin, h, xs, k1, k2, k3, k4)
             if not np.isfinite(x[0]) or abs(x[0]) > 50.0 or abs(x[2]) > 10.0:
                 ise[b] = np.inf
                 worst[b] = np.inf

@@ -9,6 +9,7 @@ compiled once per process, so the node keeps serving at full speed and the solve
 from __future__ import annotations
 
 import multiprocessing
+import signal
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
@@ -84,16 +85,23 @@ def solve_surfacing(request: SurfacingRequest) -> dict:
     return out
 
 
+def _ignore_interrupts():
+    """Ctrl-C reaches the whole process group: the node shuts its worker down itself."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 class PlanWorker:
     """One solver process; :meth:`solve` blocks the calling thread only (no interpreter lock held)."""
 
     def __init__(self):
         self._pool = None
+        self._busy = False
         self._start()
 
     def _start(self):
         # spawn: never fork a process that runs DDS threads
-        self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+        self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                                         initializer=_ignore_interrupts)
 
     def warm_up(self, request: SurfacingRequest, timeout: float = 300.0) -> float:
         """Compile the integrators in the worker with a tiny solve; returns the seconds taken."""
@@ -105,18 +113,24 @@ class PlanWorker:
 
     def solve(self, request: SurfacingRequest, timeout: float) -> dict:
         """The worker's answer; on a timeout or a dead worker, a fresh worker and RuntimeError."""
+        self._busy = True
         future = self._pool.submit(solve_surfacing, request)
         try:
             return future.result(timeout=timeout)
         except Exception as exc:  # noqa: BLE001 - timeout, broken pool, pickling: restart, report
-            self.shutdown()
+            self.shutdown(force=True)
             self._start()
             raise RuntimeError(f"solver worker failed: {exc!r}") from None
+        finally:
+            self._busy = False
 
-    def shutdown(self):
-        if self._pool is not None:
+    def shutdown(self, force: bool = False):
+        """Stop the worker: at once when ``force`` or a solve is running, else cleanly."""
+        if self._pool is None:
+            return
+        if force or self._busy:
             for process in list(getattr(self._pool, "_processes", {}).values()):
                 if process.is_alive():
                     process.kill()
-            self._pool.shutdown(wait=False, cancel_futures=True)
-            self._pool = None
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._pool = None

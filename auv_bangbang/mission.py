@@ -70,7 +70,7 @@ class Mission:
             return {**common, "real_time_factor": self.rtf, "start_paused": True, "lockstep": True}
         if name == "planner_node":
             return common
-        return {"mode": "pid" if self.mode == "auto" else self.mode}
+        return {"mode": "pid" if self.mode == "auto" else self.mode, "control_on_odometry": True}
 
     def start_node(self, name: str) -> NodeProcess:
         config = share_dir() / "config" / "auv_bangbang.yaml"
@@ -205,10 +205,11 @@ class Mission:
         candidates = []
         for mode in modes:
             for rate in (True, False):
+                # lockstep and control_on_odometry close the loop without delay: tune for that loop
                 tuned = tune_pid(model, reference, start=start, mode=mode, seed=seed, control_period=period,
-                                 delayed=True, reference_rate=rate, max_iterations=60)
+                                 delayed=False, reference_rate=rate, max_iterations=60)
                 run = simulate_tracking(model, reference, tuned.x, start=start, mode=mode, control_period=period,
-                                        delayed=True, reference_rate=rate, extra_time=10.0)
+                                        delayed=False, reference_rate=rate, extra_time=10.0)
                 hit = run.surfacing()
                 miss = (abs(math.degrees(hit[1][3]) - math.degrees(pitch[-1]))
                         + 10.0 * abs(hit[0] - times[-1]) / times[-1]) if hit else math.inf

@@ -49,6 +49,9 @@ PID_PARAMS = (
     Param("fin_limit_deg", 7.0, "Fin command limit (deg).", 0.5, 45.0),
     Param("idle_fin_deg", 0.0, "Fin before a plan, after it ends and on the failsafe (deg).", -45.0, 45.0),
     Param("control_rate", 20.0, "Fin command rate (Hz of ROS time).", 1.0, 500.0),
+    Param("control_on_odometry", False, "Command the fin on every odometry message, at its stamp, instead of "
+          "on the timer (which then runs only the failsafe): with sim_node's lockstep the loop has no "
+          "transport delay and repeats exactly."),
     Param("odom_timeout", 0.5, "Odometry older than this (s of ROS time) triggers the failsafe.", 0.01, 60.0),
     Param("surface_depth", 0.0, "Depth (m) at or above which the vehicle counts as surfaced.", -10.0, 10.0),
 )
@@ -154,6 +157,9 @@ class PidNode(Node):
             self.depth = pose.position.z
             # age from the message's own stamp (simulated time); unstamped: from its arrival
             self.odom_time = stamp if stamp > 0 else self._now()
+        if self.params["control_on_odometry"] and (self.last_tick is None or self.odom_time > self.last_tick + 1e-9
+                                                    or self.state != "tracking"):
+            self._control(self.odom_time)  # at the odometry's own instant
 
     # ---- control --------------------------------------------------------------------------
     def _command(self, now: float):
@@ -200,6 +206,12 @@ class PidNode(Node):
 
     def _tick(self):
         now = self._now()
+        if (self.params["control_on_odometry"] and self.odom_time is not None
+                and now - self.odom_time <= self.params["odom_timeout"]):
+            return  # the odometry drives the loop; the timer keeps only the failsafe
+        self._control(now)
+
+    def _control(self, now: float):
         with self.lock:
             fin, state = self._command(now)
             self.last_tick = now

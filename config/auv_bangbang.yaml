@@ -62,4 +62,5 @@ pid_node:
     idle_fin_deg: 0.0
     control_rate: 20.0        # Hz
     odom_timeout: 0.5         # s
+    control_on_odometry: false  # true with sim_node lockstep: command on each odometry message
     surface_depth: 0.0        # m

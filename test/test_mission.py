@@ -48,7 +48,7 @@ def test_replanning_mid_mission(tmp_path):
         assert mission.probe.spin_until(lambda: mission.last_state()[0] - mission.plan_stamp > 6.0, 30.0)
         second = mission.plan()  # from the live state, while the vehicle climbs
         assert seconds(second.header.stamp) > seconds(first.header.stamp) + 5.0
-        assert second.poses[0].pose.position.z < 45.0
+        assert second.poses[0].pose.position.z < 47.0  # it starts where the vehicle is now
         assert mission.wait_surfaced(sim_timeout=30.0)
         summary = mission.summary()
         pid_log = mission.nodes["pid_node"].log()

@@ -31,8 +31,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from .pid import MODES, PAPER_GAINS, PitchPID
 from .ros_common import OK, WARN, Param, ParameterSet, diagnostic_array, run_node
-from .ros_convert import path_profile, pitch_of, pose_is_finite, schedule_of, seconds
-from .ros_probe import LATCHED
+from .ros_convert import LATCHED, path_profile, pitch_of, pose_is_finite, schedule_of, seconds
 
 GAIN_LIMIT = 1e5
 

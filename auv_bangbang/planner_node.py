@@ -42,8 +42,7 @@ from .auv_models import surfacing_problem
 from .planning import PlanWorker, SurfacingRequest
 from .ros_common import ERROR, MODEL_PARAMS, OK, Param, ParameterSet, diagnostic_array, model_from_parameters, \
     parse_constants, run_node
-from .ros_convert import odometry_state, path_message, pitch_of, pose_is_finite, schedule_message, seconds
-from .ros_probe import LATCHED
+from .ros_convert import LATCHED, odometry_state, path_message, pitch_of, pose_is_finite, schedule_message, seconds
 
 PLANNER_PARAMS = MODEL_PARAMS + (
     Param("target_depth", 0.0, "Nest depth (m): the default goal.", 0.0, 1000.0),

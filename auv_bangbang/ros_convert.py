@@ -2,7 +2,7 @@
 
 Frames: world ``odom_ned`` (x forward track, z down = depth), body ``base_link_frd``.  A pose
 carries (x, 0, z) and the pitch quaternion (cos theta/2, 0, sin theta/2, 0); a twist (u, 0, w)
-and (0, q, 0).  Messages only: no node, usable from any rclpy code.
+and (0, q, 0).  Messages and QoS only: no node, usable from any rclpy code.
 """
 
 from __future__ import annotations
@@ -13,12 +13,16 @@ import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Pose, PoseStamped
 from nav_msgs.msg import Odometry, Path
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-__all__ = ["FIN_JOINT", "time_msg", "seconds", "pitch_of", "pose_of", "odometry_state", "pose_is_finite",
+__all__ = ["FIN_JOINT", "LATCHED", "time_msg", "seconds", "pitch_of", "pose_of", "odometry_state", "pose_is_finite",
            "path_message", "path_profile", "schedule_message", "schedule_of"]
 
 FIN_JOINT = "stern_plane"
+
+#: The QoS of the planner's plan topics: transient local, depth 1 (late subscribers get the plan).
+LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def time_msg(t: float) -> Time:

@@ -13,13 +13,10 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from .ros_convert import LATCHED  # re-exported for clients
 
 __all__ = ["RosProbe", "LATCHED"]
-
-#: The QoS of the planner's plan topics (late subscribers get the last message).
-LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                     reliability=ReliabilityPolicy.RELIABLE)
 
 
 class RosProbe:

@@ -149,3 +149,30 @@ def test_failsafe_on_stale_odometry_and_bad_odometry(launch, probe, plan):
     results = probe.set_parameters("pid_node", {"kd": math.inf})
     assert not results[0].successful
     assert pid.running
+
+
+def test_control_on_odometry_commands_once_per_odometry_instant(launch, probe, plan):
+    launch("pid_node", control_on_odometry=True, odom_timeout=5.0)
+    fins = probe.subscribe("/auv/fin_cmd", Float64)
+    probe.advertise("/auv/odom", Odometry, wait=STARTUP)
+    publish_plan(probe, plan, 0.0)
+    probe.spin_for(1.0)
+
+    def odom_at(t, depth=50.0):
+        msg = Odometry()
+        msg.header.stamp = time_msg(t)
+        msg.pose.pose = pose_of(0.0, depth, 0.0)
+        probe.publish("/auv/odom", msg)
+
+    # no /clock at all: the odometry stamps alone drive the loop
+    for k in range(1, 21):
+        odom_at(0.05 * k)
+        assert probe.spin_until(lambda: len(fins) >= k, 5.0)
+    probe.spin_for(0.3)
+    assert len(fins) == 20  # one command per odometry instant
+    assert all(m.data == pytest.approx(-math.radians(7)) for m in fins)  # tracking the plan
+    odom_at(1.0)  # a repeated instant while tracking: no second command
+    probe.spin_for(0.3)
+    assert len(fins) == 20
+    odom_at(1.05)
+    assert probe.spin_until(lambda: len(fins) == 21, 5.0)

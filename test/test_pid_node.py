@@ -51,10 +51,12 @@ GAINS = {"pid": dict(kp=-313.2759, ki=-694.9364, kd=-974.6753),
          "feedforward_pid": dict(kp=-270.807, ki=-438.8865, kd=-1000.0)}
 
 
-@pytest.mark.parametrize("mode", ["pid", "feedforward_pid"])
-def test_tracks_a_published_plan_and_surfaces(launch, probe, plan, mode):
-    launch("sim_node", odom_rate=20.0, real_time_factor=5.0, start_paused=True)
-    launch("pid_node", mode=mode, **GAINS[mode])
+# pid: timer-driven over topics (the default); feedforward_pid: sim lockstep with the PID commanding
+# on each odometry message (no transport delay, the run repeats exactly)
+@pytest.mark.parametrize("mode, lockstep", [("pid", False), ("feedforward_pid", True)])
+def test_tracks_a_published_plan_and_surfaces(launch, probe, plan, mode, lockstep):
+    launch("sim_node", odom_rate=20.0, real_time_factor=5.0, start_paused=True, lockstep=lockstep)
+    launch("pid_node", mode=mode, control_on_odometry=lockstep, **GAINS[mode])
     states = probe.subscribe("/auv/state", Float64MultiArray)
     diagnostics = probe.subscribe("/diagnostics", DiagnosticArray)
     assert probe.spin_until(lambda: states and probe.node.count_subscribers("/auv/plan/path") > 0, STARTUP)

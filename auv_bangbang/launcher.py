@@ -13,13 +13,12 @@ import signal
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 from typing import Optional, Sequence
 
 import yaml
 
-__all__ = ["NODE_MODULES", "NodeProcess", "ros_environment", "share_dir", "clean_shared_memory", "wait_for"]
+__all__ = ["NODE_MODULES", "NodeProcess", "ros_environment", "share_dir", "clean_shared_memory"]
 
 #: Executable name -> Python module with a ``main()``.
 NODE_MODULES = {
@@ -149,13 +148,3 @@ class NodeProcess:
     def __exit__(self, *exc):
         self.stop()
 
-
-def wait_for(predicate, timeout: float, interval: float = 0.05) -> bool:
-    """Poll ``predicate()`` until true or ``timeout`` seconds; returns its last value."""
-    deadline = time.monotonic() + timeout
-    while True:
-        if predicate():
-            return True
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(interval)

@@ -175,14 +175,14 @@ class PidNode(Node):
         active = self._active_plan(p["mode"])
         if active is None:
             return self.idle_fin, "waiting for the plan's fin schedule"
-        (stamp, times, pitch, self.plan_rate), schedule = active
+        (stamp, times, pitch, rate), schedule = active
         tau = now - stamp
         if tau < 0:
             return self.idle_fin, "plan starts in the future"
         if tau > times[-1]:
             return self.idle_fin, "plan complete"
         reference = float(np.interp(tau, times, pitch))
-        reference_rate = float(np.interp(tau, times, self.plan_rate)) if p["reference_rate"] else 0.0
+        reference_rate = float(np.interp(tau, times, rate)) if p["reference_rate"] else 0.0
         self.error = reference - self.theta
         feedforward = 0.0
         if p["mode"] != "pid":

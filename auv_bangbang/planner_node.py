@@ -38,7 +38,7 @@ from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory
 
-from .auv_models import surfacing_problem
+from .auv_models import SURFACING_SEARCH, surfacing_problem
 from .planning import PlanWorker, SurfacingRequest
 from .ros_common import ERROR, MODEL_PARAMS, OK, Param, ParameterSet, diagnostic_array, model_from_parameters, \
     parse_constants, run_node
@@ -55,14 +55,14 @@ PLANNER_PARAMS = MODEL_PARAMS + (
     Param("arc_lower", 1e-6, "Lower bound of every arc duration (s).", 0.0, 10.0),
     Param("arc_upper", 0.0, "Upper bound of every arc duration (s); 0 = model default "
           "(paper 30, remus100 100).", 0.0, 1000.0),
-    Param("initial_switches", 1, "Initial guess of the number of switches (paper Step 1).", 0, 20),
-    Param("max_switches", 3, "Largest number of switches searched.", 0, 20),
+    Param("initial_switches", SURFACING_SEARCH["initial_switches"], "Initial guess of the number of switches (paper Step 1).", 0, 20),
+    Param("max_switches", SURFACING_SEARCH["max_switches"], "Largest number of switches searched.", 0, 20),
     Param("stall_tol", 1e-4, "Swarm stops when the best cost changes less than this ...", 0.0, 1.0),
     Param("stall_iterations", 10, "... over this many iterations.", 1, 1000),
     Param("max_iterations", 200, "Swarm iteration limit per structure.", 1, 10000),
-    Param("first_signs", [-1.0, 1.0], "First control signs to search, in order (-1: nose-up fin first)."),
-    Param("n_screen", 4, "Personal bests screened by a cheap SLSQP per structure.", 1, 1000),
-    Param("n_cuts", 0, "Successive cuts per structure (searches below the structure's answer).", 0, 10),
+    Param("first_signs", [float(v) for v in SURFACING_SEARCH["first_signs"]], "First control signs to search, in order (-1: nose-up fin first)."),
+    Param("n_screen", SURFACING_SEARCH["n_screen"], "Personal bests screened by a cheap SLSQP per structure.", 1, 1000),
+    Param("n_cuts", SURFACING_SEARCH["n_cuts"], "Successive cuts per structure (searches below the structure's answer).", 0, 10),
     Param("seed", 0, "Random seed of every solve (same request and seed -> same plan).", 0, 2**31 - 1),
     Param("time_budget", 30.0, "Wall-time budget of one solve (s); the structure search stops there.",
           0.1, 3600.0),

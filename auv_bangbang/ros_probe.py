@@ -72,9 +72,6 @@ class RosProbe:
             self.executor.spin_once(timeout_sec=0.05)
         return True
 
-    def wait_for_publishers(self, topic: str, timeout: float) -> bool:
-        return self.spin_until(lambda: self.node.count_publishers(topic) > 0, timeout)
-
     def wait_for_service(self, srv_type, name: str, timeout: float) -> bool:
         client = self.node.create_client(srv_type, name)
         try:

@@ -12,6 +12,7 @@ A positive fin angle pitches the nose DOWN.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -19,7 +20,7 @@ import numpy as np
 from .integrate import CompiledDynamics, DivergenceError, simulate_arcs
 from .problem import BangBangProblem
 
-__all__ = ["AUVModel", "make_model", "MODELS", "surfacing_problem", "simulate_schedule", "SURFACING_SEARCH",
+__all__ = ["AUVModel", "make_model", "TABLE_NAMES", "MODELS", "surfacing_problem", "simulate_schedule", "SURFACING_SEARCH",
            "TABLE_B1_PRINTED", "TABLE_B1_REPAIRED"]
 
 STATE_NAMES = ("surge u", "heave w", "pitch rate q", "pitch theta", "x", "depth z")
@@ -40,52 +41,68 @@ ABSURD_SPEED = 50.0
 ABSURD_RATE = 10.0
 
 
-def _paper_rhs(table: np.ndarray, thrust: float):
-    coef = np.ascontiguousarray(table, dtype=float)
-
-    def rhs(x, fin, out):
-        u, w, q, th = x[0], x[1], x[2], x[3]
-        s, c = np.sin(th), np.cos(th)
-        terms = (s, c, u * np.abs(u) ** 0.86, q * u, q * w, u * w, fin * u * u, q * np.abs(q),
-                 w * np.abs(w), q * q, thrust)
-        for row in range(3):
-            acc = 0.0
-            for j in range(11):
-                acc += coef[row, j] * terms[j]
-            out[row] = acc
-        out[3] = q
-        out[4] = u * c + w * s
-        out[5] = -u * s + w * c
-
-    return rhs
+# Constants arrays of the compiled right-hand sides (one compiled function per model family:
+# vehicles that differ only in their constants or the water current share the compiled code).
+# paper: the 33 table entries row by row, thrust, current north, current down.
+# remus100: M^-1 row by row (9), W, B, zg, m, the 15 force/moment coefficients, current north, down.
+_REMUS_FORCES = ("X_uu", "X_wq", "X_qq", "X_prop", "Z_ww", "Z_qq", "Z_uw", "Z_uq", "Z_uud",
+                 "M_ww", "M_qq", "M_uw", "M_uq", "M_uud")
 
 
-def _remus_rhs(p: dict):
+def _paper_pointwise(x, fin, out, p):
+    """Eq. 19: [u', w', q'] = Table B.I times the 11 terms; kinematics with the water current."""
+    u, w, q, th = x[0], x[1], x[2], x[3]
+    s, c = np.sin(th), np.cos(th)
+    thrust = p[33]
+    t0, t1, t2, t3, t4 = s, c, u * np.abs(u) ** 0.86, q * u, q * w
+    t5, t6, t7, t8, t9 = u * w, fin * u * u, q * np.abs(q), w * np.abs(w), q * q
+    for row in range(3):
+        b = 11 * row
+        out[row] = (p[b] * t0 + p[b + 1] * t1 + p[b + 2] * t2 + p[b + 3] * t3 + p[b + 4] * t4
+                    + p[b + 5] * t5 + p[b + 6] * t6 + p[b + 7] * t7 + p[b + 8] * t8 + p[b + 9] * t9
+                    + p[b + 10] * thrust)
+    out[3] = q
+    out[4] = u * c + w * s + p[34]
+    out[5] = -u * s + w * c + p[35]
+
+
+def _remus_pointwise(x, fin, out, p):
+    """Prestero's longitudinal model M [u', w', q'] = [X, Z, M]; kinematics with the water current."""
+    u, w, q, th = x[0], x[1], x[2], x[3]
+    s, c = np.sin(th), np.cos(th)
+    W, B, zg, m = p[9], p[10], p[11], p[12]
+    X_uu, X_wq, X_qq, X_prop = p[13], p[14], p[15], p[16]
+    Z_ww, Z_qq, Z_uw, Z_uq, Z_uud = p[17], p[18], p[19], p[20], p[21]
+    M_ww, M_qq, M_uw, M_uq, M_uud = p[22], p[23], p[24], p[25], p[26]
+    fx = -(W - B) * s + X_uu * u * abs(u) + (X_wq - m) * w * q + X_qq * q * q + X_prop
+    fz = ((W - B) * c + Z_ww * w * abs(w) + Z_qq * q * abs(q) + Z_uw * u * w + (Z_uq + m) * u * q
+          + m * zg * q * q + Z_uud * u * u * fin)
+    fm = (-zg * W * s + M_ww * w * abs(w) + M_qq * q * abs(q) + M_uw * u * w + M_uq * u * q
+          - m * zg * w * q + M_uud * u * u * fin)
+    for row in range(3):
+        out[row] = p[3 * row] * fx + p[3 * row + 1] * fz + p[3 * row + 2] * fm
+    out[3] = q
+    out[4] = u * c + w * s + p[27]
+    out[5] = -u * s + w * c + p[28]
+
+
+_PAPER_RHS = CompiledDynamics(_paper_pointwise)
+_REMUS_RHS = CompiledDynamics(_remus_pointwise)
+
+
+def _paper_constants(params: dict, current) -> np.ndarray:
+    return np.concatenate([np.asarray(params["table"], dtype=float).ravel(), [float(params["thrust"])],
+                           np.asarray(current, dtype=float)])
+
+
+def _remus_constants(p: dict, current) -> np.ndarray:
     m = p["W"] / 9.81
-    W, B, zg, Iyy = p["W"], p["B"], p["zg"], p["Iyy"]
+    zg, Iyy = p["zg"], p["Iyy"]
     mass = np.array([[m - p["X_ud"], 0.0, m * zg],
                      [0.0, m - p["Z_wd"], -p["Z_qd"]],
                      [m * zg, -p["M_wd"], Iyy - p["M_qd"]]])
-    minv = np.ascontiguousarray(np.linalg.inv(mass))
-    X_uu, X_wq, X_qq, X_prop = p["X_uu"], p["X_wq"], p["X_qq"], p["X_prop"]
-    Z_ww, Z_qq, Z_uw, Z_uq, Z_uud = p["Z_ww"], p["Z_qq"], p["Z_uw"], p["Z_uq"], p["Z_uud"]
-    M_ww, M_qq, M_uw, M_uq, M_uud = p["M_ww"], p["M_qq"], p["M_uw"], p["M_uq"], p["M_uud"]
-
-    def rhs(x, fin, out):
-        u, w, q, th = x[0], x[1], x[2], x[3]
-        s, c = np.sin(th), np.cos(th)
-        fx = -(W - B) * s + X_uu * u * abs(u) + (X_wq - m) * w * q + X_qq * q * q + X_prop
-        fz = ((W - B) * c + Z_ww * w * abs(w) + Z_qq * q * abs(q) + Z_uw * u * w + (Z_uq + m) * u * q
-              + m * zg * q * q + Z_uud * u * u * fin)
-        fm = (-zg * W * s + M_ww * w * abs(w) + M_qq * q * abs(q) + M_uw * u * w + M_uq * u * q
-              - m * zg * w * q + M_uud * u * u * fin)
-        for row in range(3):
-            out[row] = minv[row, 0] * fx + minv[row, 1] * fz + minv[row, 2] * fm
-        out[3] = q
-        out[4] = u * c + w * s
-        out[5] = -u * s + w * c
-
-    return rhs
+    return np.concatenate([np.linalg.inv(mass).ravel(), [p["W"], p["B"], zg, m],
+                           [p[name] for name in _REMUS_FORCES], np.asarray(current, dtype=float)])
 
 
 REMUS100 = dict(W=299.0, B=299.0, zg=0.0196, Iyy=3.45, X_ud=-0.93, X_uu=-1.62, X_wq=-35.5,
@@ -94,13 +111,23 @@ REMUS100 = dict(W=299.0, B=299.0, zg=0.0196, Iyy=3.45, X_ud=-0.93, X_uu=-1.62, X
                 M_qq=-188.0, M_uw=24.0, M_uq=-2.0, M_uud=-6.15)
 
 
+#: Names of the paper table's entries: rows a, b, c (u', w', q'), columns 1..11.
+TABLE_NAMES = tuple(f"{row}{col}" for row in "abc" for col in range(1, 12))
+#: REMUS constants measured by weighing (mass properties): not hydrodynamic, not uncertain.
+REMUS_MASS_PROPERTIES = ("W", "B", "zg", "Iyy")
+
+_CONSTANT_ENTRY = re.compile(r"^\s*(\*|[A-Za-z_][A-Za-z_0-9]*)\s*(\*=|\*|=)\s*(\S+)\s*$")
+
+
 @dataclass(frozen=True)
 class AUVModel:
-    """A depth-plane vehicle model with its fin limit and default start.
+    """A depth-plane vehicle model with its fin limit, default start and water current.
 
     ``params``: the model's constants (``table`` and ``thrust`` for the paper models, the
     Prestero coefficients for REMUS); ``fin_limit`` (rad); ``start`` the default initial
-    state [u, w, q, theta, x, z].  ``dynamics`` is batched ``f(X, fin)``.
+    state [u, w, q, theta, x, z]; ``current`` the constant water current [north, down] (m/s)
+    added to the kinematics (u, w and q are relative to the water).  ``dynamics`` is batched
+    ``f(X, fin)``.
     """
 
     name: str
@@ -108,6 +135,7 @@ class AUVModel:
     fin_limit: float
     start: np.ndarray
     description: str = ""
+    current: tuple = (0.0, 0.0)
     dynamics: CompiledDynamics = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
@@ -117,19 +145,82 @@ class AUVModel:
         if start.size != 6 or not np.all(np.isfinite(start)):
             raise ValueError(f"{self.name}: start must be 6 finite numbers [u, w, q, theta, x, z]")
         object.__setattr__(self, "start", start)
+        current = tuple(float(v) for v in self.current)
+        if len(current) != 2 or not all(np.isfinite(current)):
+            raise ValueError(f"{self.name}: current must be two finite numbers [north, down] m/s")
+        object.__setattr__(self, "current", current)
         if self.dynamics is None:
             if self.name.startswith("paper"):
-                rhs = _paper_rhs(np.asarray(self.params["table"]), float(self.params["thrust"]))
+                dynamics = _PAPER_RHS.with_params(_paper_constants(self.params, current))
             else:
-                rhs = _remus_rhs(self.params)
-            object.__setattr__(self, "dynamics", CompiledDynamics(rhs))
+                dynamics = _REMUS_RHS.with_params(_remus_constants(self.params, current))
+            object.__setattr__(self, "dynamics", dynamics)
+
+    @property
+    def is_paper(self) -> bool:
+        return self.name.startswith("paper")
+
+    def constants(self) -> dict:
+        """Every named scalar constant: ``a1`` .. ``c11`` and ``thrust`` (paper), Prestero's names
+        (REMUS 100)."""
+        if self.is_paper:
+            return {**dict(zip(TABLE_NAMES, np.asarray(self.params["table"], dtype=float).ravel().tolist())),
+                    "thrust": float(self.params["thrust"])}
+        return {k: float(v) for k, v in self.params.items()}
+
+    def uncertain_constants(self) -> tuple:
+        """The hydrodynamic coefficients and the thrust: what model mismatch perturbs (REMUS: all
+        but the mass properties W, B, zg, Iyy)."""
+        return tuple(k for k in self.constants() if k not in REMUS_MASS_PROPERTIES)
 
     def with_params(self, **changes) -> "AUVModel":
-        """A copy with some constants changed (e.g. ``thrust=800`` or ``B=306``)."""
-        unknown = set(changes) - set(self.params)
+        """A copy with some constants changed (e.g. ``thrust=800``, ``c3=6.5e-3`` or ``B=306``)."""
+        known = self.constants()
+        unknown = set(changes) - set(known) - {"table"}
         if unknown:
-            raise ValueError(f"{self.name}: unknown parameter(s) {sorted(unknown)}")
-        return replace(self, params={**self.params, **changes}, dynamics=None)
+            raise ValueError(f"{self.name}: unknown parameter(s) {sorted(unknown)}; known: {', '.join(known)}")
+        params = dict(self.params)
+        if self.is_paper:
+            table = np.array(changes.pop("table", params["table"]), dtype=float)
+            for key in [k for k in changes if k in TABLE_NAMES]:
+                table.flat[TABLE_NAMES.index(key)] = float(changes.pop(key))
+            params["table"] = table
+        params.update({k: float(v) for k, v in changes.items()})
+        return replace(self, params=params, dynamics=None)
+
+    def with_constants(self, entries) -> "AUVModel":
+        """A copy with constants set or scaled by text entries: ``name=value`` sets, ``name*factor``
+        (or ``name*=factor``) scales, ``*=factor`` (or ``*factor``) scales every uncertain
+        constant (:meth:`uncertain_constants`).  Entries apply in order; blanks are skipped."""
+        values = self.constants()
+        changes = {}
+        for entry in entries:
+            if not str(entry).strip():
+                continue
+            match = _CONSTANT_ENTRY.match(str(entry))
+            try:
+                if match is None:
+                    raise ValueError
+                name, op, number = match.groups()
+                number = float(number)
+            except ValueError:
+                raise ValueError(f"constant entry {entry!r} is not 'name=value', 'name*factor' or '*=factor'") from None
+            if not np.isfinite(number):
+                raise ValueError(f"constant entry {entry!r} is not finite")
+            if name == "*":
+                for key in self.uncertain_constants():
+                    changes[key] = changes.get(key, values[key]) * number
+            elif name not in values:
+                raise ValueError(f"{self.name}: unknown constant {name!r} in {entry!r}; known: {', '.join(values)}")
+            elif op == "=":
+                changes[name] = number
+            else:
+                changes[name] = changes.get(name, values[name]) * number
+        return self.with_params(**changes) if changes else self
+
+    def with_current(self, north: float = 0.0, down: float = 0.0) -> "AUVModel":
+        """A copy in a constant water current (m/s, north and down)."""
+        return replace(self, current=(north, down), dynamics=None)
 
     def cruise_speed(self) -> float:
         """Level-flight surge speed (m/s) with w = q = theta = fin = 0."""

@@ -16,21 +16,21 @@ __all__ = ["BENCHMARKS", "KNOWN_OPTIMA", "make_problem", "vanderpol", "rayleigh"
 
 
 @compiled_dynamics
-def vanderpol_dynamics(x, u, out):
+def vanderpol_dynamics(x, u, out, p):
     """Controlled Van der Pol oscillator, Eq. 14."""
     out[0] = x[1]
     out[1] = -x[0] - (x[0] * x[0] - 1.0) * x[1] + u
 
 
 @compiled_dynamics
-def rayleigh_dynamics(x, u, out):
+def rayleigh_dynamics(x, u, out, p):
     """Rayleigh system, Eq. 15."""
     out[0] = x[1]
     out[1] = -x[0] + x[1] * (1.4 - 0.14 * x[1] * x[1]) + 4.0 * u
 
 
 @compiled_dynamics
-def f8_dynamics(x, u, out):
+def f8_dynamics(x, u, out, p):
     """F8 aircraft, Eq. 18 with the misprints corrected (-0.396 x3; + 0.63 u^3)."""
     x1, x2, x3 = x[0], x[1], x[2]
     x1s = x1 * x1

@@ -5,8 +5,8 @@ Two integrators serve two purposes:
 * :func:`propagate_batch` - fixed-step RK4 over many arc-duration vectors at
   once (the whole swarm, or a finite-difference stencil for SQP).  Every arc is
   split into ``ceil(max_b zeta_bk / max_step)`` equal steps shared by the batch,
-  so the result is a smooth function of ``zeta``.  When the dynamics are a
-  dynamics come with a compiled pointwise form (:class:`CompiledDynamics`) the
+  so the result is a smooth function of ``zeta``.  When the dynamics come with a
+  compiled pointwise form (:class:`CompiledDynamics`) the
   loop runs compiled; otherwise a numpy loop calls the batched ``f(X, u)``.
 * :func:`simulate_arcs` - adaptive DOP853 (rtol 1e-11) with dense output, used
   to verify every answer and to sample trajectories.
@@ -86,19 +86,20 @@ def _propagate_batched(f, x0, zeta, controls, max_step, lower, upper, has_path, 
     return x, violation, last
 
 
-def _rk4_inplace(rhs, x, u, h, xs, k1, k2, k3, k4):
-    """One classical RK4 step of ``h`` with control ``u``, updating ``x`` in place (scratch arrays given)."""
+def _rk4_inplace(rhs, p, x, u, h, xs, k1, k2, k3, k4):
+    """One classical RK4 step of ``h`` with control ``u`` and constants ``p``, updating ``x`` in
+    place (scratch arrays given)."""
     n = x.shape[0]
-    rhs(x, u, k1)
+    rhs(x, u, k1, p)
     for j in range(n):
         xs[j] = x[j] + 0.5 * h * k1[j]
-    rhs(xs, u, k2)
+    rhs(xs, u, k2, p)
     for j in range(n):
         xs[j] = x[j] + 0.5 * h * k2[j]
-    rhs(xs, u, k3)
+    rhs(xs, u, k3, p)
     for j in range(n):
         xs[j] = x[j] + h * k3[j]
-    rhs(xs, u, k4)
+    rhs(xs, u, k4, p)
     for j in range(n):
         x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
 
@@ -107,9 +108,9 @@ def _rk4_inplace(rhs, x, u, h, xs, k1, k2, k3, k4):
 rk4_inplace = numba.njit(inline="always")(_rk4_inplace) if numba else _rk4_inplace
 
 
-def _propagate_pointwise(rhs, x0, zeta, controls, max_step, lower, upper, has_path, shared_steps,
+def _propagate_pointwise(rhs, p, x0, zeta, controls, max_step, lower, upper, has_path, shared_steps,
                          free_last, target, weights, penalty, norm_form):
-    """Compiled twin of :func:`_propagate_batched` for a pointwise ``rhs(x, u, out)``.
+    """Compiled twin of :func:`_propagate_batched` for a pointwise ``rhs(x, u, out, p)``.
 
     With ``shared_steps`` every batch member uses the step count of the longest
     arc in the batch (smooth finite differences); otherwise each member uses its
@@ -156,7 +157,7 @@ def _propagate_pointwise(rhs, x0, zeta, controls, max_step, lower, upper, has_pa
             h = dt / m
             u = controls[k]
             for _ in range(m):
-                rk4_inplace(rhs, x, u, h, xs, k1, k2, k3, k4)
+                rk4_inplace(rhs, p, x, u, h, xs, k1, k2, k3, k4)
                 if has_path:
                     s = 0.0
                     for j in range(n):
@@ -189,7 +190,7 @@ def _propagate_pointwise(rhs, x0, zeta, controls, max_step, lower, upper, has_pa
 _propagate_compiled = numba.njit(cache=False, nogil=True)(_propagate_pointwise) if numba else None
 
 
-def _rk4_steps_pointwise(rhs, x0, u, h, n_steps):
+def _rk4_steps_pointwise(rhs, p, x0, u, h, n_steps):
     """``n_steps`` RK4 steps of ``h`` from ``x0`` with constant ``u``; states (n_steps + 1, n)."""
     n = x0.shape[0]
     out = np.empty((n_steps + 1, n))
@@ -201,7 +202,7 @@ def _rk4_steps_pointwise(rhs, x0, u, h, n_steps):
     k4 = np.empty(n)
     out[0] = x
     for i in range(n_steps):
-        rk4_inplace(rhs, x, u, h, xs, k1, k2, k3, k4)
+        rk4_inplace(rhs, p, x, u, h, xs, k1, k2, k3, k4)
         out[i + 1] = x
     return out
 
@@ -218,7 +219,7 @@ def rk4_steps(dynamics, x0, u: float, step: float, n_steps: int) -> np.ndarray:
     x0 = np.ascontiguousarray(x0, dtype=float).reshape(-1)
     with np.errstate(all="ignore"):
         if is_compiled(dynamics):
-            return _rk4_steps_compiled(dynamics.pointwise, x0, float(u), float(step), int(n_steps))
+            return _rk4_steps_compiled(dynamics.pointwise, dynamics.params, x0, float(u), float(step), int(n_steps))
         out = np.empty((int(n_steps) + 1, x0.size))
         x = x0.copy()
         out[0] = x
@@ -234,43 +235,49 @@ def rk4_steps(dynamics, x0, u: float, step: float, n_steps: int) -> np.ndarray:
 
 
 class CompiledDynamics:
-    """Dynamics built from a pointwise numba function ``rhs(x, u, out)``.
+    """Dynamics built from a pointwise numba function ``rhs(x, u, out, p)``.
 
-    Calling it evaluates the batch form ``f(X, u) -> (B, n)``; the solver's
-    integrators use the pointwise form directly in compiled loops.
+    ``p`` is a float array of the model's constants (``params``, empty by default): models
+    that differ only in their constants share one compiled ``rhs`` and one compiled set of
+    integration kernels.  Calling the object evaluates the batch form ``f(X, u) -> (B, n)``;
+    the solver's integrators use the pointwise form directly in compiled loops.
     """
 
-    def __init__(self, pointwise):
-        if numba is None:  # pragma: no cover
-            self.pointwise = pointwise
-            self._batch = None
-            return
-        self.pointwise = pointwise if isinstance(pointwise, CPUDispatcher) else numba.njit(pointwise)
-        rhs = self.pointwise
-
-        @numba.njit
-        def batch(x, u):
-            out = np.empty_like(x)
-            for b in range(x.shape[0]):
-                rhs(x[b], u, out[b])
-            return out
-
-        self._batch = batch
+    def __init__(self, pointwise, params=None):
+        self.params = np.ascontiguousarray(np.zeros(0) if params is None else params, dtype=float)
         self.__doc__ = getattr(pointwise, "__doc__", None)
         self.__name__ = getattr(pointwise, "__name__", "dynamics")
+        if numba is None:  # pragma: no cover
+            self.pointwise = pointwise
+            return
+        self.pointwise = pointwise if isinstance(pointwise, CPUDispatcher) else numba.njit(pointwise)
+
+    def with_params(self, params) -> "CompiledDynamics":
+        """The same compiled function with other constants."""
+        return CompiledDynamics(self.pointwise, params)
 
     def __call__(self, x, u):
         x = np.ascontiguousarray(np.atleast_2d(x), dtype=float)
-        if self._batch is None:  # pragma: no cover
+        if numba is None:  # pragma: no cover
             out = np.empty_like(x)
             for b in range(x.shape[0]):
-                self.pointwise(x[b], u, out[b])
+                self.pointwise(x[b], u, out[b], self.params)
             return out
-        return self._batch(x, float(u))
+        return _batch_compiled(self.pointwise, self.params, x, float(u))
+
+
+def _batch(rhs, p, x, u):
+    out = np.empty_like(x)
+    for b in range(x.shape[0]):
+        rhs(x[b], u, out[b], p)
+    return out
+
+
+_batch_compiled = numba.njit(cache=False)(_batch) if numba else None
 
 
 def compiled_dynamics(pointwise) -> CompiledDynamics:
-    """Decorator: turn a pointwise ``rhs(x, u, out)`` into batched compiled dynamics."""
+    """Decorator: turn a pointwise ``rhs(x, u, out, p)`` into batched compiled dynamics (no constants)."""
     return CompiledDynamics(pointwise)
 
 
@@ -303,7 +310,7 @@ def propagate_batch(problem, zeta: np.ndarray, controls: np.ndarray, max_step: f
             problem.constrained_mask.astype(float), float(penalty), penalty_form == "norm")
     with np.errstate(all="ignore"):
         if is_compiled(problem.dynamics):
-            return _propagate_compiled(problem.dynamics.pointwise, *args)
+            return _propagate_compiled(problem.dynamics.pointwise, problem.dynamics.params, *args)
         return _propagate_batched(problem.dynamics, *args)
 
 

@@ -139,7 +139,7 @@ class Reference:
         return self.fins[np.clip(idx, 0, self.fins.size - 1)]
 
 
-def _closed_loop(rhs, x0, ref_pitch, ref_rate, ref_fin, n_plan, gains, limit, period, substeps, tau, mode, record,
+def _closed_loop(rhs, p, x0, ref_pitch, ref_rate, ref_fin, n_plan, gains, limit, period, substeps, tau, mode, record,
                  delayed):
     """Batched closed-loop RK4: returns (ise, max |e|, trajectory of member 0 (n+1, 9) or empty).
 
@@ -192,7 +192,7 @@ def _closed_loop(rhs, x0, ref_pitch, ref_rate, ref_fin, n_plan, gains, limit, pe
             if i == n_ctrl:
                 break
             for _ in range(substeps):
-                rk4_inplace(rhs, x, fin, h, xs, k1, k2, k3, k4)
+                rk4_inplace(rhs, p, x, fin, h, xs, k1, k2, k3, k4)
             if not np.isfinite(x[0]) or abs(x[0]) > 50.0 or abs(x[2]) > 10.0:
                 ise[b] = np.inf
                 worst[b] = np.inf
@@ -249,7 +249,7 @@ def _run(model, reference, gains, start, mode, period, step, tau, record, extra_
     substeps = max(1, int(np.ceil(period / step - 1e-9)))
     gains = np.ascontiguousarray(np.atleast_2d(gains), dtype=float)
     with np.errstate(all="ignore"):
-        return _closed_loop_compiled(model.dynamics.pointwise, x0, ref_pitch, ref_rate, ref_fin, n_plan, gains,
+        return _closed_loop_compiled(model.dynamics.pointwise, model.dynamics.params, x0, ref_pitch, ref_rate, ref_fin, n_plan, gains,
                                      float(model.fin_limit), float(period), substeps, float(tau),
                                      _MODE_CODE[mode], record, bool(delayed))
 

@@ -41,7 +41,7 @@ from trajectory_msgs.msg import JointTrajectory
 from .auv_models import SURFACING_SEARCH, surfacing_problem
 from .planning import PlanWorker, SurfacingRequest
 from .ros_common import ERROR, MODEL_PARAMS, OK, Param, ParameterSet, diagnostic_array, model_from_parameters, \
-    parse_constants, run_node
+    run_node
 from .ros_convert import LATCHED, odometry_state, path_message, pitch_of, pose_is_finite, schedule_message, seconds
 
 PLANNER_PARAMS = MODEL_PARAMS + (
@@ -80,7 +80,7 @@ class PlannerNode(Node):
         super().__init__("planner_node")
         self.params = ParameterSet(self, PLANNER_PARAMS, check=self._check)
         self.model = model_from_parameters(self.params.values)
-        self.constants = parse_constants(self.params["model_constants"])
+        self.constants = tuple(e for e in self.params["model_constants"] if e.strip())
         self.odom = None
         self.odom_lock = threading.Lock()
         self.requests = 0

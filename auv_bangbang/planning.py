@@ -25,7 +25,7 @@ class SurfacingRequest:
     """Everything a worker needs to plan (plain data, picklable).  Units: SI, radians."""
 
     model: str
-    constants: dict
+    constants: tuple        # constant entries on top of the named model (AUVModel.with_constants)
     fin_limit: float
     start: tuple            # [u, w, q, theta, x, z]
     pitch_deg: float
@@ -44,9 +44,9 @@ _MODELS: dict = {}
 def _model(request: SurfacingRequest):
     from .auv_models import make_model
 
-    key = (request.model, tuple(sorted(request.constants.items())), request.fin_limit)
+    key = (request.model, tuple(request.constants), request.fin_limit)
     if key not in _MODELS:
-        _MODELS[key] = make_model(request.model, fin_limit=request.fin_limit, **request.constants)
+        _MODELS[key] = make_model(request.model, fin_limit=request.fin_limit).with_constants(request.constants)
     return _MODELS[key]
 
 

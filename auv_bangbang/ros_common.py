@@ -9,7 +9,7 @@ time (``set_parameters`` returns it).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
@@ -21,7 +21,7 @@ from rclpy.executors import ExternalShutdownException
 
 from .auv_models import MODELS, AUVModel, make_model
 
-__all__ = ["Param", "ParameterSet", "MODEL_PARAMS", "model_from_parameters", "parse_constants", "diagnostic_array",
+__all__ = ["Param", "ParameterSet", "MODEL_PARAMS", "model_from_parameters", "diagnostic_array",
            "run_node", "OK", "WARN", "ERROR"]
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
@@ -154,8 +154,9 @@ class ParameterSet:
 #: The vehicle model parameters shared by sim_node and planner_node (one YAML block for both).
 MODEL_PARAMS = (
     Param("model", "paper", "Vehicle model.", choices=MODELS, read_only=True),
-    Param("model_constants", [""], "Overrides of the model's constants as 'name=value' strings, e.g. "
-          "['thrust=800'] for the paper model or ['B=306'] for remus100.", read_only=True),
+    Param("model_constants", [""], "Overrides of the model's constants: 'name=value' sets, 'name*factor' "
+          "scales, '*=factor' scales every hydrodynamic coefficient and the thrust, e.g. ['thrust=800'] for "
+          "the paper model (table entries a1..c11) or ['B=306', 'M_uud*0.9'] for remus100.", read_only=True),
     Param("fin_limit_deg", 7.0, "Stern plane (fin) limit, degrees.", 0.5, 45.0, read_only=True),
     Param("start_depth", 50.0, "Initial depth (m, positive down).", 0.01, 10000.0, read_only=True),
     Param("start_speed", 0.0, "Initial surge speed (m/s); 0 means the model's default start "
@@ -164,35 +165,19 @@ MODEL_PARAMS = (
 )
 
 
-def parse_constants(entries) -> dict:
-    constants = {}
-    for entry in entries:
-        if not entry.strip():
-            continue
-        name, sep, text = entry.partition("=")
-        try:
-            if not sep:
-                raise ValueError
-            value = float(text)
-        except ValueError:
-            raise ValueError(f"model_constants entry {entry!r} is not 'name=number'") from None
-        if not math.isfinite(value):
-            raise ValueError(f"model_constants entry {entry!r} is not finite")
-        constants[name.strip()] = value
-    return constants
+def model_from_parameters(values: dict, constants_key: str = "model_constants") -> AUVModel:
+    """The configured model and its start state; raises ValueError with a reason.
 
-
-def model_from_parameters(values: dict) -> AUVModel:
-    """The configured model and its start state; raises ValueError with a reason."""
-    constants = parse_constants(values["model_constants"])
-    model = make_model(values["model"], fin_limit=np.deg2rad(values["fin_limit_deg"]), **constants)
+    ``constants_key`` names the list of constant entries applied on top of the named model
+    (see :meth:`AUVModel.with_constants`)."""
+    model = make_model(values["model"], fin_limit=np.deg2rad(values["fin_limit_deg"]))
+    model = model.with_constants(values[constants_key])
     start = model.start.copy()
     if values["start_speed"] > 0:
         start[0] = values["start_speed"]
     start[3] = np.deg2rad(values["start_pitch_deg"])
     start[5] = values["start_depth"]
-    return AUVModel(name=model.name, params=model.params, fin_limit=model.fin_limit, start=start,
-                    description=model.description, dynamics=model.dynamics)
+    return replace(model, start=start)
 
 
 def diagnostic_array(stamp, name: str, level, message: str, values: dict, hardware_id: str = "") -> DiagnosticArray:

@@ -113,8 +113,10 @@ REMUS100 = dict(W=299.0, B=299.0, zg=0.0196, Iyy=3.45, X_ud=-0.93, X_uu=-1.62, X
 
 #: Names of the paper table's entries: rows a, b, c (u', w', q'), columns 1..11.
 TABLE_NAMES = tuple(f"{row}{col}" for row in "abc" for col in range(1, 12))
-#: REMUS constants measured by weighing (mass properties): not hydrodynamic, not uncertain.
-REMUS_MASS_PROPERTIES = ("W", "B", "zg", "Iyy")
+#: Constants that are not hydrodynamic coefficients: REMUS's mass properties (known by weighing)
+#: and, in the paper's table, the hydrostatic columns 1-2 (sin, cos theta: weight and buoyancy)
+#: and the thrust column 11 (an inverse mass); the paper's thrust itself is uncertain.
+NOT_HYDRODYNAMIC = ("W", "B", "zg", "Iyy") + tuple(f"{row}{col}" for row in "abc" for col in (1, 2, 11))
 
 _CONSTANT_ENTRY = re.compile(r"^\s*(\*|[A-Za-z_][A-Za-z_0-9]*)\s*(\*=|\*|=)\s*(\S+)\s*$")
 
@@ -169,9 +171,9 @@ class AUVModel:
         return {k: float(v) for k, v in self.params.items()}
 
     def uncertain_constants(self) -> tuple:
-        """The hydrodynamic coefficients and the thrust: what model mismatch perturbs (REMUS: all
-        but the mass properties W, B, zg, Iyy)."""
-        return tuple(k for k in self.constants() if k not in REMUS_MASS_PROPERTIES)
+        """The hydrodynamic coefficients and the thrust: what model mismatch perturbs (paper:
+        table columns 3-10 and ``thrust``; REMUS: all but the mass properties W, B, zg, Iyy)."""
+        return tuple(k for k in self.constants() if k not in NOT_HYDRODYNAMIC)
 
     def with_params(self, **changes) -> "AUVModel":
         """A copy with some constants changed (e.g. ``thrust=800``, ``c3=6.5e-3`` or ``B=306``)."""

@@ -36,12 +36,14 @@ class Mission:
 
     ``model``, ``depth`` (m) and ``rtf`` (real-time factor) configure the run; ``mode`` is the
     pid_node mode (``auto``: chosen by :meth:`tune`); ``log_dir`` receives each node's log; ``progress`` (a callable taking one
-    line) reports stages.
+    line) reports stages.  ``sim_parameters`` and ``pid_parameters`` add to (and override) the
+    nodes' parameters, e.g. ``truth_constants`` and ``odom_noise`` for sim_node, gains for pid_node.
     """
 
     def __init__(self, model: str = "paper", depth: float = 50.0, rtf: float = 10.0,
                  mode: str = "auto", log_dir: Optional[str] = None,
-                 progress: Optional[Callable[[str], None]] = None, domain: Optional[int] = None):
+                 progress: Optional[Callable[[str], None]] = None, domain: Optional[int] = None,
+                 sim_parameters: Optional[dict] = None, pid_parameters: Optional[dict] = None):
         if not (math.isfinite(depth) and depth > 0):
             raise ValueError(f"depth must be a positive number of metres, got {depth}")
         if not (math.isfinite(rtf) and 0.1 <= rtf <= 100):
@@ -50,6 +52,8 @@ class Mission:
         self.log_dir = log_dir
         self.progress = progress or (lambda line: None)
         self.fixed_domain = domain
+        self.extra = {"sim_node": dict(sim_parameters or {}), "pid_node": dict(pid_parameters or {}),
+                      "planner_node": {}}
         self.started_wall = time.monotonic()
         self.stack = ExitStack()
         self.nodes: dict[str, NodeProcess] = {}
@@ -67,10 +71,12 @@ class Mission:
     def _parameters(self, name: str) -> dict:
         common = {"model": self.model, "start_depth": self.depth}
         if name == "sim_node":
-            return {**common, "real_time_factor": self.rtf, "start_paused": True, "lockstep": True}
-        if name == "planner_node":
-            return common
-        return {"mode": "pid" if self.mode == "auto" else self.mode, "control_on_odometry": True}
+            own = {**common, "real_time_factor": self.rtf, "start_paused": True, "lockstep": True}
+        elif name == "planner_node":
+            own = common
+        else:
+            own = {"mode": "pid" if self.mode == "auto" else self.mode, "control_on_odometry": True}
+        return {**own, **self.extra[name]}
 
     def start_node(self, name: str) -> NodeProcess:
         config = share_dir() / "config" / "auv_bangbang.yaml"
@@ -185,7 +191,7 @@ class Mission:
     def tune(self, seed: int = 0):
         """Tune the PID on the current plan (IPSO-SQP, ISE) and set the gains on pid_node."""
         from .auv_models import make_model
-        from .pid import Reference, simulate_tracking, tune_pid
+        from .pid import Reference, choose_controller
         from .ros_convert import path_profile, schedule_of, seconds
 
         times, pitch, _ = path_profile(self.plan_path)
@@ -195,26 +201,14 @@ class Mission:
         schedule = next(m for m in reversed(self.schedules) if abs(seconds(m.header.stamp) - self.plan_stamp) < 1e-6)
         starts, fins = schedule_of(schedule)
         start = np.array(self.last_state()[1:7])
-        model = make_model(self.model)
         reference = Reference(times=times, pitch=pitch, switch_times=starts, fins=fins)
-        period = 1.0 / 20.0
         started = time.perf_counter()
-        # "auto": both controllers, with and without the plan's pitch rate in the derivative; keep
-        # the one whose offline closed loop surfaces closest to the target pitch and time
+        # "auto": both controllers, with and without the plan's pitch rate in the derivative.
+        # lockstep and control_on_odometry close the loop without delay: tune for that loop
         modes = ("pid", "feedforward_pid") if self.mode == "auto" else (self.mode,)
-        candidates = []
-        for mode in modes:
-            for rate in (True, False):
-                # lockstep and control_on_odometry close the loop without delay: tune for that loop
-                tuned = tune_pid(model, reference, start=start, mode=mode, seed=seed, control_period=period,
-                                 delayed=False, reference_rate=rate, max_iterations=60)
-                run = simulate_tracking(model, reference, tuned.x, start=start, mode=mode, control_period=period,
-                                        delayed=False, reference_rate=rate, extra_time=10.0)
-                hit = run.surfacing()
-                miss = (abs(math.degrees(hit[1][3]) - math.degrees(pitch[-1]))
-                        + 10.0 * abs(hit[0] - times[-1]) / times[-1]) if hit else math.inf
-                candidates.append((miss, tuned.ise, mode, tuned))
-        miss, _, mode, tuned = min(candidates, key=lambda c: (c[0], c[1]))
+        tuned = choose_controller(make_model(self.model), reference, start=start, modes=modes, seed=seed,
+                                  control_period=1.0 / 20.0, delayed=False)
+        mode = tuned.mode
         self.active_mode = mode
         self.gains = dict(tuned.gains, mode=mode, reference_rate=tuned.reference_rate, ise=tuned.ise,
                           tune_time=time.perf_counter() - started)

@@ -22,6 +22,7 @@ IPSO then SLSQP, minimising ISE = integral of e(t)^2 over the plan (Eq. 20).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Optional
 
@@ -37,7 +38,7 @@ except ImportError:  # pragma: no cover
     numba = None
 
 __all__ = ["PAPER_GAINS", "MODES", "PitchPID", "Reference", "TrackingRun", "PIDTuningResult",
-           "simulate_tracking", "tracking_cost", "tune_pid"]
+           "simulate_tracking", "tracking_cost", "tune_pid", "choose_controller"]
 
 #: The paper's gains (Kp, Ki, Kd) for the paper model.
 PAPER_GAINS = (-600.0, 0.0, -285.2014)
@@ -325,3 +326,29 @@ def tune_pid(model, reference: Reference, *, start=None, mode: str = "pid", boun
                            ise=float(ise[0]), max_abs_error=float(worst[0]), swarm_ise=float(swarm.fun),
                            history=swarm.history, nit=int(swarm.nit), nfev=int(nfev), seed=seed, mode=mode,
                            reference_rate=bool(reference_rate))
+
+
+def choose_controller(model, reference: Reference, *, start=None, modes=("pid", "feedforward_pid"), seed=0,
+                      control_period: float = 0.05, delayed: bool = False,
+                      max_iterations: int = 60) -> PIDTuningResult:
+    """Tune every mode in ``modes``, with and without the plan's pitch rate in the derivative, and
+    keep the one whose simulated closed loop surfaces closest to the plan's final pitch and time
+    (``miss`` = |pitch error| deg + 10 |time error| / t_f; ties: the lower ISE).  The result is
+    the winner's :class:`PIDTuningResult` with ``miss`` and ``candidates`` (mode, rate, miss, ISE)."""
+    target_pitch = math.degrees(float(reference.pitch[-1]))
+    t_f = reference.final_time
+    candidates = []
+    for mode in modes:
+        for rate in (True, False):
+            tuned = tune_pid(model, reference, start=start, mode=mode, seed=seed, control_period=control_period,
+                             delayed=delayed, reference_rate=rate, max_iterations=max_iterations)
+            run = simulate_tracking(model, reference, tuned.x, start=start, mode=mode,
+                                    control_period=control_period, delayed=delayed, reference_rate=rate,
+                                    extra_time=10.0)
+            hit = run.surfacing()
+            miss = (abs(math.degrees(hit[1][3]) - target_pitch) + 10.0 * abs(hit[0] - t_f) / t_f) if hit else math.inf
+            candidates.append((miss, tuned.ise, tuned))
+    miss, _, best = min(candidates, key=lambda c: (c[0], c[1]))
+    best.miss = miss
+    best.candidates = [(c[2].mode, c[2].reference_rate, c[0], c[1]) for c in candidates]
+    return best

@@ -21,7 +21,6 @@ from __future__ import annotations
 import math
 import threading
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
@@ -29,9 +28,10 @@ from rclpy.node import Node
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
-from .pid import MODES, PAPER_GAINS, PitchPID
+from .pid import MODES, PAPER_GAINS
 from .ros_common import OK, WARN, Param, ParameterSet, diagnostic_array, run_node
 from .ros_convert import LATCHED, path_profile, pitch_of, pose_is_finite, schedule_of, seconds
+from .tracking import PitchTracker, TrackerSettings
 
 GAIN_LIMIT = 1e5
 
@@ -54,27 +54,19 @@ PID_PARAMS = (
     Param("odom_timeout", 0.5, "Odometry older than this (s of ROS time) triggers the failsafe.", 0.01, 60.0),
     Param("surface_depth", 0.0, "Depth (m) at or above which the vehicle counts as surfaced.", -10.0, 10.0),
 )
+#: The parameters that configure the tracker (the rest configure the node).
+TRACKER_FIELDS = ("mode", "kp", "ki", "kd", "reference_rate", "derivative_tau", "fin_limit_deg", "idle_fin_deg",
+                  "control_rate", "odom_timeout", "surface_depth")
 
 
 class PidNode(Node):
-    """Pitch-profile tracking PID with feed-forward modes and an odometry failsafe."""
+    """Hosts a :class:`~auv_bangbang.tracking.PitchTracker`: plans and odometry in, fin out."""
 
     def __init__(self):
         super().__init__("pid_node")
         self.params = ParameterSet(self, PID_PARAMS, check=self._check, on_change=self._on_change)
         self.lock = threading.Lock()
-        self.pid = PitchPID(0.0, 0.0, 0.0, 1.0)
-        self._apply_gains()
-        self.plan = None          # (stamp s, times s, pitch rad, pitch rate rad/s)
-        self.schedule = None      # (stamp s, start times s, fins rad)
-        self.complete = None      # the latest (plan, schedule) pair with matching stamps
-        self.theta = None         # last valid measured pitch (rad)
-        self.depth = None
-        self.odom_time = None     # ROS time (s) of the last valid odometry
-        self.last_tick = None
-        self.state = "waiting for a plan"
-        self.error = float("nan")
-        self.fin = self.idle_fin
+        self.tracker = PitchTracker(self._settings(self.params.values))
         self.fin_pub = self.create_publisher(Float64, "auv/fin_cmd", 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(Path, "auv/plan/path", self._on_path, LATCHED)
@@ -89,23 +81,16 @@ class PidNode(Node):
 
     # ---- parameters -----------------------------------------------------------------------
     @staticmethod
-    def _check(values):
-        if abs(values["idle_fin_deg"]) > values["fin_limit_deg"]:
-            raise ValueError("idle_fin_deg must be within the fin limit")
+    def _settings(values) -> TrackerSettings:
+        return TrackerSettings(**{k: values[k] for k in TRACKER_FIELDS})
 
-    @property
-    def idle_fin(self) -> float:
-        return math.radians(self.params["idle_fin_deg"])
-
-    def _apply_gains(self):
-        p = self.params.values
-        self.pid.kp, self.pid.ki, self.pid.kd = p["kp"], p["ki"], p["kd"]
-        self.pid.limit = math.radians(p["fin_limit_deg"])
-        self.pid.derivative_tau = p["derivative_tau"]
+    @classmethod
+    def _check(cls, values):
+        cls._settings(values)
 
     def _on_change(self, names):
         with self.lock:
-            self._apply_gains()
+            self.tracker.configure(self._settings(self.params.values))
         if "control_rate" in names:
             self._start_timer()
         self.get_logger().info(f"parameters changed: {sorted(names)}")
@@ -124,26 +109,22 @@ class PidNode(Node):
             self.get_logger().warn("ignoring a plan with fewer than two poses or non-finite poses")
             return
         times, pitch, _ = path_profile(msg)
-        if not np.all(np.diff(times) > 0):
-            self.get_logger().warn("ignoring a plan whose pose stamps do not increase")
+        try:
+            with self.lock:
+                replacing = self.tracker.set_plan(seconds(msg.header.stamp), times, pitch)
+        except ValueError as exc:
+            self.get_logger().warn(f"ignoring a plan: {exc}")
             return
-        with self.lock:
-            replacing = self.plan is not None
-            self.plan = (seconds(msg.header.stamp), times, pitch, np.gradient(pitch, times))
         self.get_logger().info(f"{'new' if replacing else 'plan'}: {len(times)} poses, t_f {times[-1]:.3f} s, "
-                               f"starting at t = {self.plan[0]:.3f} s")
+                               f"starting at t = {seconds(msg.header.stamp):.3f} s")
 
     def _on_schedule(self, msg: JointTrajectory):
         try:
             times, fins = schedule_of(msg)
+            with self.lock:
+                self.tracker.set_schedule(seconds(msg.header.stamp), times, fins)
         except (ValueError, IndexError) as exc:
             self.get_logger().warn(f"ignoring fin schedule: {exc}")
-            return
-        if times.size == 0 or not np.all(np.isfinite(fins)):
-            self.get_logger().warn("ignoring an empty or non-finite fin schedule")
-            return
-        with self.lock:
-            self.schedule = (seconds(msg.header.stamp), times, fins)
 
     def _on_odom(self, msg: Odometry):
         pose = msg.pose.pose
@@ -152,90 +133,46 @@ class PidNode(Node):
             return
         stamp = seconds(msg.header.stamp)
         with self.lock:
-            self.theta = pitch_of(pose.orientation)
-            self.depth = pose.position.z
             # age from the message's own stamp (simulated time); unstamped: from its arrival
-            self.odom_time = stamp if stamp > 0 else self._now()
-        if self.params["control_on_odometry"] and (self.last_tick is None or self.odom_time > self.last_tick + 1e-9
-                                                    or self.state != "tracking"):
-            self._control(self.odom_time)  # at the odometry's own instant
+            self.tracker.measured(stamp if stamp > 0 else self._now(), pitch_of(pose.orientation),
+                                  pose.position.z)
+            answer = self.params["control_on_odometry"] and self.tracker.wants_command()
+        if answer:
+            self._control(self.tracker.odom_time)  # at the odometry's own instant
 
     # ---- control --------------------------------------------------------------------------
-    def _command(self, now: float):
-        """(fin rad, state text) for this tick."""
-        p = self.params.values
-        if self.odom_time is None:
-            return self.idle_fin, "waiting for odometry"
-        if now - self.odom_time > p["odom_timeout"]:
-            return self.idle_fin, f"failsafe: odometry {now - self.odom_time:.2f} s old"
-        if self.plan is None:
-            return self.idle_fin, "waiting for a plan"
-        if self.depth <= p["surface_depth"]:
-            return self.idle_fin, "surfaced"
-        active = self._active_plan(p["mode"])
-        if active is None:
-            return self.idle_fin, "waiting for the plan's fin schedule"
-        (stamp, times, pitch, rate), schedule = active
-        tau = now - stamp
-        if tau < 0:
-            return self.idle_fin, "plan starts in the future"
-        if tau > times[-1]:
-            return self.idle_fin, "plan complete"
-        reference = float(np.interp(tau, times, pitch))
-        reference_rate = float(np.interp(tau, times, rate)) if p["reference_rate"] else 0.0
-        self.error = reference - self.theta
-        feedforward = 0.0
-        if p["mode"] != "pid":
-            _, starts, fins = schedule
-            feedforward = float(fins[max(0, np.searchsorted(starts, tau, side="right") - 1)])
-        if p["mode"] == "feedforward":
-            limit = math.radians(p["fin_limit_deg"])
-            return min(max(feedforward, -limit), limit), "tracking"
-        dt = now - self.last_tick if self.last_tick is not None and now > self.last_tick else 1.0 / p["control_rate"]
-        return self.pid.update(reference, self.theta, dt, feedforward, reference_rate), "tracking"
-
-    def _active_plan(self, mode):
-        """(path, schedule) to follow.  The feed-forward modes need both halves of one plan (same
-        stamp): until a new path's schedule arrives, the previous complete plan stays active."""
-        if mode == "pid":
-            return self.plan, None
-        if self.schedule is not None and abs(self.schedule[0] - self.plan[0]) < 1e-6:
-            self.complete = (self.plan, self.schedule)
-        return self.complete
-
     def _tick(self):
         now = self._now()
-        if (self.params["control_on_odometry"] and self.odom_time is not None
-                and now - self.odom_time <= self.params["odom_timeout"]):
+        odom_time = self.tracker.odom_time
+        if (self.params["control_on_odometry"] and odom_time is not None
+                and now - odom_time <= self.params["odom_timeout"]):
             return  # the odometry drives the loop; the timer keeps only the failsafe
         self._control(now)
 
     def _control(self, now: float):
         with self.lock:
-            fin, state = self._command(now)
-            self.last_tick = now
-            if state != "tracking":
-                self.pid.reset()  # a later start of tracking begins without stale history
-        self.fin = fin
+            before = self.tracker.state
+            fin = self.tracker.control(now)
+            state = self.tracker.state
         self.fin_pub.publish(Float64(data=float(fin)))
-        if state != self.state:
+        if state != before:
             if state.startswith("failsafe"):  # rclpy wants one severity per call site
-                self.get_logger().warn(f"{self.state} -> {state}")
+                self.get_logger().warn(f"{before} -> {state}")
             else:
-                self.get_logger().info(f"{self.state} -> {state}")
-            self.state = state
+                self.get_logger().info(f"{before} -> {state}")
             self._publish_diagnostics()
 
     def _publish_diagnostics(self):
         p = self.params.values
-        level = WARN if self.state.startswith("failsafe") else OK
-        values = {"state": self.state, "mode": p["mode"], "kp": p["kp"], "ki": p["ki"], "kd": p["kd"],
-                  "error_deg": math.degrees(self.error), "fin_deg": math.degrees(self.fin),
-                  "integral": self.pid.integral}
-        if self.plan is not None:
-            values.update(plan_stamp=self.plan[0], plan_t_f=float(self.plan[1][-1]))
+        tracker = self.tracker
+        level = WARN if tracker.state.startswith("failsafe") else OK
+        values = {"state": tracker.state, "mode": p["mode"], "kp": p["kp"], "ki": p["ki"], "kd": p["kd"],
+                  "error_deg": math.degrees(tracker.error), "fin_deg": math.degrees(tracker.fin),
+                  "integral": tracker.pid.integral}
+        if tracker.plan is not None:
+            values.update(plan_stamp=tracker.plan[0], plan_t_f=float(tracker.plan[1][-1]))
         self.diag_pub.publish(diagnostic_array(self.get_clock().now().to_msg(), "auv_bangbang: pid_node",
-                                               level, self.state, values))
+                                               level, tracker.state, values))
 
 
 def main(args=None) -> int:

@@ -38,8 +38,8 @@ from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory
 
-from .auv_models import SURFACING_SEARCH, surfacing_problem
-from .planning import PlanWorker, SurfacingRequest
+from .auv_models import surfacing_problem
+from .planning import PLANNER_SEARCH, PlanWorker, SurfacingRequest
 from .ros_common import ERROR, MODEL_PARAMS, OK, Param, ParameterSet, diagnostic_array, model_from_parameters, \
     run_node
 from .ros_convert import LATCHED, odometry_state, path_message, pitch_of, pose_is_finite, schedule_message, seconds
@@ -49,22 +49,22 @@ PLANNER_PARAMS = MODEL_PARAMS + (
     Param("target_pitch_deg", 10.0, "Pitch at the nest (deg): the default goal.", -45.0, 45.0),
     Param("path_spacing", 0.1, "Time between poses of the returned path (s).", 0.005, 5.0),
     Param("world_frame", "odom_ned", "Frame of the plan and of given start poses."),
-    Param("n_particles", 30, "IPSO swarm size.", 2, 1000),
-    Param("c1", 2.1, "IPSO cognitive coefficient.", 0.0, 4.0),
-    Param("c2", 2.1, "IPSO social coefficient.", 0.0, 4.0),
+    Param("n_particles", PLANNER_SEARCH["n_particles"], "IPSO swarm size.", 2, 1000),
+    Param("c1", PLANNER_SEARCH["c1"], "IPSO cognitive coefficient.", 0.0, 4.0),
+    Param("c2", PLANNER_SEARCH["c2"], "IPSO social coefficient.", 0.0, 4.0),
     Param("arc_lower", 1e-6, "Lower bound of every arc duration (s).", 0.0, 10.0),
     Param("arc_upper", 0.0, "Upper bound of every arc duration (s); 0 = model default "
           "(paper 30, remus100 100).", 0.0, 1000.0),
-    Param("initial_switches", SURFACING_SEARCH["initial_switches"], "Initial guess of the number of switches (paper Step 1).", 0, 20),
-    Param("max_switches", SURFACING_SEARCH["max_switches"], "Largest number of switches searched.", 0, 20),
-    Param("stall_tol", 1e-4, "Swarm stops when the best cost changes less than this ...", 0.0, 1.0),
-    Param("stall_iterations", 10, "... over this many iterations.", 1, 1000),
-    Param("max_iterations", 200, "Swarm iteration limit per structure.", 1, 10000),
-    Param("first_signs", [float(v) for v in SURFACING_SEARCH["first_signs"]], "First control signs to search, in order (-1: nose-up fin first)."),
-    Param("n_screen", SURFACING_SEARCH["n_screen"], "Personal bests screened by a cheap SLSQP per structure.", 1, 1000),
-    Param("n_cuts", SURFACING_SEARCH["n_cuts"], "Successive cuts per structure (searches below the structure's answer).", 0, 10),
+    Param("initial_switches", PLANNER_SEARCH["initial_switches"], "Initial guess of the number of switches (paper Step 1).", 0, 20),
+    Param("max_switches", PLANNER_SEARCH["max_switches"], "Largest number of switches searched.", 0, 20),
+    Param("stall_tol", PLANNER_SEARCH["stall_tol"], "Swarm stops when the best cost changes less than this ...", 0.0, 1.0),
+    Param("stall_iterations", PLANNER_SEARCH["stall_iterations"], "... over this many iterations.", 1, 1000),
+    Param("max_iterations", PLANNER_SEARCH["max_iterations"], "Swarm iteration limit per structure.", 1, 10000),
+    Param("first_signs", [float(v) for v in PLANNER_SEARCH["first_signs"]], "First control signs to search, in order (-1: nose-up fin first)."),
+    Param("n_screen", PLANNER_SEARCH["n_screen"], "Personal bests screened by a cheap SLSQP per structure.", 1, 1000),
+    Param("n_cuts", PLANNER_SEARCH["n_cuts"], "Successive cuts per structure (searches below the structure's answer).", 0, 10),
     Param("seed", 0, "Random seed of every solve (same request and seed -> same plan).", 0, 2**31 - 1),
-    Param("time_budget", 30.0, "Wall-time budget of one solve (s); the structure search stops there.",
+    Param("time_budget", PLANNER_SEARCH["time_budget"], "Wall-time budget of one solve (s); the structure search stops there.",
           0.1, 3600.0),
 )
 

@@ -17,7 +17,19 @@ from typing import Optional
 
 import numpy as np
 
-__all__ = ["SurfacingRequest", "solve_surfacing", "PlanWorker"]
+__all__ = ["PLANNER_SEARCH", "SurfacingRequest", "solve_surfacing", "PlanWorker"]
+
+
+def _planner_search() -> dict:
+    from .auv_models import SURFACING_SEARCH
+
+    return dict(n_particles=30, c1=2.1, c2=2.1, max_iterations=200, stall_tol=1e-4, stall_iterations=10,
+                **SURFACING_SEARCH, time_budget=30.0)
+
+
+#: planner_node's default solver options (SolverOptions fields): the paper's swarm, the
+#: surfacing structure search, a 30 s budget.  The offline mission loop plans with the same.
+PLANNER_SEARCH = _planner_search()
 
 
 @dataclass(frozen=True)
@@ -34,6 +46,7 @@ class SurfacingRequest:
     arc_upper: Optional[float] = None
     tolerance: Optional[float] = None
     options: dict = field(default_factory=dict)  # SolverOptions fields
+    current: tuple = (0.0, 0.0)  # water current [north, down] m/s the plan assumes
     seed: int = 0
     spacing: float = 0.1    # s between returned samples
 
@@ -44,9 +57,10 @@ _MODELS: dict = {}
 def _model(request: SurfacingRequest):
     from .auv_models import make_model
 
-    key = (request.model, tuple(request.constants), request.fin_limit)
+    key = (request.model, tuple(request.constants), request.fin_limit, tuple(request.current))
     if key not in _MODELS:
-        _MODELS[key] = make_model(request.model, fin_limit=request.fin_limit).with_constants(request.constants)
+        model = make_model(request.model, fin_limit=request.fin_limit).with_constants(request.constants)
+        _MODELS[key] = model.with_current(*request.current) if any(request.current) else model
     return _MODELS[key]
 
 

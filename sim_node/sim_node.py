@@ -20,6 +20,11 @@ are global):
 * service ``auv/sim/pause`` (``std_srvs/SetBool``): data true freezes simulated time (the clock
   and state are still republished), false resumes; ``start_paused`` starts frozen.
 
+The simulated vehicle need not be the planner's model: ``truth_constants`` changes constants of the
+simulated vehicle only (on top of the shared ``model_constants``), ``current`` adds a water
+current, ``odom_noise`` (seeded by ``noise_seed``) and ``odom_latency`` make the odometry a
+measurement (see :mod:`auv_bangbang.vehicle`); ``auv/state`` stays the true state.
+
 On surfacing (depth reaches 0) the state is held at the surfacing point (``stop_at_surface``);
 on divergence (non-finite state, |u| or |w| > 50 m/s, |q| > 10 rad/s) integration stops at the
 last valid state.  Both are reported; the node keeps serving, and ``reset`` starts again.
@@ -37,11 +42,11 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import SetBool, Trigger
 
-from auv_bangbang.auv_models import ABSURD_RATE, ABSURD_SPEED
 from auv_bangbang.integrate import rk4_steps
 from auv_bangbang.ros_convert import pose_of, time_msg
 from auv_bangbang.ros_common import ERROR, MODEL_PARAMS, OK, Param, ParameterSet, diagnostic_array, \
     model_from_parameters, run_node
+from auv_bangbang.vehicle import NOISE_ORDER, SensorModel, TruthSimulator
 from diagnostic_msgs.msg import DiagnosticArray
 
 STATE_LAYOUT = "t,u,w,q,theta,x,z,fin"
@@ -60,12 +65,33 @@ SIM_PARAMS = MODEL_PARAMS + (
     Param("stop_at_surface", True, "Hold the state when the depth reaches 0 (the model is not valid above)."),
     Param("world_frame", "odom_ned", "Odometry header frame (world, NED)."),
     Param("body_frame", "base_link_frd", "Odometry child frame (body, forward-right-down)."),
+    Param("truth_constants", [""], "Constants of the simulated vehicle only, applied after model_constants "
+          "(the planner does not see them): 'name=value', 'name*factor', '*=factor' (every hydrodynamic "
+          "coefficient and the thrust), e.g. ['M_uud*0.9', 'Z_ww=-144'].", read_only=True),
+    Param("current", [0.0, 0.0], "Constant water current [north, down] (m/s) added to the kinematics "
+          "(the model's velocities are relative to the water).", -5.0, 5.0, read_only=True),
+    Param("odom_noise", [0.0] * 6, "Odometry noise standard deviations [depth m, pitch rad, u m/s, w m/s, "
+          "q rad/s, x m], white Gaussian; all 0 = exact odometry.", 0.0, 100.0, read_only=True),
+    Param("noise_seed", 0, "Seed of the odometry noise (same seed: same noise at the same instants).",
+          0, 2**31 - 1, read_only=True),
+    Param("odom_latency", 0.0, "Odometry carries the state this many seconds (simulated) earlier, "
+          "stamped at that instant.", 0.0, 10.0, read_only=True),
 )
 
 
-def state_is_valid(x) -> bool:
-    return bool(np.all(np.isfinite(x)) and abs(x[0]) <= ABSURD_SPEED and abs(x[1]) <= ABSURD_SPEED
-                and abs(x[2]) <= ABSURD_RATE)
+def truth_from_parameters(values: dict):
+    """(simulated vehicle model, sensor model) from sim_node parameter values; ValueError on bad values."""
+    model = model_from_parameters(values).with_constants(values["truth_constants"])
+    current = values["current"]
+    if len(current) != 2:
+        raise ValueError(f"current must be [north, down] (2 numbers), got {current}")
+    if any(current):
+        model = model.with_current(*current)
+    noise = values["odom_noise"]
+    if len(noise) != 6:
+        raise ValueError(f"odom_noise must hold 6 standard deviations [{', '.join(NOISE_ORDER)}], got {noise}")
+    sensor = SensorModel(noise=tuple(noise), latency=values["odom_latency"], seed=values["noise_seed"])
+    return model, sensor
 
 
 class SimNode(Node):
@@ -73,8 +99,10 @@ class SimNode(Node):
 
     def __init__(self):
         super().__init__("sim_node")
-        self.params = ParameterSet(self, SIM_PARAMS, check=model_from_parameters, on_change=self._on_change)
-        self.model = model_from_parameters(self.params.values)
+        self.params = ParameterSet(self, SIM_PARAMS, check=truth_from_parameters, on_change=self._on_change)
+        self.model, sensor = truth_from_parameters(self.params.values)
+        self.sim = TruthSimulator(self.model, self.params["integration_step"], sensor,
+                                  stop_at_surface=self.params["stop_at_surface"])
         self.odom_pub = self.create_publisher(Odometry, "auv/odom", 10)
         self.state_pub = self.create_publisher(Float64MultiArray, "auv/state", 10)
         self.clock_pub = self.create_publisher(Clock, "/clock", 10)
@@ -88,17 +116,18 @@ class SimNode(Node):
         self.last_paused_publish = 0.0
         self.ticks = 0          # simulated time = ticks * period
         self.time_offset = 0.0  # simulated time at the last period change
-        self.event_time = None
-        self._reset_state()
         # compile the integrator before the clock starts
-        rk4_steps(self.model.dynamics, self.state, 0.0, 1e-3, 1)
+        rk4_steps(self.model.dynamics, self.sim.state, 0.0, 1e-3, 1)
         self.timer = None
         self._start_timer()
         self.diag_timer = self.create_timer(1.0, self._publish_diagnostics)
         self.wall_start, self.sim_start = time.monotonic(), 0.0
         self.get_logger().info(
             f"model {self.model.name} ({self.model.description}), fin limit "
-            f"{math.degrees(self.model.fin_limit):g} deg, start {np.round(self.state, 4).tolist()}, "
+            f"{math.degrees(self.model.fin_limit):g} deg, start {np.round(self.sim.state, 4).tolist()}, "
+            f"truth constants {[e for e in self.params['truth_constants'] if e.strip()]}, "
+            f"current {self.model.current} m/s, odometry noise {list(sensor.noise)}, "
+            f"latency {sensor.latency:g} s, "
             f"{self.params['odom_rate']:g} Hz, real-time factor {self.params['real_time_factor']:g}")
 
     # ---- time -----------------------------------------------------------------------------
@@ -116,6 +145,7 @@ class SimNode(Node):
         self.timer = self.create_timer(self.period / self.params["real_time_factor"], self._tick)
 
     def _on_change(self, names):
+        self.sim.stop_at_surface = self.params["stop_at_surface"]
         if "odom_rate" in names:
             self.time_offset, self.ticks = self.sim_time, 0
         if names & {"odom_rate", "real_time_factor"}:
@@ -123,17 +153,10 @@ class SimNode(Node):
             self.wall_start, self.sim_start = time.monotonic(), self.sim_time
 
     # ---- state ----------------------------------------------------------------------------
-    def _reset_state(self):
-        self.state = self.model.start.copy()
-        self.fin = 0.0
-        self.status = "running"
-        self.reason = ""
-        self.event_time = None
-
     def _on_reset(self, _request, response):
-        self._reset_state()
+        self.sim.reset(self.sim_time)
         response.success = True
-        response.message = f"reset to {np.round(self.state, 6).tolist()} at t = {self.sim_time:.3f} s"
+        response.message = f"reset to {np.round(self.sim.state, 6).tolist()} at t = {self.sim_time:.3f} s"
         self.get_logger().info(response.message)
         self._publish_diagnostics()
         return response
@@ -149,10 +172,9 @@ class SimNode(Node):
         value = msg.data
         if not math.isfinite(value):
             self.get_logger().warn(f"ignoring non-finite fin command {value}; holding "
-                                   f"{math.degrees(self.fin):.3f} deg", throttle_duration_sec=2.0)
+                                   f"{math.degrees(self.sim.fin):.3f} deg", throttle_duration_sec=2.0)
             return
-        limit = self.model.fin_limit
-        self.fin = min(max(value, -limit), limit)
+        self.sim.set_fin(value)
         self.commanded = True
 
     def _tick(self):
@@ -166,68 +188,48 @@ class SimNode(Node):
                 return  # wait for the controller's answer to the last step
         self.commanded = False
         self.last_step_wall = time.monotonic()
-        t0 = self.sim_time
-        if self.status == "running":
-            n = max(1, math.ceil(self.period / self.params["integration_step"] - 1e-9))
-            step = self.period / n
-            path = rk4_steps(self.model.dynamics, self.state, self.fin, step, n)
-            self._advance(path, t0, step)
+        status = self.sim.status
+        self.sim.advance(self.time_offset + (self.ticks + 1) * self.period)
         self.ticks += 1
+        if self.sim.status != status:
+            if self.sim.status == "diverged":
+                self.get_logger().error(f"{self.model.name} diverged: {self.sim.reason}; integration stopped")
+            else:
+                self.get_logger().info(self.sim.reason)
+            self._publish_diagnostics()
         self._publish_state()
-
-    def _advance(self, path, t0, step):
-        for i in range(1, path.shape[0]):
-            x = path[i]
-            if not state_is_valid(x):
-                self.state = path[i - 1].copy()
-                self.status, self.event_time = "diverged", t0 + (i - 1) * step
-                self.reason = (f"state left the validity box at t = {t0 + i * step:.3f} s "
-                               f"(|u|,|w| <= {ABSURD_SPEED} m/s, |q| <= {ABSURD_RATE} rad/s, finite)")
-                self.get_logger().error(f"{self.model.name} diverged: {self.reason}; integration stopped")
-                self._publish_diagnostics()
-                return
-            if x[5] <= 0.0 and self.params["stop_at_surface"]:
-                prev = path[i - 1]
-                a = prev[5] / (prev[5] - x[5]) if prev[5] > x[5] else 1.0
-                self.state = prev + a * (x - prev)
-                self.state[5] = 0.0
-                self.status, self.event_time = "surfaced", t0 + (i - 1 + a) * step
-                self.reason = (f"surfaced at t = {self.event_time:.3f} s, pitch "
-                               f"{math.degrees(self.state[3]):.3f} deg")
-                self.get_logger().info(self.reason)
-                self._publish_diagnostics()
-                return
-        self.state = path[-1].copy()
 
     # ---- output ---------------------------------------------------------------------------
     def _publish_state(self):
         t = self.sim_time
         stamp = time_msg(t)
-        u, w, q, theta, x, z = (float(v) for v in self.state)
+        measured = self.sim.measure()
+        u, w, q, theta, x, z = (float(v) for v in measured.state)
         odom = Odometry()
-        odom.header.stamp = stamp
+        odom.header.stamp = time_msg(measured.stamp)
         odom.header.frame_id = self.params["world_frame"]
         odom.child_frame_id = self.params["body_frame"]
         odom.pose.pose = pose_of(x, z, theta)
         odom.twist.twist.linear.x, odom.twist.twist.linear.z = u, w
         odom.twist.twist.angular.y = q
         self.odom_pub.publish(odom)
-        msg = Float64MultiArray(data=[t, u, w, q, theta, x, z, float(self.fin)])
+        msg = Float64MultiArray(data=[t, *(float(v) for v in self.sim.state), float(self.sim.fin)])
         msg.layout.dim = [MultiArrayDimension(label=STATE_LAYOUT, size=8, stride=8)]
         self.state_pub.publish(msg)
         # the clock last: a controller woken by it finds this step's odometry already sent
         self.clock_pub.publish(Clock(clock=stamp))
 
     def _publish_diagnostics(self):
-        level = {"running": OK, "surfaced": OK, "diverged": ERROR}[self.status]
-        message = self.status if not self.reason else f"{self.status}: {self.reason}"
+        sim = self.sim
+        level = {"running": OK, "surfaced": OK, "diverged": ERROR}[sim.status]
+        message = sim.status if not sim.reason else f"{sim.status}: {sim.reason}"
         wall = time.monotonic() - self.wall_start
-        values = {"status": self.status, "paused": self.paused, "sim_time": self.sim_time, "depth": float(self.state[5]),
-                  "pitch_deg": math.degrees(self.state[3]), "surge": float(self.state[0]),
-                  "fin_deg": math.degrees(self.fin), "model": self.model.name,
+        values = {"status": sim.status, "paused": self.paused, "sim_time": self.sim_time, "depth": float(sim.state[5]),
+                  "pitch_deg": math.degrees(sim.state[3]), "surge": float(sim.state[0]),
+                  "fin_deg": math.degrees(sim.fin), "model": self.model.name,
                   "real_time_factor_achieved": (self.sim_time - self.sim_start) / wall if wall > 0 else 0.0}
-        if self.event_time is not None:
-            values["event_time"] = self.event_time
+        if sim.event_time is not None:
+            values["event_time"] = sim.event_time
         self.diag_pub.publish(diagnostic_array(time_msg(self.sim_time), "auv_bangbang: sim_node", level,
                                                message, values, hardware_id=self.model.name))
 

@@ -117,3 +117,44 @@ def test_demo_command_writes_its_outputs(tmp_path, capsys):
     rows = (out / "run.csv").read_text().splitlines()
     assert rows[0].startswith("t_s,") and len(rows) > 100
     assert cli_main(["demo", "--rtf", "0"]) == 2
+
+
+# one ROS mission per campaign setting (uncertainty 0.1, current 0.05 m/s, default noise): the
+# offline loop of `auv-bangbang montecarlo` and the three nodes fly the same mission
+CAMPAIGN_TRACKERS = {
+    "paper": dict(mode="feedforward_pid", kp=-857.64, ki=-160.60, kd=-64.28, reference_rate=True),
+    "remus100": dict(mode="feedforward_pid", kp=-410.6, ki=-136.9, kd=0.0, reference_rate=False),
+}
+
+
+@pytest.mark.parametrize("model", ["paper", "remus100"])
+def test_ros_mission_agrees_with_the_offline_campaign_loop(tmp_path, model):
+    from dataclasses import replace
+
+    from auv_bangbang.auv_models import make_model
+    from auv_bangbang.campaign import NOISE_LEVELS, CampaignConfig, draw_runs
+    from auv_bangbang.closed_loop import MissionSetup, fly_mission
+    from auv_bangbang.tracking import TrackerSettings
+    from auv_bangbang.vehicle import SensorModel
+
+    config = CampaignConfig(model=model, runs=8, seed=0, uncertainty=0.1, current=0.05, noise="default")
+    base = MissionSetup(model=model, tracker=TrackerSettings(**CAMPAIGN_TRACKERS[model]))
+    for draw in draw_runs(config, make_model(model).uncertain_constants()):  # the first draw that surfaces
+        setup = replace(base, truth_constants=draw.truth_constants, current=(0.0, draw.current_down),
+                        sensor=SensorModel(noise=NOISE_LEVELS["default"], seed=draw.noise_seed))
+        offline = fly_mission(setup)
+        if offline["surfaced"]:
+            break
+    assert offline["surfaced"], "no draw of the first 8 surfaces open loop"
+    sim = dict(truth_constants=list(draw.truth_constants), current=[0.0, draw.current_down],
+               odom_noise=list(NOISE_LEVELS["default"]), noise_seed=draw.noise_seed)
+    with Mission(model, 50.0, rtf=10.0, mode="feedforward_pid", log_dir=str(tmp_path), sim_parameters=sim,
+                 pid_parameters=CAMPAIGN_TRACKERS[model]) as mission:
+        mission.plan()
+        mission.go()
+        assert mission.wait_surfaced(sim_timeout=2.0 * mission.planned_t_f + 10)
+        summary = mission.summary()
+    v = summary.values
+    assert v["planned_t_f"] == pytest.approx(offline["planned_t_f"], rel=1e-6)
+    assert v["surfacing_time"] == pytest.approx(offline["surfacing_time"], rel=0.01)
+    assert v["pitch_at_surface_deg"] == pytest.approx(offline["pitch_at_surface_deg"], abs=0.5)

@@ -148,7 +148,13 @@ def test_invalid_parameters_are_rejected_with_a_reason(launch, probe):
     assert bad.returncode == 1 and "fin_limit_deg" in bad.log() and "out of range" in bad.log()
     bad_constant = launch("sim_node", model_constants=["thrust=abc"])
     bad_constant.process.wait(STARTUP)
-    assert bad_constant.returncode == 1 and "not 'name=number'" in bad_constant.log()
+    assert bad_constant.returncode == 1 and "is not 'name=value'" in bad_constant.log()
+    for name, value, text in (("truth_constants", ["M_uud*0.9"], "unknown constant"),
+                              ("odom_noise", [0.1] * 5, "6 standard deviations"),
+                              ("current", [0.0, 0.1, 0.0], "[north, down]")):
+        refused = launch("sim_node", **{name: value})
+        refused.process.wait(STARTUP)
+        assert refused.returncode == 1 and text in refused.log(), refused.log()
 
     sim = launch("sim_node", real_time_factor=2.0)
     odom = probe.subscribe("/auv/odom", Odometry)
@@ -160,3 +166,52 @@ def test_invalid_parameters_are_rejected_with_a_reason(launch, probe):
     results = probe.set_parameters("sim_node", {"real_time_factor": 8.0})
     assert results[0].successful
     assert sim.running
+
+
+def test_truth_model_current_noise_and_latency(launch, probe):
+    """The simulated vehicle is the truth (auv/state); odometry is its measurement."""
+    from std_srvs.srv import SetBool
+
+    from auv_bangbang.vehicle import DEFAULT_NOISE, SensorModel, TruthSimulator
+
+    latency, seed = 0.2, 11
+    launch("sim_node", real_time_factor=4.0, start_paused=True, truth_constants=["thrust*0.95", "c7=-0.01"],
+           current=[0.02, 0.05], odom_noise=list(DEFAULT_NOISE), noise_seed=seed, odom_latency=latency)
+    states = probe.subscribe("/auv/state", Float64MultiArray)
+    odom = probe.subscribe("/auv/odom", Odometry)
+    assert probe.spin_until(lambda: len(states) > 0, STARTUP)
+    probe.publish("/auv/fin_cmd", Float64(data=-FIN7))
+    probe.spin_for(0.3)
+    assert probe.call(SetBool, "/auv/sim/pause", SetBool.Request(data=False)).success
+    assert probe.spin_until(lambda: states[-1].data[0] > 3.0, 20.0)
+    # the truth: the shared model with the truth constants, in the current, same integrator
+    truth = make_model("paper").with_constants(["thrust*0.95", "c7=-0.01"]).with_current(0.02, 0.05)
+    offline_sim = TruthSimulator(truth)
+    offline_sim.set_fin(-FIN7)
+    by_time = {}
+    for k in range(1, 61):
+        offline_sim.advance(0.05 * k)
+        by_time[round(offline_sim.t, 6)] = offline_sim.state.copy()
+    true = {round(m.data[0], 6): np.array(m.data[1:7]) for m in states}
+    checked = [t for t in true if 0 < t <= 3.0]
+    assert len(checked) > 50
+    for t in checked:
+        np.testing.assert_allclose(true[t], by_time[t], rtol=0, atol=1e-9)
+    # odometry: the true state `latency` earlier, stamped at that instant, plus the seeded noise
+    sensor = SensorModel(noise=DEFAULT_NOISE, latency=latency, seed=seed)
+    compared = 0
+    for msg in odom:
+        stamp = round(t_of(msg.header.stamp), 6)
+        if stamp not in true or stamp <= 0:
+            continue
+        pose, twist = msg.pose.pose, msg.twist.twist
+        theta = 2 * math.atan2(pose.orientation.y, pose.orientation.w)
+        got = np.array([twist.linear.x, twist.linear.z, twist.angular.y, theta, pose.position.x, pose.position.z])
+        np.testing.assert_allclose(got, true[stamp] + sensor.noise_at(t_of(msg.header.stamp)), atol=1e-9)
+        compared += 1
+    assert compared > 40
+    newest_state, newest_odom = states[-1].data[0], max(t_of(m.header.stamp) for m in odom)
+    assert newest_state - newest_odom == pytest.approx(latency, abs=0.051)
+    noise = np.array([m.pose.pose.position.z for m in odom if round(t_of(m.header.stamp), 6) in true]) - \
+        np.array([true[round(t_of(m.header.stamp), 6)][5] for m in odom if round(t_of(m.header.stamp), 6) in true])
+    assert 0.02 < np.std(noise) < 0.1  # 0.05 m depth noise

@@ -1,0 +1,122 @@
+"""Figures of the command line, the demo and the campaigns, in one look (matplotlib, Agg, PNG).
+
+Every figure is made by a function here that takes plain data and a path and writes a PNG.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["new_figure", "save", "campaign_scatter", "campaign_by_coefficient"]
+
+DPI = 110
+
+
+def new_figure(rows: int = 1, cols: int = 1, size=(7.0, 4.5), **kwargs):
+    """(figure, axes) with the package's style: Agg backend, light grid on every axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(rows, cols, figsize=size, squeeze=False, **kwargs)
+    for ax in axes.ravel():
+        ax.grid(True, alpha=0.3)
+    return fig, axes
+
+
+def save(fig, path) -> None:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+
+
+def campaign_scatter(rows, guidance, path, pitch_tolerance: float, time_tolerance: float, title: str = "") -> None:
+    """Pitch error at the surface (deg) against surfacing time / truth optimum, one colour a
+    guidance; the success box drawn; runs that did not surface listed in the legend."""
+    fig, axes = new_figure(size=(7.5, 5.0))
+    ax = axes[0, 0]
+    for i, name in enumerate(guidance):
+        mine = [r for r in rows if r["guidance"] == name]
+        hit = [r for r in mine if r["time_ratio"] is not None and r["pitch_error_deg"] is not None]
+        missing = len(mine) - len(hit)
+        ok = sum(r["success"] for r in mine)
+        ax.scatter([r["time_ratio"] for r in hit], [r["pitch_error_deg"] for r in hit], s=14, alpha=0.7,
+                   color=f"C{i}", label=f"{name}: {ok}/{len(mine)} succeed, {missing} not surfaced "
+                                        "or no truth optimum")
+    ax.axhspan(-pitch_tolerance, pitch_tolerance, xmax=1.0, color="0.85", alpha=0.5, zorder=0)
+    ax.axvline(time_tolerance, color="k", lw=0.8, ls="--")
+    ax.axvline(1.0, color="0.5", lw=0.8)
+    ax.set_xlabel("surfacing time / truth-model optimum t_f*")
+    ax.set_ylabel("pitch at the surface - target (deg)")
+    ax.set_title(title or "Monte-Carlo campaign (grey band: pitch within tolerance; dashed: time limit)")
+    ax.legend(fontsize=8, loc="best")
+    save(fig, path)
+
+
+def _miss(row) -> float:
+    """A run's distance from success: |pitch error| (deg) + 10 |time ratio - 1|; 30 unsurfaced."""
+    if row["pitch_error_deg"] is None or row["time_ratio"] is None:
+        return 30.0
+    return abs(row["pitch_error_deg"]) + 10.0 * abs(row["time_ratio"] - 1.0)
+
+
+def campaign_by_coefficient(rows, guidance, path, panels: int = 8, bins: int = 5, title: str = "") -> None:
+    """Success rate (solid) and median |pitch error| (dashed, right axis) against each constant's
+    factor in ``bins`` bins, for the ``panels`` constants whose factor correlates most with the
+    first guidance's miss (|pitch error| + 10 |time ratio - 1|)."""
+    first = [r for r in rows if r["guidance"] == guidance[0]]
+    names = list(first[0]["factors"]) if first else []
+    if not names:
+        return
+    miss = np.array([_miss(r) for r in first])
+    factors = {name: np.array([r["factors"][name] for r in first]) for name in names}
+
+    def correlation(name):
+        f = factors[name]
+        if np.std(f) == 0 or np.std(miss) == 0:
+            return 0.0
+        return abs(float(np.corrcoef(f, miss)[0, 1]))
+
+    chosen = sorted(names, key=lambda n: -correlation(n))[:panels]
+    low = min(float(np.min(v)) for v in factors.values())
+    high = max(float(np.max(v)) for v in factors.values())
+    edges = np.linspace(low, high, bins + 1) if high > low else np.array([low - 0.5, high + 0.5])
+    centres = 0.5 * (edges[1:] + edges[:-1])
+
+    def binned(name, runs, value):
+        f = np.array([r["factors"][name] for r in runs])
+        v = np.array([value(r) for r in runs], dtype=float)
+        which = np.clip(np.digitize(f, edges) - 1, 0, len(centres) - 1)
+        return np.array([np.nanmedian(v[which == b]) if np.any((which == b) & np.isfinite(v)) else np.nan
+                         for b in range(len(centres))])
+
+    cols = 4
+    nrows = math.ceil(len(chosen) / cols)
+    fig, axes = new_figure(nrows, cols, size=(11.0, 2.8 * nrows))
+    for ax, name in zip(axes.ravel(), chosen):
+        right = ax.twinx()
+        for i, g in enumerate(guidance):
+            runs = [r for r in rows if r["guidance"] == g]
+            rate = [np.mean([r["success"] for r in runs if lo <= r["factors"][name] <= hi] or [np.nan])
+                    for lo, hi in zip(edges[:-1], edges[1:])]
+            ax.plot(centres, rate, "o-", color=f"C{i}", label=f"{g}: success")
+            right.plot(centres, binned(name, runs, lambda r: np.nan if r["pitch_error_deg"] is None
+                                       else abs(r["pitch_error_deg"])), "s--", color=f"C{i}", alpha=0.6,
+                       label=f"{g}: median |pitch error|")
+        ax.set_title(f"{name} (|corr| with miss {correlation(name):.2f})", fontsize=9)
+        ax.set_ylim(-0.05, 1.05)
+        ax.set_xlabel("factor", fontsize=8)
+        right.tick_params(labelsize=7)
+    for ax in axes.ravel()[len(chosen):]:
+        ax.set_visible(False)
+    for row in axes:
+        row[0].set_ylabel("success rate")
+    handles = [line for line in axes[0, 0].get_lines()]
+    axes[0, 0].legend(handles=handles, fontsize=7, loc="upper left")
+    fig.suptitle(title or "success rate and |pitch error| (deg, dashed) by the drawn factor of each constant")
+    save(fig, path)

@@ -19,12 +19,12 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-numba</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>domain_coordinator</exec_depend>  <!-- the demo's private ROS_DOMAIN_ID -->
   <exec_depend>ament_index_python</exec_depend>
-  <!-- numba compiles the integrators; without it the solver falls back to numpy, the PID tuner needs it -->
+  <!-- numba (compiles the integrators; the PID tuner and the simulator need it) has no rosdep key for
+       Ubuntu 24.04: install it with apt (python3-numba) or pip, see README.md -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -35,14 +35,33 @@ class CliError(ValueError):
     """A bad command-line value; reported as one line, exit status 2."""
 
 
-def _parse_vector(text: str) -> np.ndarray:
+#: Options whose value is a comma-separated vector (it may start with a minus sign).
+VECTOR_OPTIONS = ("--x0", "--current")
+
+
+def _parse_vector(text: str, option: str = "--x0") -> np.ndarray:
     try:
         values = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise CliError(f"--x0 must be comma-separated numbers, got {text!r}") from None
+        raise CliError(f"{option} must be comma-separated numbers, got {text!r}") from None
     if not values or not all(math.isfinite(v) for v in values):
-        raise CliError(f"--x0 must hold finite numbers, got {text!r}")
+        raise CliError(f"{option} must hold finite numbers, got {text!r}")
     return np.asarray(values)
+
+
+def _join_vector_values(argv):
+    """``--x0 -1,2`` as ``--x0=-1,2``: argparse takes a value starting with '-' for an option."""
+    out, i = [], 0
+    while i < len(argv):
+        arg = argv[i]
+        if arg in VECTOR_OPTIONS and i + 1 < len(argv) and argv[i + 1].startswith("-") and len(argv[i + 1]) > 1 \
+                and (argv[i + 1][1].isdigit() or argv[i + 1][1] == "."):
+            out.append(f"{arg}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(arg)
+        i += 1
+    return out
 
 
 def _load_options(path):
@@ -116,7 +135,7 @@ def plot_result(result, path: str) -> None:
 
 
 def _cmd_solve(args) -> int:
-    x0 = _parse_vector(args.x0) if args.x0 is not None else None
+    x0 = _parse_vector(args.x0, "--x0") if args.x0 is not None else None
     return _solve_and_report(make_problem(args.problem, x0=x0), args)
 
 
@@ -170,7 +189,31 @@ def _cmd_demo(args) -> int:
         raise CliError(f"--rtf must be in [0.1, 100], got {args.rtf}")
     out = args.out or f"out/demo-{args.model}"
     return run_demo(args.model, args.depth, args.rtf, out, mode=args.mode, tune=not args.no_tune, seed=args.seed,
-                    print_fn=lambda line: print(line, flush=True))
+                    print_fn=lambda line: print(line, flush=True), sim_parameters=_demo_truth(args))
+
+
+def _demo_truth(args) -> dict:
+    """sim_node parameters of the demo's simulated vehicle (validated here: a bad value exits 2)."""
+    from .auv_models import make_model
+    from .campaign import NOISE_LEVELS
+    from .vehicle import SensorModel
+
+    entries = list(args.truth_constants or [])
+    make_model(args.model).with_constants(entries)
+    current = [0.0, 0.0] if args.current is None else _parse_vector(args.current, "--current").tolist()
+    if len(current) != 2:
+        raise CliError(f"--current takes NORTH,DOWN (m/s), got {args.current!r}")
+    sensor = SensorModel(noise=NOISE_LEVELS[args.noise], latency=args.latency, seed=args.noise_seed)
+    params = {}
+    if entries:
+        params["truth_constants"] = entries
+    if any(current):
+        params["current"] = current
+    if sensor.noisy:
+        params.update(odom_noise=list(sensor.noise), noise_seed=sensor.seed)
+    if sensor.latency:
+        params["odom_latency"] = sensor.latency
+    return params
 
 
 def _cmd_tune_pid(args) -> int:
@@ -403,6 +446,13 @@ def build_parser() -> argparse.ArgumentParser:
                            "whose simulated loop surfaces closest to the target")
     demo.add_argument("--no-tune", action="store_true", help="keep pid_node's configured gains (paper model, pid)")
     demo.add_argument("--seed", type=int, default=0, help="seed of the PID tuning (the planner has its own)")
+    demo.add_argument("--truth-constants", nargs="+", metavar="ENTRY",
+                      help="the simulated vehicle differs from the planner's model: sim_node truth_constants, "
+                           "e.g. M_uud*0.9 Z_ww=-144 (a montecarlo run's truth_constants replay it)")
+    demo.add_argument("--current", metavar="NORTH,DOWN", help="water current (m/s), e.g. 0,-0.03")
+    demo.add_argument("--noise", default="none", choices=["none", "default"], help="odometry noise (default none)")
+    demo.add_argument("--noise-seed", type=int, default=0, help="seed of the odometry noise")
+    demo.add_argument("--latency", type=float, default=0.0, help="odometry latency (s, default 0)")
     demo.set_defaults(func=_cmd_demo)
     tune = sub.add_parser("tune-pid", help="tune the pitch PID gains on the surfacing plan (IPSO-SQP, ISE)")
     tune.add_argument("--model", default="paper", choices=["paper", "remus100"])
@@ -445,7 +495,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_vector_values(sys.argv[1:] if argv is None else list(argv)))
     try:
         return args.func(args)
     except (CliError, ValueError) as exc:

@@ -299,7 +299,7 @@ class MissionSummary:
             terminal_depth_error=abs(depth_at_tf),
             solve_time=float(pv["solve_time"]) if "solve_time" in pv else None,
             seed=int(pv["seed"]) if "seed" in pv else None, pid_mode_used=mission.active_mode,
-            gains=mission.gains,
+            gains=mission.gains, simulated_vehicle=mission.extra["sim_node"],
         )
         values["within_tolerance"] = bool(
             surfaced and abs(values["pitch_at_surface_deg"] - target_pitch_deg) <= 2.0
@@ -379,17 +379,20 @@ class MissionSummary:
 
 
 def run_demo(model: str = "paper", depth: float = 50.0, rtf: float = 10.0, out: str = "out/demo",
-             mode: str = "auto", tune: bool = True, seed: int = 0, print_fn=print) -> int:
-    """The ``auv-bangbang demo`` command; returns the exit status (0: surfaced within tolerance)."""
+             mode: str = "auto", tune: bool = True, seed: int = 0, print_fn=print,
+             sim_parameters: Optional[dict] = None) -> int:
+    """The ``auv-bangbang demo`` command; returns the exit status (0: surfaced within tolerance).
+    ``sim_parameters``: the simulated vehicle's differences (truth_constants, current, noise)."""
     out_dir = FilePath(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     try:
-        with Mission(model, depth, rtf, mode, log_dir=str(out_dir / "logs"), progress=print_fn) as mission:
+        with Mission(model, depth, rtf, mode, log_dir=str(out_dir / "logs"), progress=print_fn,
+                     sim_parameters=sim_parameters) as mission:
             mission.plan()
             if tune and mode != "feedforward":
                 mission.tune(seed)
             mission.go()
-            mission.wait_surfaced(sim_timeout=1.5 * mission.planned_t_f + 10.0)
+            mission.wait_surfaced(sim_timeout=2.0 * mission.planned_t_f + 10.0)
             summary = mission.summary()
     except MissionError as exc:
         print_fn(f"auv-bangbang demo: {exc}")

@@ -58,3 +58,22 @@ def test_plan_surfacing_json_paper_model():
 def test_plan_surfacing_rejects_bad_depth():
     out = run("plan-surfacing", "--depth", "-3")
     assert out.returncode == 2 and "below the surface" in out.stderr
+
+
+def test_a_negative_vector_is_taken_in_the_natural_form():
+    spaced = run("solve", "vanderpol", "--x0", "-1,-0.5", "--json")
+    assert spaced.returncode == 0, spaced.stderr
+    data = json.loads(spaced.stdout)
+    assert data["success"] and data["problem"] == "vanderpol"
+    joined = run("solve", "vanderpol", "--x0=-1,-0.5", "--json")
+    assert json.loads(joined.stdout)["t_f"] == data["t_f"]
+
+
+@pytest.mark.parametrize("args, words", [
+    (["demo", "--truth-constants", "M_uud*0.9"], "unknown constant"),
+    (["demo", "--model", "remus100", "--current", "0,0.1,0"], "NORTH,DOWN"),
+    (["demo", "--latency", "-1"], "latency"),
+])
+def test_demo_truth_options_are_checked_before_any_node_starts(args, words):
+    out = run(*args)
+    assert out.returncode == 2 and words in out.stderr, out.stderr

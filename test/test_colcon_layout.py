@@ -20,14 +20,22 @@ NODES = ("sim_node", "planner_node", "pid_node")
 
 @pytest.fixture(scope="module")
 def install_tree(tmp_path_factory):
+    """The README's steps: clone the repository into ws/src/auv_bangbang, colcon build in ws (the
+    committed tree is what gets built, as for a user)."""
     colcon = shutil.which("colcon", path=str(Path(sys.executable).parent))
     assert colcon, "colcon is pinned in requirements.txt"
-    base = tmp_path_factory.mktemp("colcon")
-    result = subprocess.run([colcon, "--log-base", str(base / "log"), "build", "--base-paths", str(SOURCE),
-                             "--build-base", str(base / "build"), "--install-base", str(base / "install")],
-                            cwd=base, capture_output=True, text=True, timeout=600)
+    ws = tmp_path_factory.mktemp("ws")
+    (ws / "src").mkdir()
+    if (SOURCE / ".git").exists():
+        cloned = subprocess.run(["git", "clone", "-q", str(SOURCE), str(ws / "src" / "auv_bangbang")],
+                                capture_output=True, text=True, timeout=120)
+        assert cloned.returncode == 0, cloned.stderr
+    else:  # a source archive: copy it
+        shutil.copytree(SOURCE, ws / "src" / "auv_bangbang", ignore=shutil.ignore_patterns(".venv", "out"))
+    result = subprocess.run([colcon, "build", "--packages-select", "auv_bangbang"], cwd=ws, capture_output=True,
+                            text=True, timeout=600)
     assert result.returncode == 0, result.stdout + result.stderr
-    return base / "install"
+    return ws / "install"
 
 
 def test_install_tree_has_the_ros2_run_layout(install_tree):

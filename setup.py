@@ -23,9 +23,9 @@ setup(
     entry_points={
         "console_scripts": [
             "auv-bangbang = auv_bangbang.cli:main",
-            "sim_node = sim_node.sim_node:main",
-            "planner_node = auv_bangbang.planner_node:main",
-            "pid_node = auv_bangbang.pid_node:main",
+            "sim_node = auv_bangbang.node_main:sim_node",
+            "planner_node = auv_bangbang.node_main:planner_node",
+            "pid_node = auv_bangbang.node_main:pid_node",
         ],
     },
 )

@@ -1,6 +1,7 @@
 """A small process runner for the package's nodes (``ros2 launch`` does not exist here).
 
-Each node runs as its own Python process, ``python -m <module> --ros-args ...``, so the runner
+Each node runs as its own Python process, ``python -m auv_bangbang.node_main <node> --ros-args ...``
+(the same entry point as the installed executables), so the runner
 works the same from a virtual environment with the PyPI wheels and from a full ROS 2 Jazzy
 install.  The environment is inherited whole (the PyPI wheels re-execute Python with their
 library path), with ``ROS_DOMAIN_ID`` set and discovery limited to localhost.  No rclpy here.
@@ -20,12 +21,7 @@ import yaml
 
 __all__ = ["NODE_MODULES", "NodeProcess", "ros_environment", "share_dir", "clean_shared_memory"]
 
-#: Executable name -> Python module with a ``main()``.
-NODE_MODULES = {
-    "sim_node": "sim_node.sim_node",
-    "planner_node": "auv_bangbang.planner_node",
-    "pid_node": "auv_bangbang.pid_node",
-}
+from .node_main import NODE_MODULES, blocked_interrupts
 
 
 def ros_environment(domain_id: int, base: Optional[dict] = None) -> dict:
@@ -78,7 +74,7 @@ class NodeProcess:
         self.name = name
         self.domain_id = int(domain_id)
         # an installed executable (e.g. install/auv_bangbang/lib/auv_bangbang/sim_node) or the module
-        start = [str(executable)] if executable else [sys.executable, "-m", NODE_MODULES[name]]
+        start = [str(executable)] if executable else [sys.executable, "-m", "auv_bangbang.node_main", name]
         self.command = start + ["--ros-args"]
         for path in params_files:
             self.command += ["--params-file", str(path)]
@@ -97,8 +93,9 @@ class NodeProcess:
     def start(self) -> "NodeProcess":
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         self._log = open(self.log_path, "w")
-        self.process = subprocess.Popen(self.command, env=self.env, stdout=self._log,
-                                        stderr=subprocess.STDOUT, start_new_session=True)
+        with blocked_interrupts():  # the node unblocks SIGINT once it can stop cleanly
+            self.process = subprocess.Popen(self.command, env=self.env, stdout=self._log,
+                                            stderr=subprocess.STDOUT, start_new_session=True)
         return self
 
     @property

@@ -109,8 +109,12 @@ class PlannerNode(Node):
     def _warm_up(self):
         """Start the solver process and compile its integrators now, not on the first request."""
         self.worker = PlanWorker()
-        seconds_taken = self.worker.warm_up(self._request(self.model.start, self.params["target_pitch_deg"],
-                                                          self.params["target_depth"], None))
+        try:
+            seconds_taken = self.worker.warm_up(self._request(self.model.start, self.params["target_pitch_deg"],
+                                                              self.params["target_depth"], None))
+        except BaseException:  # stopped (Ctrl-C) or failed while starting: no worker left behind
+            self.worker.shutdown(force=True)
+            raise
         self.get_logger().info(f"solver process ready, integrators compiled in {seconds_taken:.1f} s")
 
     def destroy_node(self):

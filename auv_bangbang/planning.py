@@ -17,6 +17,8 @@ from typing import Optional
 
 import numpy as np
 
+from .node_main import blocked_interrupts
+
 __all__ = ["PLANNER_SEARCH", "SurfacingRequest", "solve_surfacing", "PlanWorker"]
 
 
@@ -125,10 +127,17 @@ class PlanWorker:
         self.solve(SurfacingRequest(**{**asdict(request), "options": tiny}), timeout)
         return time.perf_counter() - started
 
+    def _submit(self, request):
+        # a Ctrl-C reaches the whole process group: the worker (started by the first submit) is
+        # born with SIGINT blocked (the mask is inherited through exec), so it cannot die in its
+        # own start-up; the node's handlers are untouched, a SIGINT meanwhile is only delayed
+        with blocked_interrupts():
+            return self._pool.submit(solve_surfacing, request)
+
     def solve(self, request: SurfacingRequest, timeout: float) -> dict:
         """The worker's answer; on a timeout or a dead worker, a fresh worker and RuntimeError."""
         self._busy = True
-        future = self._pool.submit(solve_surfacing, request)
+        future = self._submit(request)
         try:
             return future.result(timeout=timeout)
         except Exception as exc:  # noqa: BLE001 - timeout, broken pool, pickling: restart, report

@@ -14,12 +14,14 @@ from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 import rclpy
+import rclpy.executors
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 
 from .auv_models import MODELS, AUVModel, make_model
+from .node_main import stop_requested
 
 __all__ = ["Param", "ParameterSet", "MODEL_PARAMS", "model_from_parameters", "diagnostic_array",
            "run_node", "OK", "WARN", "ERROR"]
@@ -197,20 +199,36 @@ def diagnostic_array(stamp, name: str, level, message: str, values: dict, hardwa
 
 
 def run_node(factory: Callable, args=None, executor_factory: Optional[Callable] = None) -> int:
-    """Init rclpy, build the node (an invalid configuration exits 1 with its reason), spin, shut down."""
+    """Init rclpy, build the node, spin, shut down; the exit status.
+
+    An invalid configuration exits 1 with its reason.  Ctrl-C or SIGTERM at any moment (while
+    the node is built, while it spins) exits 0 without a traceback: rclpy's signal handler shuts
+    the context down, and whatever that interrupts (creating a timer, waiting) is the stop.
+    """
     rclpy.init(args=args)
+    node = None
+    code = 0
     try:
+        if stop_requested():  # a stop that came just before rclpy's handlers were in place
+            return 0
         node = factory()
-    except ValueError as exc:
-        rclpy.logging.get_logger("auv_bangbang").fatal(f"invalid configuration: {exc}")
-        rclpy.try_shutdown()
-        return 1
-    executor = executor_factory() if executor_factory else None
-    try:
-        rclpy.spin(node, executor=executor)
+        executor = executor_factory() if executor_factory else rclpy.executors.SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except ValueError as exc:
+        if rclpy.ok():
+            rclpy.logging.get_logger("auv_bangbang").fatal(f"invalid configuration: {exc}")
+            code = 1
+    except Exception:  # noqa: BLE001 - an error is a bug unless the context was shut down under it
+        if rclpy.ok():
+            raise
     finally:
-        node.destroy_node()
+        try:
+            if node is not None:
+                node.destroy_node()
+        except Exception:  # noqa: BLE001 - destroying after a shutdown may fail; nothing is left to do
+            pass
         rclpy.try_shutdown()
-    return 0
+    return code

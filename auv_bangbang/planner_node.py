@@ -49,6 +49,8 @@ PLANNER_PARAMS = MODEL_PARAMS + (
     Param("target_pitch_deg", 10.0, "Pitch at the nest (deg): the default goal.", -45.0, 45.0),
     Param("path_spacing", 0.1, "Time between poses of the returned path (s).", 0.005, 5.0),
     Param("world_frame", "odom_ned", "Frame of the plan and of given start poses."),
+    Param("odom_wait", 5.0, "A plan from the live state asked for before the first odometry waits this long "
+          "for it (s of wall time), then fails with the reason.", 0.0, 600.0),
     Param("n_particles", PLANNER_SEARCH["n_particles"], "IPSO swarm size.", 2, 1000),
     Param("c1", PLANNER_SEARCH["c1"], "IPSO cognitive coefficient.", 0.0, 4.0),
     Param("c2", PLANNER_SEARCH["c2"], "IPSO social coefficient.", 0.0, 4.0),
@@ -83,6 +85,7 @@ class PlannerNode(Node):
         self.constants = tuple(e for e in self.params["model_constants"] if e.strip())
         self.odom = None
         self.odom_lock = threading.Lock()
+        self.odom_seen = threading.Event()
         self.requests = 0
         io_group = MutuallyExclusiveCallbackGroup()
         self.path_pub = self.create_publisher(Path, "auv/plan/path", LATCHED)
@@ -124,6 +127,7 @@ class PlannerNode(Node):
     def _on_odom(self, msg: Odometry):
         with self.odom_lock:
             self.odom = msg
+        self.odom_seen.set()
 
     def _request(self, x0, pitch_deg, depth, tolerance) -> SurfacingRequest:
         p = self.params.values
@@ -143,11 +147,12 @@ class PlannerNode(Node):
         """(start state, plan start time s, description)."""
         start = request.start
         if not start.header.frame_id:
+            wait = self.params["odom_wait"]
+            if not self.odom_seen.wait(wait):  # odometry keeps arriving meanwhile (its own callback group)
+                raise PlanRequestError(f"no odometry received on auv/odom within odom_wait = {wait:g} s: give a "
+                                       "start pose or start the simulator")
             with self.odom_lock:
                 odom = self.odom
-            if odom is None:
-                raise PlanRequestError("no odometry received on auv/odom yet: give a start pose or "
-                                       "start the simulator")
             x0 = odometry_state(odom)
             if not np.all(np.isfinite(x0)):
                 raise PlanRequestError(f"the latest odometry is not finite: {x0.tolist()}")

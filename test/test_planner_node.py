@@ -100,7 +100,7 @@ def test_plans_from_the_live_vehicle_state(launch, probe, core_answer):
 
 
 def test_bad_requests_fail_with_a_reason_and_the_next_succeeds(launch, probe):
-    planner = launch("planner_node")
+    planner = launch("planner_node", odom_wait=0.5)
     diagnostics = probe.subscribe("/diagnostics", DiagnosticArray)
     bad = {
         "non-finite": pose_request(depth=math.nan),
@@ -151,3 +151,16 @@ def test_parameters_out_of_range_are_rejected(launch, probe):
     assert probe.set_parameters("planner_node", {"seed": 3})[0].successful
     assert not pending.done()
     assert probe.spin_until(pending.done, SOLVE) and len(pending.result().plan.poses) > 100
+
+
+def test_a_live_plan_asked_for_before_odometry_waits_for_it(launch, probe):
+    launch("planner_node", odom_wait=90.0)
+    assert probe.wait_for_service(GetPlan, "/auv/plan_surfacing", 90.0)
+    client = probe.node.create_client(GetPlan, "/auv/plan_surfacing")
+    future = client.call_async(GetPlan.Request())  # live odometry: none yet
+    probe.spin_for(1.0)
+    assert not future.done()  # waiting, not failed at once
+    launch("sim_node", start_paused=True, start_depth=40.0)
+    assert probe.spin_until(future.done, 90.0)
+    plan = future.result().plan
+    assert len(plan.poses) > 100 and plan.poses[0].pose.position.z == pytest.approx(40.0)

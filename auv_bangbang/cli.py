@@ -107,33 +107,6 @@ def _format_result(result) -> str:
     return "\n".join(lines)
 
 
-def plot_result(result, path: str) -> None:
-    """States and control against time (the paper's Figs. 2-4) to a PNG file."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    p = result.problem
-    t = result.time_grid(600)
-    x = result.sample(t)
-    u = result.control_at(t)
-    fig, axes = plt.subplots(p.n_states + 1, 1, sharex=True, figsize=(7, 1.8 * (p.n_states + 1)))
-    for i, ax in enumerate(axes[:-1]):
-        ax.plot(t, x[:, i] * p.state_scale[i])
-        unit = f" ({p.state_units[i]})" if p.state_units[i] else ""
-        ax.set_ylabel(p.state_names[i] + unit)
-        ax.grid(True, alpha=0.3)
-    axes[-1].step(t, u * p.control_scale, where="post", color="C3")
-    axes[-1].set_ylabel(p.control_name + (f" ({p.control_unit})" if p.control_unit else ""))
-    axes[-1].set_xlabel("time (s)")
-    axes[-1].grid(True, alpha=0.3)
-    axes[0].set_title(f"{p.name}: t_f = {result.t_f:.6f} s, {result.n_switches} switch(es)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
 def _cmd_solve(args) -> int:
     x0 = _parse_vector(args.x0, "--x0") if args.x0 is not None else None
     return _solve_and_report(make_problem(args.problem, x0=x0), args)
@@ -147,7 +120,9 @@ def _solve_and_report(problem, args) -> int:
     else:
         print(_format_result(result))
     if args.plot and result.success:
-        plot_result(result, args.plot)
+        from .plots import solution_plot
+
+        solution_plot(result, args.plot)
         if not args.json:
             print(f"plot written to {args.plot}")
     return 0 if result.success else 1
@@ -283,40 +258,12 @@ def _cmd_tune_pid(args) -> int:
         if not args.json:
             print(f"parameters written to {args.write}")
     if args.plot:
-        _plot_tracking(runs, reference, args.plot)
+        from .plots import tracking_plot
+
+        tracking_plot(runs, reference, args.plot)
         if not args.json:
             print(f"plot written to {args.plot}")
     return 0 if tuned.success and tuned.ise <= runs["paper"].ise else 1
-
-
-def _plot_tracking(runs, reference, path):
-    """Tracking error, pitch, depth and fin against time (the paper's Figs. 13-15), to surfacing."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(4, 1, sharex=True, figsize=(7, 8))
-    t = reference.times
-    axes[1].plot(t, np.degrees(reference.pitch), "k--", label="planned")
-    for label, run in runs.items():
-        hit = run.surfacing()
-        keep = run.times <= (hit[0] if hit else np.inf)
-        t_run, states = run.times[keep], run.states[keep]
-        axes[0].plot(t_run, np.degrees(run.error[keep]), label=f"{label} gains (ISE {run.ise:.3g})")
-        axes[1].plot(t_run, np.degrees(states[:, 3]), label=label)
-        axes[2].plot(t_run, states[:, 5], label=label)
-        axes[3].step(t_run, np.degrees(run.fin[keep]), where="post", label=label)
-    for ax, name in zip(axes, ("pitch error (deg)", "pitch (deg)", "depth (m)", "fin (deg)")):
-        ax.set_ylabel(name)
-        ax.grid(True, alpha=0.3)
-        ax.axvline(reference.final_time, color="0.6", lw=0.8)
-    axes[0].legend(fontsize=8)
-    axes[2].invert_yaxis()
-    axes[-1].set_xlabel("time (s)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _cmd_montecarlo(args) -> int:

@@ -341,41 +341,10 @@ class MissionSummary:
         self.plot(out / "mission.png")
 
     def plot(self, path: FilePath) -> None:
-        """Fin, pitch vs reference, pitch rate, surge, depth, heave, x and the tracking error."""
-        import matplotlib
+        """The mission figure (:func:`auv_bangbang.plots.mission_plot`)."""
+        from .plots import mission_plot
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        end = self.values["surfacing_time"]
-        run = self.run if end is None else self.run[self.run[:, 0] <= end + 0.5]  # the state is held after
-        t = run[:, 0]
-        deg = 180.0 / math.pi
-        panels = [("fin (deg)", run[:, 7] * deg, None), ("pitch (deg)", run[:, 4] * deg, self.plan[:, 1] * deg),
-                  ("pitch rate (deg/s)", run[:, 3] * deg, None), ("surge u (m/s)", run[:, 1], None),
-                  ("depth (m)", run[:, 6], self.plan[:, 2]), ("heave w (m/s)", run[:, 2], None),
-                  ("x (m)", run[:, 5], self.plan[:, 3]), ("pitch error (deg)", run[:, 9] * deg, None)]
-        fig, axes = plt.subplots(4, 2, sharex=True, figsize=(11, 9))
-        for ax, (label, values, planned) in zip(axes.T.ravel(), panels):
-            if label.startswith("fin"):
-                ax.step(t, values, where="post", label="commanded (applied)")
-            else:
-                ax.plot(t, values, label="vehicle")
-            if planned is not None:
-                ax.plot(self.plan[:, 0], planned, "k--", lw=1, label="plan")
-                ax.legend(fontsize=8)
-            ax.set_ylabel(label)
-            ax.grid(True, alpha=0.3)
-        axes.T.ravel()[4].invert_yaxis()
-        for ax in axes[-1]:
-            ax.set_xlabel("time since plan start (s)")
-        v = self.values
-        fig.suptitle(f"{v['model']}: surfacing from {v['depth']:g} m, planned t_f {v['planned_t_f']:.2f} s, "
-                     f"surfaced {'at ' + format(v['surfacing_time'], '.2f') + ' s' if v['surfaced'] else 'NO'}, "
-                     f"pid mode {v['pid_mode_used']}")
-        fig.tight_layout()
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
+        mission_plot(self.values, self.run, self.plan, path)
 
 
 def run_demo(model: str = "paper", depth: float = 50.0, rtf: float = 10.0, out: str = "out/demo",

@@ -9,7 +9,8 @@ import math
 
 import numpy as np
 
-__all__ = ["new_figure", "save", "campaign_scatter", "campaign_by_coefficient"]
+__all__ = ["new_figure", "save", "solution_plot", "tracking_plot", "mission_plot", "campaign_scatter",
+           "campaign_by_coefficient"]
 
 DPI = 110
 
@@ -33,6 +34,79 @@ def save(fig, path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
+
+
+def solution_plot(result, path) -> None:
+    """States and control of a solver result against time (the paper's Figs. 2-4)."""
+    p = result.problem
+    t = result.time_grid(600)
+    x = result.sample(t)
+    u = result.control_at(t)
+    fig, axes = new_figure(p.n_states + 1, 1, size=(7.0, 1.8 * (p.n_states + 1)), sharex=True)
+    axes = axes[:, 0]
+    for i, ax in enumerate(axes[:-1]):
+        ax.plot(t, x[:, i] * p.state_scale[i])
+        unit = f" ({p.state_units[i]})" if p.state_units[i] else ""
+        ax.set_ylabel(p.state_names[i] + unit)
+    axes[-1].step(t, u * p.control_scale, where="post", color="C3")
+    axes[-1].set_ylabel(p.control_name + (f" ({p.control_unit})" if p.control_unit else ""))
+    axes[-1].set_xlabel("time (s)")
+    axes[0].set_title(f"{p.name}: t_f = {result.t_f:.6f} s, {result.n_switches} switch(es)")
+    save(fig, path)
+
+
+def tracking_plot(runs, reference, path) -> None:
+    """Tracking error, pitch, depth and fin of closed-loop runs {label: TrackingRun} against time
+    (the paper's Figs. 13-15), each to its surfacing."""
+    fig, axes = new_figure(4, 1, size=(7.0, 8.0), sharex=True)
+    axes = axes[:, 0]
+    axes[1].plot(reference.times, np.degrees(reference.pitch), "k--", label="planned")
+    for label, run in runs.items():
+        hit = run.surfacing()
+        keep = run.times <= (hit[0] if hit else np.inf)
+        t_run, states = run.times[keep], run.states[keep]
+        axes[0].plot(t_run, np.degrees(run.error[keep]), label=f"{label} gains (ISE {run.ise:.3g})")
+        axes[1].plot(t_run, np.degrees(states[:, 3]), label=label)
+        axes[2].plot(t_run, states[:, 5], label=label)
+        axes[3].step(t_run, np.degrees(run.fin[keep]), where="post", label=label)
+    for ax, name in zip(axes, ("pitch error (deg)", "pitch (deg)", "depth (m)", "fin (deg)")):
+        ax.set_ylabel(name)
+        ax.axvline(reference.final_time, color="0.6", lw=0.8)
+    axes[0].legend(fontsize=8)
+    axes[2].invert_yaxis()
+    axes[-1].set_xlabel("time (s)")
+    save(fig, path)
+
+
+def mission_plot(values: dict, run, plan, path) -> None:
+    """One mission: fin, pitch and plan, pitch rate, surge, depth, heave, x, pitch error.
+
+    ``run`` columns: t, u, w, q, theta, x, z, fin, theta_ref, error; ``plan``: t, theta, z, x."""
+    end = values["surfacing_time"]
+    run = run if end is None else run[run[:, 0] <= end + 0.5]  # the state is held after
+    t = run[:, 0]
+    deg = 180.0 / math.pi
+    panels = [("fin (deg)", run[:, 7] * deg, None), ("pitch (deg)", run[:, 4] * deg, plan[:, 1] * deg),
+              ("pitch rate (deg/s)", run[:, 3] * deg, None), ("surge u (m/s)", run[:, 1], None),
+              ("depth (m)", run[:, 6], plan[:, 2]), ("heave w (m/s)", run[:, 2], None),
+              ("x (m)", run[:, 5], plan[:, 3]), ("pitch error (deg)", run[:, 9] * deg, None)]
+    fig, axes = new_figure(4, 2, size=(11.0, 9.0), sharex=True)
+    for ax, (label, series, planned) in zip(axes.T.ravel(), panels):
+        if label.startswith("fin"):
+            ax.step(t, series, where="post", label="commanded (applied)")
+        else:
+            ax.plot(t, series, label="vehicle")
+        if planned is not None:
+            ax.plot(plan[:, 0], planned, "k--", lw=1, label="plan")
+            ax.legend(fontsize=8)
+        ax.set_ylabel(label)
+    axes.T.ravel()[4].invert_yaxis()
+    for ax in axes[-1]:
+        ax.set_xlabel("time since plan start (s)")
+    surfaced = f"at {values['surfacing_time']:.2f} s" if values["surfaced"] else "NO"
+    fig.suptitle(f"{values['model']}: surfacing from {values['depth']:g} m, planned t_f {values['planned_t_f']:.2f} s, "
+                 f"surfaced {surfaced}, pid mode {values['pid_mode_used']}")
+    save(fig, path)
 
 
 def campaign_scatter(rows, guidance, path, pitch_tolerance: float, time_tolerance: float, title: str = "") -> None:

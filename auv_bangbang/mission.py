@@ -20,7 +20,14 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from .launch_file import read_launch
 from .launcher import NodeProcess, clean_shared_memory, share_dir
+
+
+def launch_file_path():
+    """The mission's launch file (installed, or in the source tree)."""
+    return share_dir() / "launch" / "surfacing.launch.xml"
+
 
 __all__ = ["Mission", "MissionSummary", "run_demo"]
 
@@ -54,6 +61,12 @@ class Mission:
         self.fixed_domain = domain
         self.extra = {"sim_node": dict(sim_parameters or {}), "pid_node": dict(pid_parameters or {}),
                       "planner_node": {}}
+        # the nodes are those of the launch file a user runs with `ros2 launch`
+        self.launch_nodes = {node.name: node for node in read_launch(launch_file_path(), {"model": model})}
+        for name in ("sim_node", "planner_node", "pid_node"):
+            node = self.launch_nodes.get(name)
+            if node is None or node.exec != name or node.pkg != "auv_bangbang":
+                raise MissionError(f"{launch_file_path()} must start auv_bangbang's {name} under its own name")
         self.started_wall = time.monotonic()
         self.stack = ExitStack()
         self.nodes: dict[str, NodeProcess] = {}
@@ -69,7 +82,8 @@ class Mission:
         self.progress(f"[{time.monotonic() - self.started_wall:6.1f} s] {stage:<9} {text}")
 
     def _parameters(self, name: str) -> dict:
-        common = {"model": self.model, "start_depth": self.depth}
+        """The mission's parameters on top of the launch file's: the demo's loop and start."""
+        common = {"start_depth": self.depth}
         if name == "sim_node":
             own = {**common, "real_time_factor": self.rtf, "start_paused": True, "lockstep": True}
         elif name == "planner_node":
@@ -79,8 +93,9 @@ class Mission:
         return {**own, **self.extra[name]}
 
     def start_node(self, name: str) -> NodeProcess:
-        config = share_dir() / "config" / "auv_bangbang.yaml"
-        node = NodeProcess(name, self.domain, [config], self._parameters(name), log_dir=self.log_dir).start()
+        launched = self.launch_nodes[name]
+        node = NodeProcess(name, self.domain, launched.params_files, {**launched.parameters, **self._parameters(name)},
+                           log_dir=self.log_dir).start()
         self.nodes[name] = node
         return node
 

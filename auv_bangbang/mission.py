@@ -45,12 +45,14 @@ class Mission:
     pid_node mode (``auto``: chosen by :meth:`tune`); ``log_dir`` receives each node's log; ``progress`` (a callable taking one
     line) reports stages.  ``sim_parameters`` and ``pid_parameters`` add to (and override) the
     nodes' parameters, e.g. ``truth_constants`` and ``odom_noise`` for sim_node, gains for pid_node.
+    ``record``: an MCAP file to which every topic the mission sees is written (:mod:`.recording`).
     """
 
     def __init__(self, model: str = "paper", depth: float = 50.0, rtf: float = 10.0,
                  mode: str = "auto", log_dir: Optional[str] = None,
                  progress: Optional[Callable[[str], None]] = None, domain: Optional[int] = None,
-                 sim_parameters: Optional[dict] = None, pid_parameters: Optional[dict] = None):
+                 sim_parameters: Optional[dict] = None, pid_parameters: Optional[dict] = None,
+                 record: Optional[str] = None):
         if not (math.isfinite(depth) and depth > 0):
             raise ValueError(f"depth must be a positive number of metres, got {depth}")
         if not (math.isfinite(rtf) and 0.1 <= rtf <= 100):
@@ -59,6 +61,8 @@ class Mission:
         self.log_dir = log_dir
         self.progress = progress or (lambda line: None)
         self.fixed_domain = domain
+        self.record_path = record
+        self.recorder = None
         self.extra = {"sim_node": dict(sim_parameters or {}), "pid_node": dict(pid_parameters or {}),
                       "planner_node": {}}
         # the nodes are those of the launch file a user runs with `ros2 launch`
@@ -115,6 +119,11 @@ class Mission:
         self.stack.callback(self.stop)
         self.probe = RosProbe(self.domain, name="auv_mission")
         self.stack.callback(self.probe.close)
+        if self.record_path:
+            from .recording import McapRecorder
+
+            self.recorder = McapRecorder(self.record_path)
+            self.stack.callback(self.recorder.close)
         self._record()
         self._wait_ready()
         return self
@@ -123,17 +132,25 @@ class Mission:
         self.stack.close()
 
     def _record(self):
+        """Subscribe to the mission's topics (with a recorder: every topic the nodes use)."""
         from diagnostic_msgs.msg import DiagnosticArray
-        from nav_msgs.msg import Path
-        from std_msgs.msg import Float64MultiArray
+        from nav_msgs.msg import Odometry, Path
+        from rosgraph_msgs.msg import Clock
+        from std_msgs.msg import Float64, Float64MultiArray
         from trajectory_msgs.msg import JointTrajectory
 
         from .ros_probe import LATCHED
 
-        self.states = self.probe.subscribe("/auv/state", Float64MultiArray)
-        self.diagnostics = self.probe.subscribe("/diagnostics", DiagnosticArray)
-        self.paths = self.probe.subscribe("/auv/plan/path", Path, LATCHED)
-        self.schedules = self.probe.subscribe("/auv/plan/fin_schedule", JointTrajectory, LATCHED)
+        topics = [("/auv/state", Float64MultiArray, 10), ("/diagnostics", DiagnosticArray, 10),
+                  ("/auv/plan/path", Path, LATCHED), ("/auv/plan/fin_schedule", JointTrajectory, LATCHED)]
+        if self.recorder is not None:
+            topics += [("/auv/odom", Odometry, 10), ("/auv/fin_cmd", Float64, 10), ("/clock", Clock, 10)]
+        for topic, msg_type, qos in topics:
+            write = None if self.recorder is None else (lambda msg, t=topic: self.recorder.write(t, msg))
+            self.probe.subscribe(topic, msg_type, qos, callback=write)
+        records = self.probe.records
+        self.states, self.diagnostics = records["/auv/state"], records["/diagnostics"]
+        self.paths, self.schedules = records["/auv/plan/path"], records["/auv/plan/fin_schedule"]
 
     def _wait_ready(self):
         from nav_msgs.srv import GetPlan
@@ -371,7 +388,7 @@ def run_demo(model: str = "paper", depth: float = 50.0, rtf: float = 10.0, out: 
     out_dir.mkdir(parents=True, exist_ok=True)
     try:
         with Mission(model, depth, rtf, mode, log_dir=str(out_dir / "logs"), progress=print_fn,
-                     sim_parameters=sim_parameters) as mission:
+                     sim_parameters=sim_parameters, record=str(out_dir / "mission.mcap")) as mission:
             mission.plan()
             if tune and mode != "feedforward":
                 mission.tune(seed)
@@ -385,5 +402,5 @@ def run_demo(model: str = "paper", depth: float = 50.0, rtf: float = 10.0, out: 
     print_fn("\nmission summary")
     print_fn(summary.table())
     print_fn(f"\nwritten: {out_dir / 'summary.json'}, {out_dir / 'run.csv'}, {out_dir / 'plan.csv'}, "
-             f"{out_dir / 'mission.png'}, logs in {out_dir / 'logs'}")
+             f"{out_dir / 'mission.png'}, {out_dir / 'mission.mcap'}, logs in {out_dir / 'logs'}")
     return 0 if summary.values["within_tolerance"] else 1

@@ -116,6 +116,25 @@ def test_demo_command_writes_its_outputs(tmp_path, capsys):
     assert (out / "mission.png").stat().st_size > 10_000
     rows = (out / "run.csv").read_text().splitlines()
     assert rows[0].startswith("t_s,") and len(rows) > 100
+    # the recording: every topic of the mission, decoded from the file's own schemas
+    from test_recording import read_mcap
+
+    by_topic = {}
+    for topic, schema, record, msg in read_mcap(out / "mission.mcap"):
+        by_topic.setdefault(topic, []).append((schema, record, msg))
+    for topic in ("/auv/odom", "/auv/fin_cmd", "/auv/plan/path", "/auv/plan/fin_schedule", "/diagnostics",
+                  "/auv/state", "/clock"):
+        assert by_topic.get(topic), topic
+    odom = [(r.publish_time, m) for s, r, m in by_topic["/auv/odom"]]
+    assert by_topic["/auv/odom"][0][0] == "nav_msgs/msg/Odometry"
+    assert all(t == m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for t, m in odom)
+    assert odom[-1][1].pose.pose.position.z == pytest.approx(0.0, abs=0.5)  # at the surface
+    plan = by_topic["/auv/plan/path"][-1][2]
+    t_f = (plan.poses[-1].header.stamp.sec + plan.poses[-1].header.stamp.nanosec * 1e-9
+           - plan.header.stamp.sec - plan.header.stamp.nanosec * 1e-9)
+    assert t_f == pytest.approx(summary["planned_t_f"], abs=1e-6)
+    assert len(by_topic["/auv/fin_cmd"]) > 100
+    assert any("sim_node" in s.name for _, _, m in by_topic["/diagnostics"] for s in m.status)
     assert cli_main(["demo", "--rtf", "0"]) == 2
 
 

@@ -1,4 +1,5 @@
-"""AUV depth-plane models: state [u, w, q, theta, x, z], control: stern plane (fin) angle.
+"""
+AUV depth-plane models: state [u, w, q, theta, x, z], control: stern plane (fin) angle.
 
 Conventions (SI, radians): u surge and w heave speed (m/s, body frame), q pitch rate (rad/s),
 theta pitch (rad, nose-up positive), x forward position and z depth (m, positive down).
@@ -12,28 +13,76 @@ A positive fin angle pitches the nose DOWN.
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field, replace
+import re
 
 import numpy as np
 
 from .integrate import CompiledDynamics, DivergenceError, simulate_arcs
 from .problem import BangBangProblem
 
-__all__ = ["AUVModel", "make_model", "TABLE_NAMES", "MODELS", "surfacing_problem", "simulate_schedule", "SURFACING_SEARCH",
-           "TABLE_B1_PRINTED", "TABLE_B1_REPAIRED"]
 
-STATE_NAMES = ("surge u", "heave w", "pitch rate q", "pitch theta", "x", "depth z")
+__all__ = [
+    'AUVModel',
+    'make_model',
+    'TABLE_NAMES',
+    'MODELS',
+    'surfacing_problem',
+    'simulate_schedule',
+    'SURFACING_SEARCH',
+    'TABLE_B1_PRINTED',
+    'TABLE_B1_REPAIRED',
+]
+
+STATE_NAMES = ('surge u', 'heave w', 'pitch rate q', 'pitch theta', 'x', 'depth z')
 
 # Table B.I as printed: rows a, b, c; columns 1..11.
-TABLE_B1_PRINTED = np.array([
-    [0.0669, -4.2233e-4, -0.0146, 0.0011, -1.9885, 3.6413, 2.7080e-4, 0.0692, -1.1487e-4, 0.0430, 6.6859e-4],
-    [-9.4496e-4, -0.0327, 1.3998e-6, 0.4716, 9.4575e-4, -0.0173, -0.0089, -0.1820, -0.7010, 0.0149, -6.3966e-4],
-    [-0.0437, 0.0143, 6.4731, -0.0355, 0.0044, -0.0123, -0.0091, -2.3354, 0.0039, -9.4575e-4, -2.9580e-4],
-])
+TABLE_B1_PRINTED = np.array(
+    [
+        [
+            0.0669,
+            -4.2233e-4,
+            -0.0146,
+            0.0011,
+            -1.9885,
+            3.6413,
+            2.7080e-4,
+            0.0692,
+            -1.1487e-4,
+            0.0430,
+            6.6859e-4,
+        ],
+        [
+            -9.4496e-4,
+            -0.0327,
+            1.3998e-6,
+            0.4716,
+            9.4575e-4,
+            -0.0173,
+            -0.0089,
+            -0.1820,
+            -0.7010,
+            0.0149,
+            -6.3966e-4,
+        ],
+        [
+            -0.0437,
+            0.0143,
+            6.4731,
+            -0.0355,
+            0.0044,
+            -0.0123,
+            -0.0091,
+            -2.3354,
+            0.0039,
+            -9.4575e-4,
+            -2.9580e-4,
+        ],
+    ]
+)
 TABLE_B1_REPAIRED = TABLE_B1_PRINTED.copy()
-TABLE_B1_REPAIRED[2, 2] = 6.4731e-3   # c3
-TABLE_B1_REPAIRED[0, 5] = 3.6413e-4   # a6
+TABLE_B1_REPAIRED[2, 2] = 6.4731e-3  # c3
+TABLE_B1_REPAIRED[0, 5] = 3.6413e-4  # a6
 TABLE_B1_REPAIRED[1, 10] = -6.3966e-8  # b11
 
 #: Validity box: beyond these speeds (m/s) or pitch rate (rad/s) the state counts as diverged.
@@ -44,9 +93,25 @@ ABSURD_RATE = 10.0
 # Constants arrays of the compiled right-hand sides (one compiled function per model family:
 # vehicles that differ only in their constants or the water current share the compiled code).
 # paper: the 33 table entries row by row, thrust, current north, current down.
-# remus100: M^-1 row by row (9), W, B, zg, m, the 15 force/moment coefficients, current north, down.
-_REMUS_FORCES = ("X_uu", "X_wq", "X_qq", "X_prop", "Z_ww", "Z_qq", "Z_uw", "Z_uq", "Z_uud",
-                 "M_ww", "M_qq", "M_uw", "M_uq", "M_uud")
+# remus100: M^-1 row by row (9), W, B, zg, m, the 15 force/moment coefficients, current north,
+#
+# down.
+_REMUS_FORCES = (
+    'X_uu',
+    'X_wq',
+    'X_qq',
+    'X_prop',
+    'Z_ww',
+    'Z_qq',
+    'Z_uw',
+    'Z_uq',
+    'Z_uud',
+    'M_ww',
+    'M_qq',
+    'M_uw',
+    'M_uq',
+    'M_uud',
+)
 
 
 def _paper_pointwise(x, fin, out, p):
@@ -58,16 +123,26 @@ def _paper_pointwise(x, fin, out, p):
     t5, t6, t7, t8, t9 = u * w, fin * u * u, q * np.abs(q), w * np.abs(w), q * q
     for row in range(3):
         b = 11 * row
-        out[row] = (p[b] * t0 + p[b + 1] * t1 + p[b + 2] * t2 + p[b + 3] * t3 + p[b + 4] * t4
-                    + p[b + 5] * t5 + p[b + 6] * t6 + p[b + 7] * t7 + p[b + 8] * t8 + p[b + 9] * t9
-                    + p[b + 10] * thrust)
+        out[row] = (
+            p[b] * t0
+            + p[b + 1] * t1
+            + p[b + 2] * t2
+            + p[b + 3] * t3
+            + p[b + 4] * t4
+            + p[b + 5] * t5
+            + p[b + 6] * t6
+            + p[b + 7] * t7
+            + p[b + 8] * t8
+            + p[b + 9] * t9
+            + p[b + 10] * thrust
+        )
     out[3] = q
     out[4] = u * c + w * s + p[34]
     out[5] = -u * s + w * c + p[35]
 
 
 def _remus_pointwise(x, fin, out, p):
-    """Prestero's longitudinal model M [u', w', q'] = [X, Z, M]; kinematics with the water current."""
+    """Evaluate Prestero's model M [u', w', q'] = [X, Z, M] and the kinematics in the current."""
     u, w, q, th = x[0], x[1], x[2], x[3]
     s, c = np.sin(th), np.cos(th)
     W, B, zg, m = p[9], p[10], p[11], p[12]
@@ -75,10 +150,24 @@ def _remus_pointwise(x, fin, out, p):
     Z_ww, Z_qq, Z_uw, Z_uq, Z_uud = p[17], p[18], p[19], p[20], p[21]
     M_ww, M_qq, M_uw, M_uq, M_uud = p[22], p[23], p[24], p[25], p[26]
     fx = -(W - B) * s + X_uu * u * abs(u) + (X_wq - m) * w * q + X_qq * q * q + X_prop
-    fz = ((W - B) * c + Z_ww * w * abs(w) + Z_qq * q * abs(q) + Z_uw * u * w + (Z_uq + m) * u * q
-          + m * zg * q * q + Z_uud * u * u * fin)
-    fm = (-zg * W * s + M_ww * w * abs(w) + M_qq * q * abs(q) + M_uw * u * w + M_uq * u * q
-          - m * zg * w * q + M_uud * u * u * fin)
+    fz = (
+        (W - B) * c
+        + Z_ww * w * abs(w)
+        + Z_qq * q * abs(q)
+        + Z_uw * u * w
+        + (Z_uq + m) * u * q
+        + m * zg * q * q
+        + Z_uud * u * u * fin
+    )
+    fm = (
+        -zg * W * s
+        + M_ww * w * abs(w)
+        + M_qq * q * abs(q)
+        + M_uw * u * w
+        + M_uq * u * q
+        - m * zg * w * q
+        + M_uud * u * u * fin
+    )
     for row in range(3):
         out[row] = p[3 * row] * fx + p[3 * row + 1] * fz + p[3 * row + 2] * fm
     out[3] = q
@@ -91,39 +180,78 @@ _REMUS_RHS = CompiledDynamics(_remus_pointwise)
 
 
 def _paper_constants(params: dict, current) -> np.ndarray:
-    return np.concatenate([np.asarray(params["table"], dtype=float).ravel(), [float(params["thrust"])],
-                           np.asarray(current, dtype=float)])
+    return np.concatenate(
+        [
+            np.asarray(params['table'], dtype=float).ravel(),
+            [float(params['thrust'])],
+            np.asarray(current, dtype=float),
+        ]
+    )
 
 
 def _remus_constants(p: dict, current) -> np.ndarray:
-    m = p["W"] / 9.81
-    zg, Iyy = p["zg"], p["Iyy"]
-    mass = np.array([[m - p["X_ud"], 0.0, m * zg],
-                     [0.0, m - p["Z_wd"], -p["Z_qd"]],
-                     [m * zg, -p["M_wd"], Iyy - p["M_qd"]]])
-    return np.concatenate([np.linalg.inv(mass).ravel(), [p["W"], p["B"], zg, m],
-                           [p[name] for name in _REMUS_FORCES], np.asarray(current, dtype=float)])
+    m = p['W'] / 9.81
+    zg, Iyy = p['zg'], p['Iyy']
+    mass = np.array(
+        [
+            [m - p['X_ud'], 0.0, m * zg],
+            [0.0, m - p['Z_wd'], -p['Z_qd']],
+            [m * zg, -p['M_wd'], Iyy - p['M_qd']],
+        ]
+    )
+    return np.concatenate(
+        [
+            np.linalg.inv(mass).ravel(),
+            [p['W'], p['B'], zg, m],
+            [p[name] for name in _REMUS_FORCES],
+            np.asarray(current, dtype=float),
+        ]
+    )
 
 
-REMUS100 = dict(W=299.0, B=299.0, zg=0.0196, Iyy=3.45, X_ud=-0.93, X_uu=-1.62, X_wq=-35.5,
-                X_qq=-1.93, X_prop=3.86, Z_wd=-35.5, Z_qd=-1.93, Z_ww=-131.0, Z_qq=-0.632,
-                Z_uw=-28.6, Z_uq=-5.22, Z_uud=-9.64, M_wd=-1.93, M_qd=-4.88, M_ww=3.18,
-                M_qq=-188.0, M_uw=24.0, M_uq=-2.0, M_uud=-6.15)
+REMUS100 = {
+    'W': 299.0,
+    'B': 299.0,
+    'zg': 0.0196,
+    'Iyy': 3.45,
+    'X_ud': -0.93,
+    'X_uu': -1.62,
+    'X_wq': -35.5,
+    'X_qq': -1.93,
+    'X_prop': 3.86,
+    'Z_wd': -35.5,
+    'Z_qd': -1.93,
+    'Z_ww': -131.0,
+    'Z_qq': -0.632,
+    'Z_uw': -28.6,
+    'Z_uq': -5.22,
+    'Z_uud': -9.64,
+    'M_wd': -1.93,
+    'M_qd': -4.88,
+    'M_ww': 3.18,
+    'M_qq': -188.0,
+    'M_uw': 24.0,
+    'M_uq': -2.0,
+    'M_uud': -6.15,
+}
 
 
 #: Names of the paper table's entries: rows a, b, c (u', w', q'), columns 1..11.
-TABLE_NAMES = tuple(f"{row}{col}" for row in "abc" for col in range(1, 12))
+TABLE_NAMES = tuple(f'{row}{col}' for row in 'abc' for col in range(1, 12))
 #: Constants that are not hydrodynamic coefficients: REMUS's mass properties (known by weighing)
 #: and, in the paper's table, the hydrostatic columns 1-2 (sin, cos theta: weight and buoyancy)
 #: and the thrust column 11 (an inverse mass); the paper's thrust itself is uncertain.
-NOT_HYDRODYNAMIC = ("W", "B", "zg", "Iyy") + tuple(f"{row}{col}" for row in "abc" for col in (1, 2, 11))
+NOT_HYDRODYNAMIC = ('W', 'B', 'zg', 'Iyy') + tuple(
+    f'{row}{col}' for row in 'abc' for col in (1, 2, 11)
+)
 
-_CONSTANT_ENTRY = re.compile(r"^\s*(\*|[A-Za-z_][A-Za-z_0-9]*)\s*(\*=|\*|=)\s*(\S+)\s*$")
+_CONSTANT_ENTRY = re.compile(r'^\s*(\*|[A-Za-z_][A-Za-z_0-9]*)\s*(\*=|\*|=)\s*(\S+)\s*$')
 
 
 @dataclass(frozen=True)
 class AUVModel:
-    """A depth-plane vehicle model with its fin limit, default start and water current.
+    """
+    A depth-plane vehicle model with its fin limit, default start and water current.
 
     ``params``: the model's constants (``table`` and ``thrust`` for the paper models, the
     Prestero coefficients for REMUS); ``fin_limit`` (rad); ``start`` the default initial
@@ -136,64 +264,87 @@ class AUVModel:
     params: dict
     fin_limit: float
     start: np.ndarray
-    description: str = ""
+    description: str = ''
     current: tuple = (0.0, 0.0)
     dynamics: CompiledDynamics = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
         if not (np.isfinite(self.fin_limit) and 0 < self.fin_limit < np.pi / 2):
-            raise ValueError(f"{self.name}: fin_limit must be in (0, pi/2) rad, got {self.fin_limit}")
+            raise ValueError(
+                f'{self.name}: fin_limit must be in (0, pi/2) rad, got {self.fin_limit}'
+            )
         start = np.asarray(self.start, dtype=float).reshape(-1)
         if start.size != 6 or not np.all(np.isfinite(start)):
-            raise ValueError(f"{self.name}: start must be 6 finite numbers [u, w, q, theta, x, z]")
-        object.__setattr__(self, "start", start)
+            raise ValueError(f'{self.name}: start must be 6 finite numbers [u, w, q, theta, x, z]')
+        object.__setattr__(self, 'start', start)
         current = tuple(float(v) for v in self.current)
         if len(current) != 2 or not all(np.isfinite(current)):
-            raise ValueError(f"{self.name}: current must be two finite numbers [north, down] m/s")
-        object.__setattr__(self, "current", current)
+            raise ValueError(f'{self.name}: current must be two finite numbers [north, down] m/s')
+        object.__setattr__(self, 'current', current)
         if self.dynamics is None:
-            if self.name.startswith("paper"):
+            if self.name.startswith('paper'):
                 dynamics = _PAPER_RHS.with_params(_paper_constants(self.params, current))
             else:
                 dynamics = _REMUS_RHS.with_params(_remus_constants(self.params, current))
-            object.__setattr__(self, "dynamics", dynamics)
+            object.__setattr__(self, 'dynamics', dynamics)
 
     @property
     def is_paper(self) -> bool:
-        return self.name.startswith("paper")
+        return self.name.startswith('paper')
 
     def constants(self) -> dict:
-        """Every named scalar constant: ``a1`` .. ``c11`` and ``thrust`` (paper), Prestero's names
-        (REMUS 100)."""
+        """
+        Return every named scalar constant.
+
+        Every named scalar constant: ``a1`` .. ``c11`` and ``thrust`` (paper), Prestero's names
+        (REMUS 100).
+        """
         if self.is_paper:
-            return {**dict(zip(TABLE_NAMES, np.asarray(self.params["table"], dtype=float).ravel().tolist())),
-                    "thrust": float(self.params["thrust"])}
+            return {
+                **dict(
+                    zip(
+                        TABLE_NAMES, np.asarray(self.params['table'], dtype=float).ravel().tolist()
+                    )
+                ),
+                'thrust': float(self.params['thrust']),
+            }
         return {k: float(v) for k, v in self.params.items()}
 
     def uncertain_constants(self) -> tuple:
-        """The hydrodynamic coefficients and the thrust: what model mismatch perturbs (paper:
-        table columns 3-10 and ``thrust``; REMUS: all but the mass properties W, B, zg, Iyy)."""
+        """
+        Return the constants that model mismatch perturbs.
+
+        Return the hydrodynamic coefficients and the thrust: what model mismatch perturbs (paper:
+        table columns 3-10 and ``thrust``; REMUS: all but the mass properties W, B, zg, Iyy).
+        """
         return tuple(k for k in self.constants() if k not in NOT_HYDRODYNAMIC)
 
-    def with_params(self, **changes) -> "AUVModel":
-        """A copy with some constants changed (e.g. ``thrust=800``, ``c3=6.5e-3`` or ``B=306``)."""
+    def with_params(self, **changes) -> 'AUVModel':
+        """Return a copy with some constants changed (``thrust=800``, ``c3=6.5e-3``, ``B=306``)."""
         known = self.constants()
-        unknown = set(changes) - set(known) - {"table"}
+        unknown = set(changes) - set(known) - {'table'}
         if unknown:
-            raise ValueError(f"{self.name}: unknown parameter(s) {sorted(unknown)}; known: {', '.join(known)}")
+            raise ValueError(
+                f'{self.name}: unknown parameter(s) {sorted(unknown)}; known: {", ".join(known)}'
+            )
         params = dict(self.params)
         if self.is_paper:
-            table = np.array(changes.pop("table", params["table"]), dtype=float)
+            table = np.array(changes.pop('table', params['table']), dtype=float)
             for key in [k for k in changes if k in TABLE_NAMES]:
                 table.flat[TABLE_NAMES.index(key)] = float(changes.pop(key))
-            params["table"] = table
+            params['table'] = table
         params.update({k: float(v) for k, v in changes.items()})
         return replace(self, params=params, dynamics=None)
 
-    def with_constants(self, entries) -> "AUVModel":
-        """A copy with constants set or scaled by text entries: ``name=value`` sets, ``name*factor``
+    def with_constants(self, entries) -> 'AUVModel':
+        """
+        Return a copy with constants set or scaled by text entries.
+
+        Return a copy with constants set or scaled by text entries: ``name=value`` sets,
+        ``name*factor``
         (or ``name*=factor``) scales, ``*=factor`` (or ``*factor``) scales every uncertain
-        constant (:meth:`uncertain_constants`).  Entries apply in order; blanks are skipped."""
+        constant (:meth:`uncertain_constants`).  Entries apply in order; blanks are skipped.
+        """
         values = self.constants()
         changes = {}
         for entry in entries:
@@ -206,22 +357,27 @@ class AUVModel:
                 name, op, number = match.groups()
                 number = float(number)
             except ValueError:
-                raise ValueError(f"constant entry {entry!r} is not 'name=value', 'name*factor' or '*=factor'") from None
+                raise ValueError(
+                    f"constant entry {entry!r} is not 'name=value', 'name*factor' or '*=factor'"
+                ) from None
             if not np.isfinite(number):
-                raise ValueError(f"constant entry {entry!r} is not finite")
-            if name == "*":
+                raise ValueError(f'constant entry {entry!r} is not finite')
+            if name == '*':
                 for key in self.uncertain_constants():
                     changes[key] = changes.get(key, values[key]) * number
             elif name not in values:
-                raise ValueError(f"{self.name}: unknown constant {name!r} in {entry!r}; known: {', '.join(values)}")
-            elif op == "=":
+                raise ValueError(
+                    f'{self.name}: unknown constant {name!r} in {entry!r}; known: '
+                    f'{", ".join(values)}'
+                )
+            elif op == '=':
                 changes[name] = number
             else:
                 changes[name] = changes.get(name, values[name]) * number
         return self.with_params(**changes) if changes else self
 
-    def with_current(self, north: float = 0.0, down: float = 0.0) -> "AUVModel":
-        """A copy in a constant water current (m/s, north and down)."""
+    def with_current(self, north: float = 0.0, down: float = 0.0) -> 'AUVModel':
+        """Return a copy in a constant water current (m/s, north and down)."""
         return replace(self, current=(north, down), dynamics=None)
 
     def cruise_speed(self) -> float:
@@ -234,43 +390,57 @@ class AUVModel:
         return float(brentq(du, 1e-3, ABSURD_SPEED))
 
 
-def make_model(name: str = "paper", **overrides) -> AUVModel:
-    """A model by name (``paper``, ``paper_literal``, ``remus100``), constants overridable."""
+def make_model(name: str = 'paper', **overrides) -> AUVModel:
+    """Return a model by name (``paper``, ``paper_literal``, ``remus100``), with overrides."""
     deg7 = np.deg2rad(7.0)
-    if name in ("paper", "paper_literal"):
-        table = TABLE_B1_REPAIRED if name == "paper" else TABLE_B1_PRINTED
-        params = dict(table=table.copy(), thrust=797.5)
+    if name in ('paper', 'paper_literal'):
+        table = TABLE_B1_REPAIRED if name == 'paper' else TABLE_B1_PRINTED
+        params = {'table': table.copy(), 'thrust': 797.5}
         start = [6.901, 0, 0, 0, 0, 50.0]
-        desc = ("Eq. 19, Table B.I repaired (c3, a6, b11)" if name == "paper"
-                else "Eq. 19, Table B.I as printed (diverges)")
-    elif name == "remus100":
+        desc = (
+            'Eq. 19, Table B.I repaired (c3, a6, b11)'
+            if name == 'paper'
+            else 'Eq. 19, Table B.I as printed (diverges)'
+        )
+    elif name == 'remus100':
         params = dict(REMUS100)
         start = [1.544, 0, 0, 0, 0, 50.0]
-        desc = "REMUS 100, Prestero (2001) longitudinal model"
+        desc = 'REMUS 100, Prestero (2001) longitudinal model'
     else:
-        raise ValueError(f"unknown model {name!r}; choose one of {sorted(MODELS)}")
-    fin = overrides.pop("fin_limit", deg7)
-    start = overrides.pop("start", start)
+        raise ValueError(f'unknown model {name!r}; choose one of {sorted(MODELS)}')
+    fin = overrides.pop('fin_limit', deg7)
+    start = overrides.pop('start', start)
     model = AUVModel(name=name, params=params, fin_limit=float(fin), start=start, description=desc)
     return model.with_params(**overrides) if overrides else model
 
 
-MODELS = ("paper", "paper_literal", "remus100")
+MODELS = ('paper', 'paper_literal', 'remus100')
 
 
 def simulate_schedule(model: AUVModel, arcs, fins, start=None):
-    """Accurate trajectory of a fin schedule (arc durations s, fin angles rad).
+    """
+    Accurate trajectory of a fin schedule (arc durations s, fin angles rad).
 
     Raises :class:`DivergenceError` if the state leaves the validity box or becomes non-finite.
     """
     x0 = model.start if start is None else np.asarray(start, dtype=float)
-    problem = BangBangProblem(name=model.name, dynamics=model.dynamics, x0=x0, target=np.zeros(6),
-                              u_max=model.fin_limit, constrained=(5,))
+    problem = BangBangProblem(
+        name=model.name,
+        dynamics=model.dynamics,
+        x0=x0,
+        target=np.zeros(6),
+        u_max=model.fin_limit,
+        constrained=(5,),
+    )
     traj = simulate_arcs(problem, arcs, fins)
     samples = traj.sample(np.linspace(0.0, traj.final_time, 400))
-    if (np.any(np.abs(samples[:, :2]) > ABSURD_SPEED) or np.any(np.abs(samples[:, 2]) > ABSURD_RATE)):
-        raise DivergenceError(f"{model.name}: state left the validity box (|speed| > {ABSURD_SPEED} m/s "
-                              f"or |q| > {ABSURD_RATE} rad/s)")
+    if np.any(np.abs(samples[:, :2]) > ABSURD_SPEED) or np.any(
+        np.abs(samples[:, 2]) > ABSURD_RATE
+    ):
+        raise DivergenceError(
+            f'{model.name}: state left the validity box (|speed| > {ABSURD_SPEED} m/s '
+            f'or |q| > {ABSURD_RATE} rad/s)'
+        )
     return traj
 
 
@@ -279,13 +449,29 @@ def simulate_schedule(model: AUVModel, arcs, fins, start=None):
 #: switches, screen 4 personal bests and skip the per-structure cuts (later structures are still
 #: cut at the incumbent): about 8x faster than the paper's search from 4 switches, the same answers
 #: in the checks (paper from 30/50/80 m, remus100 from 50 m; 6/6 seeds at 50 m).
-SURFACING_SEARCH = dict(initial_switches=1, max_switches=3, n_screen=4, n_cuts=0, first_signs=(-1, 1))
+SURFACING_SEARCH = {
+    'initial_switches': 1,
+    'max_switches': 3,
+    'n_screen': 4,
+    'n_cuts': 0,
+    'first_signs': (-1, 1),
+}
 
 
-def surfacing_problem(model: AUVModel, depth: float = 50.0, pitch_deg: float = 10.0, start=None,
-                      arc_upper=None, arc_lower: float = 1e-6, target_depth: float = 0.0,
-                      tolerance=None) -> BangBangProblem:
-    """Minimum-time surfacing: from ``depth`` (m) to z = ``target_depth`` (default 0, the
+def surfacing_problem(
+    model: AUVModel,
+    depth: float = 50.0,
+    pitch_deg: float = 10.0,
+    start=None,
+    arc_upper=None,
+    arc_lower: float = 1e-6,
+    target_depth: float = 0.0,
+    tolerance=None,
+) -> BangBangProblem:
+    """
+    Build the minimum-time surfacing problem.
+
+    Minimum-time surfacing: from ``depth`` (m) to z = ``target_depth`` (default 0, the
     surface) with theta = ``pitch_deg``.
 
     w, q and x are free at the end; depth must stay >= 0 until the end; fin +-fin_limit.
@@ -294,7 +480,7 @@ def surfacing_problem(model: AUVModel, depth: float = 50.0, pitch_deg: float = 1
     paper's), 100 s for REMUS 100, which is about five times slower.  ``tolerance``: the
     allowed terminal error (default 1e-6, REMUS 1e-4).
     """
-    remus = model.name == "remus100"
+    remus = model.name == 'remus100'
     if arc_upper is None:
         arc_upper = 100.0 if remus else 30.0
     if start is None:
@@ -303,29 +489,49 @@ def surfacing_problem(model: AUVModel, depth: float = 50.0, pitch_deg: float = 1
     else:
         x0 = np.asarray(start, dtype=float).reshape(-1)
     if x0.size != 6 or not np.all(np.isfinite(x0)):
-        raise ValueError("surfacing: the start must be 6 finite numbers [u, w, q, theta, x, z]")
+        raise ValueError('surfacing: the start must be 6 finite numbers [u, w, q, theta, x, z]')
     if not np.isfinite(pitch_deg) or abs(pitch_deg) >= 60:
-        raise ValueError(f"surfacing: target pitch must be finite and within +-60 deg, got {pitch_deg}")
+        raise ValueError(
+            f'surfacing: target pitch must be finite and within +-60 deg, got {pitch_deg}'
+        )
     if x0[5] <= 0:
-        raise ValueError(f"surfacing: the start must be below the surface (depth > 0), got {x0[5]} m")
+        raise ValueError(
+            f'surfacing: the start must be below the surface (depth > 0), got {x0[5]} m'
+        )
     if not (np.isfinite(target_depth) and 0.0 <= target_depth < x0[5]):
-        raise ValueError(f"surfacing: the target depth must be in [0, start depth {x0[5]:g}) m, "
-                         f"got {target_depth}")
+        raise ValueError(
+            f'surfacing: the target depth must be in [0, start depth {x0[5]:g}) m, '
+            f'got {target_depth}'
+        )
     if not (np.isfinite(arc_lower) and np.isfinite(arc_upper) and 0 < arc_lower < arc_upper):
-        raise ValueError(f"surfacing: arc bounds must satisfy 0 < lower < upper, got {arc_lower}, {arc_upper}")
+        raise ValueError(
+            f'surfacing: arc bounds must satisfy 0 < lower < upper, got {arc_lower}, {arc_upper}'
+        )
     if tolerance is None:
         # REMUS is open-loop unstable in heave-pitch: over ~50 s arcs fixed-step RK4 and
         # DOP853 drift apart by ~3e-5 (m, rad), so its check uses 1e-4 (0.1 mm, 0.006 deg)
         tolerance = 1e-4 if remus else 1e-6
     if not (np.isfinite(tolerance) and tolerance > 0):
-        raise ValueError(f"surfacing: the terminal tolerance must be > 0, got {tolerance}")
+        raise ValueError(f'surfacing: the terminal tolerance must be > 0, got {tolerance}')
     deg = 180.0 / np.pi
     return BangBangProblem(
-        name=f"surfacing-{model.name}", dynamics=model.dynamics, x0=x0,
-        target=(0, 0, 0, np.deg2rad(pitch_deg), 0, target_depth), constrained=(3, 5),
-        u_max=model.fin_limit, arc_bounds=(arc_lower, arc_upper), path_lower={5: 0.0}, state_names=STATE_NAMES,
-        state_units=("m/s", "m/s", "deg/s", "deg", "m", "m"), state_scale=(1, 1, deg, deg, 1, 1),
-        control_name="fin", control_scale=deg, control_unit="deg",
-        terminal_tolerance=float(tolerance), swarm_step=0.1,
+        name=f'surfacing-{model.name}',
+        dynamics=model.dynamics,
+        x0=x0,
+        target=(0, 0, 0, np.deg2rad(pitch_deg), 0, target_depth),
+        constrained=(3, 5),
+        u_max=model.fin_limit,
+        arc_bounds=(arc_lower, arc_upper),
+        path_lower={5: 0.0},
+        state_names=STATE_NAMES,
+        state_units=('m/s', 'm/s', 'deg/s', 'deg', 'm', 'm'),
+        state_scale=(1, 1, deg, deg, 1, 1),
+        control_name='fin',
+        control_scale=deg,
+        control_unit='deg',
+        terminal_tolerance=float(tolerance),
+        swarm_step=0.1,
         accurate_step=2e-3 if remus else 5e-3,
-        description=f"{model.description}: from {x0[5]:g} m to {target_depth:g} m at {pitch_deg:g} deg pitch")
+        description=f'{model.description}: from {x0[5]:g} m to {target_depth:g} m at '
+        f'{pitch_deg:g} deg pitch',
+    )

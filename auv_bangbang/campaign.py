@@ -1,4 +1,5 @@
-"""Monte-Carlo campaigns: many missions, each on a vehicle drawn at random, flown offline.
+"""
+Monte-Carlo campaigns: many missions, each on a vehicle drawn at random, flown offline.
 
 A campaign is a list of :class:`Draw` (per run: a factor for every uncertain constant of the
 model, a vertical current, a noise seed) made from one seed, so the same seed gives the same
@@ -14,63 +15,102 @@ target and in at most ``TIME_TOLERANCE`` times ``t_f*``.
 
 from __future__ import annotations
 
+from concurrent.futures import as_completed, ProcessPoolExecutor
+from dataclasses import dataclass, replace
 import math
 import multiprocessing
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, replace
 from typing import Callable, Optional, Sequence
 
 import numpy as np
 
-from .closed_loop import GUIDANCE, MissionSetup, fly_mission, planner_request, truth_model
+from .closed_loop import fly_mission, GUIDANCE, MissionSetup, planner_request, truth_model
 from .planning import solve_surfacing
 from .tracking import TrackerSettings
 from .vehicle import DEFAULT_NOISE, SensorModel
 
-__all__ = ["CampaignConfig", "Draw", "draw_runs", "prepare_setup", "run_draw", "run_campaign", "summarize",
-           "PITCH_TOLERANCE_DEG", "TIME_TOLERANCE", "NOISE_LEVELS"]
+
+__all__ = [
+    'CampaignConfig',
+    'Draw',
+    'draw_runs',
+    'prepare_setup',
+    'run_draw',
+    'run_campaign',
+    'summarize',
+    'PITCH_TOLERANCE_DEG',
+    'TIME_TOLERANCE',
+    'NOISE_LEVELS',
+]
 
 PITCH_TOLERANCE_DEG = 2.0
 TIME_TOLERANCE = 1.05
-NOISE_LEVELS = {"none": (0.0,) * 6, "default": DEFAULT_NOISE}
+NOISE_LEVELS = {'none': (0.0,) * 6, 'default': DEFAULT_NOISE}
 
 
 @dataclass(frozen=True)
 class CampaignConfig:
-    """A campaign's settings.  ``uncertainty`` u: every uncertain constant times an independent
+    """
+    Hold a campaign's settings.
+
+    A campaign's settings.  ``uncertainty`` u: every uncertain constant times an independent
     factor uniform in [1 - u, 1 + u]; ``current`` c: a vertical current uniform in [-c, c] m/s;
     ``noise``: ``none`` or ``default`` (:data:`~auv_bangbang.vehicle.DEFAULT_NOISE`);
-    ``latency`` (s) of the odometry; ``guidance``: the schemes flown on every draw."""
+    ``latency`` (s) of the odometry; ``guidance``: the schemes flown on every draw.
+    """
 
-    model: str = "paper"
+    model: str = 'paper'
     depth: float = 50.0
     runs: int = 200
     seed: int = 0
     uncertainty: float = 0.1
     current: float = 0.05
-    noise: str = "default"
+    noise: str = 'default'
     latency: float = 0.0
-    guidance: tuple = ("open_loop",)
+    guidance: tuple = ('open_loop',)
     target_pitch_deg: float = 10.0
 
     def __post_init__(self):
         from .auv_models import MODELS
 
         checks = [
-            (self.model in MODELS and self.model != "paper_literal", f"model must be paper or remus100, got {self.model!r}"),
-            (math.isfinite(self.depth) and self.depth > 0, f"depth must be a positive number of metres, got {self.depth}"),
-            (int(self.runs) == self.runs and self.runs >= 1, f"runs must be a whole number >= 1, got {self.runs}"),
-            (int(self.seed) == self.seed and self.seed >= 0, f"seed must be a whole number >= 0, got {self.seed}"),
-            (math.isfinite(self.uncertainty) and 0 <= self.uncertainty < 1,
-             f"uncertainty must be in [0, 1) (a relative spread), got {self.uncertainty}"),
-            (math.isfinite(self.current) and 0 <= self.current <= 2,
-             f"current must be a magnitude in [0, 2] m/s, got {self.current}"),
-            (self.noise in NOISE_LEVELS, f"noise must be one of {sorted(NOISE_LEVELS)}, got {self.noise!r}"),
-            (math.isfinite(self.latency) and 0 <= self.latency <= 10, f"latency must be in [0, 10] s, got {self.latency}"),
-            (len(self.guidance) >= 1 and all(g in GUIDANCE for g in self.guidance),
-             f"guidance must be among {GUIDANCE}, got {list(self.guidance)}"),
+            (
+                self.model in MODELS and self.model != 'paper_literal',
+                f'model must be paper or remus100, got {self.model!r}',
+            ),
+            (
+                math.isfinite(self.depth) and self.depth > 0,
+                f'depth must be a positive number of metres, got {self.depth}',
+            ),
+            (
+                int(self.runs) == self.runs and self.runs >= 1,
+                f'runs must be a whole number >= 1, got {self.runs}',
+            ),
+            (
+                int(self.seed) == self.seed and self.seed >= 0,
+                f'seed must be a whole number >= 0, got {self.seed}',
+            ),
+            (
+                math.isfinite(self.uncertainty) and 0 <= self.uncertainty < 1,
+                f'uncertainty must be in [0, 1) (a relative spread), got {self.uncertainty}',
+            ),
+            (
+                math.isfinite(self.current) and 0 <= self.current <= 2,
+                f'current must be a magnitude in [0, 2] m/s, got {self.current}',
+            ),
+            (
+                self.noise in NOISE_LEVELS,
+                f'noise must be one of {sorted(NOISE_LEVELS)}, got {self.noise!r}',
+            ),
+            (
+                math.isfinite(self.latency) and 0 <= self.latency <= 10,
+                f'latency must be in [0, 10] s, got {self.latency}',
+            ),
+            (
+                len(self.guidance) >= 1 and all(g in GUIDANCE for g in self.guidance),
+                f'guidance must be among {GUIDANCE}, got {list(self.guidance)}',
+            ),
         ]
         for ok, message in checks:
             if not ok:
@@ -79,7 +119,7 @@ class CampaignConfig:
 
 @dataclass(frozen=True)
 class Draw:
-    """One run's vehicle: ``factors`` {constant: factor}, ``current_down`` (m/s), ``noise_seed``."""
+    """One run's vehicle: ``factors`` {constant: factor}, ``current_down`` m/s, ``noise_seed``."""
 
     index: int
     factors: dict
@@ -88,69 +128,130 @@ class Draw:
 
     @property
     def truth_constants(self) -> tuple:
-        """The draw as ``sim_node`` ``truth_constants`` entries (exact: floats in repr form)."""
-        return tuple(f"{name}*{factor!r}" for name, factor in self.factors.items())
+        """Return the draw as ``sim_node`` ``truth_constants`` entries (floats in repr form)."""
+        return tuple(f'{name}*{factor!r}' for name, factor in self.factors.items())
 
 
 def draw_runs(config: CampaignConfig, constants: Sequence[str]) -> list:
-    """The campaign's draws, from ``config.seed`` alone (``constants``: the uncertain names)."""
+    """Return the campaign's draws from ``config.seed`` alone (``constants``: uncertain names)."""
     rng = np.random.default_rng(config.seed)
     u, c = config.uncertainty, config.current
     draws = []
     for index in range(config.runs):
-        factors = rng.uniform(1.0 - u, 1.0 + u, size=len(constants)) if u > 0 else np.ones(len(constants))
+        factors = (
+            rng.uniform(1.0 - u, 1.0 + u, size=len(constants))
+            if u > 0
+            else np.ones(len(constants))
+        )
         current = float(rng.uniform(-c, c)) if c > 0 else 0.0
-        draws.append(Draw(index=index, factors=dict(zip(constants, (float(f) for f in factors))),
-                          current_down=current, noise_seed=int(rng.integers(0, 2**31 - 1))))
+        draws.append(
+            Draw(
+                index=index,
+                factors=dict(zip(constants, (float(f) for f in factors))),
+                current_down=current,
+                noise_seed=int(rng.integers(0, 2**31 - 1)),
+            )
+        )
     return draws
 
 
 def prepare_setup(config: CampaignConfig, seed: int = 0) -> tuple:
-    """(the base :class:`MissionSetup`, the tuning report): the controller is chosen and tuned once,
-    on the nominal plan from the nominal start, as the demo does (``--mode auto``)."""
-    from .pid import Reference, choose_controller
+    """
+    Build the base mission setup and tune its controller once.
 
-    base = MissionSetup(model=config.model, depth=config.depth, target_pitch_deg=config.target_pitch_deg)
+    (the base :class:`MissionSetup`, the tuning report): the controller is chosen and tuned once,
+    on the nominal plan from the nominal start, as the demo does (``--mode auto``).
+    """
+    from .pid import choose_controller, Reference
+
+    base = MissionSetup(
+        model=config.model, depth=config.depth, target_pitch_deg=config.target_pitch_deg
+    )
     nominal = truth_model(base)
     plan = solve_surfacing(planner_request(base, nominal.start))
-    if not plan["success"]:
-        raise ValueError(f"no nominal plan for {config.model} from {config.depth:g} m: {plan['message']}")
-    states = np.asarray(plan["states"])
-    reference = Reference(times=np.asarray(plan["times"]), pitch=states[:, 3],
-                          switch_times=np.asarray([0.0, *plan["switch_times"]]), fins=np.asarray(plan["controls"]))
-    tuned = choose_controller(nominal, reference, start=nominal.start, seed=seed, control_period=1.0 / base.odom_rate)
-    tracker = TrackerSettings(mode=tuned.mode, kp=tuned.gains["kp"], ki=tuned.gains["ki"], kd=tuned.gains["kd"],
-                              reference_rate=bool(tuned.reference_rate), control_rate=base.odom_rate)
-    report = dict(nominal_t_f=plan["t_f"], mode=tuned.mode, gains=tuned.gains, reference_rate=bool(tuned.reference_rate),
-                  ise=tuned.ise)
+    if not plan['success']:
+        raise ValueError(
+            f'no nominal plan for {config.model} from {config.depth:g} m: {plan["message"]}'
+        )
+    states = np.asarray(plan['states'])
+    reference = Reference(
+        times=np.asarray(plan['times']),
+        pitch=states[:, 3],
+        switch_times=np.asarray([0.0, *plan['switch_times']]),
+        fins=np.asarray(plan['controls']),
+    )
+    tuned = choose_controller(
+        nominal, reference, start=nominal.start, seed=seed, control_period=1.0 / base.odom_rate
+    )
+    tracker = TrackerSettings(
+        mode=tuned.mode,
+        kp=tuned.gains['kp'],
+        ki=tuned.gains['ki'],
+        kd=tuned.gains['kd'],
+        reference_rate=bool(tuned.reference_rate),
+        control_rate=base.odom_rate,
+    )
+    report = {
+        'nominal_t_f': plan['t_f'],
+        'mode': tuned.mode,
+        'gains': tuned.gains,
+        'reference_rate': bool(tuned.reference_rate),
+        'ise': tuned.ise,
+    }
     return replace(base, tracker=tracker), report
 
 
 def run_draw(base: MissionSetup, config: CampaignConfig, draw: Draw) -> list:
-    """The rows of one draw: its truth optimum and one mission per guidance."""
-    setup = replace(base, truth_constants=draw.truth_constants, current=(0.0, draw.current_down),
-                    sensor=SensorModel(noise=NOISE_LEVELS[config.noise], latency=config.latency,
-                                       seed=draw.noise_seed))
+    """Fly one draw: the rows of: its truth optimum and one mission per guidance."""
+    setup = replace(
+        base,
+        truth_constants=draw.truth_constants,
+        current=(0.0, draw.current_down),
+        sensor=SensorModel(
+            noise=NOISE_LEVELS[config.noise], latency=config.latency, seed=draw.noise_seed
+        ),
+    )
     truth = truth_model(setup)
     optimum = solve_surfacing(planner_request(setup, truth.start, truth=True))
-    t_star = optimum["t_f"] if optimum["success"] else None
+    t_star = optimum['t_f'] if optimum['success'] else None
     rows = []
     for guidance in config.guidance:
         flown = fly_mission(replace(setup, guidance=guidance))
-        pitch_error = (None if flown["pitch_at_surface_deg"] is None
-                       else flown["pitch_at_surface_deg"] - config.target_pitch_deg)
-        ratio = (flown["surfacing_time"] / t_star if flown["surfaced"] and t_star else None)
-        success = bool(flown["surfaced"] and ratio is not None and abs(pitch_error) <= PITCH_TOLERANCE_DEG
-                       and ratio <= TIME_TOLERANCE)
-        rows.append(dict(run=draw.index, guidance=guidance, success=success, surfaced=flown["surfaced"],
-                         status=flown["status"], surfacing_time=flown["surfacing_time"],
-                         pitch_at_surface_deg=flown["pitch_at_surface_deg"], pitch_error_deg=pitch_error,
-                         t_f_star=t_star, time_ratio=ratio, planned_t_f=flown["planned_t_f"] if flown["planned"] else None,
-                         plan_message=flown["plan_message"] if not flown["planned"] else "",
-                         truth_optimum_message="" if optimum["success"] else optimum["message"],
-                         max_depth_excursion=flown["max_depth_excursion"], max_depth=flown["max_depth"],
-                         current_down=draw.current_down, noise_seed=draw.noise_seed,
-                         truth_constants=list(draw.truth_constants), factors=dict(draw.factors)))
+        pitch_error = (
+            None
+            if flown['pitch_at_surface_deg'] is None
+            else flown['pitch_at_surface_deg'] - config.target_pitch_deg
+        )
+        ratio = flown['surfacing_time'] / t_star if flown['surfaced'] and t_star else None
+        success = bool(
+            flown['surfaced']
+            and ratio is not None
+            and abs(pitch_error) <= PITCH_TOLERANCE_DEG
+            and ratio <= TIME_TOLERANCE
+        )
+        rows.append(
+            {
+                'run': draw.index,
+                'guidance': guidance,
+                'success': success,
+                'surfaced': flown['surfaced'],
+                'status': flown['status'],
+                'surfacing_time': flown['surfacing_time'],
+                'pitch_at_surface_deg': flown['pitch_at_surface_deg'],
+                'pitch_error_deg': pitch_error,
+                't_f_star': t_star,
+                'time_ratio': ratio,
+                'planned_t_f': flown['planned_t_f'] if flown['planned'] else None,
+                'plan_message': flown['plan_message'] if not flown['planned'] else '',
+                'truth_optimum_message': '' if optimum['success'] else optimum['message'],
+                'max_depth_excursion': flown['max_depth_excursion'],
+                'max_depth': flown['max_depth'],
+                'current_down': draw.current_down,
+                'noise_seed': draw.noise_seed,
+                'truth_constants': list(draw.truth_constants),
+                'factors': dict(draw.factors),
+            }
+        )
     return rows
 
 
@@ -158,10 +259,19 @@ def _run_task(args):
     return run_draw(*args)
 
 
-def run_campaign(config: CampaignConfig, *, workers: Optional[int] = None, scheduler: Optional[str] = None,
-                 progress: Optional[Callable[[int, int], None]] = None, base: Optional[MissionSetup] = None,
-                 tuning_seed: int = 0) -> dict:
-    """Run ``config``; returns the summary of :func:`summarize` plus ``rows``, ``tuning``, ``wall_time``.
+def run_campaign(
+    config: CampaignConfig,
+    *,
+    workers: Optional[int] = None,
+    scheduler: Optional[str] = None,
+    progress: Optional[Callable[[int, int], None]] = None,
+    base: Optional[MissionSetup] = None,
+    tuning_seed: int = 0,
+) -> dict:
+    """
+    Run a campaign.
+
+    Returns the summary of :func:`summarize` plus ``rows``, ``tuning``, ``wall_time``.
 
     ``workers``: size of the local process pool (default: all cores; 1 runs in this process);
     ``scheduler``: a Dask distributed scheduler address (``tcp://host:port``) instead of the pool.
@@ -184,7 +294,8 @@ def run_campaign(config: CampaignConfig, *, workers: Optional[int] = None, sched
             progress(len(rows) // len(config.guidance), len(tasks))
 
     if scheduler:
-        from dask.distributed import Client, as_completed as dask_completed
+        from dask.distributed import as_completed as dask_completed
+        from dask.distributed import Client
 
         with Client(scheduler) as client:
             futures = client.map(_run_task, tasks, pure=False)
@@ -194,44 +305,72 @@ def run_campaign(config: CampaignConfig, *, workers: Optional[int] = None, sched
         for task in tasks:
             collect(_run_task(task))
     else:
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=context) as pool:
+        context = multiprocessing.get_context('spawn')
+        with ProcessPoolExecutor(
+            max_workers=workers or os.cpu_count(), mp_context=context
+        ) as pool:
             for future in as_completed([pool.submit(_run_task, task) for task in tasks]):
                 collect(future.result())
-    rows.sort(key=lambda r: (r["run"], config.guidance.index(r["guidance"])))
+    rows.sort(key=lambda r: (r['run'], config.guidance.index(r['guidance'])))
     summary = summarize(rows, config.guidance)
-    summary.update(config=dict(model=config.model, depth=config.depth, runs=config.runs, seed=config.seed,
-                               uncertainty=config.uncertainty, current=config.current, noise=config.noise,
-                               latency=config.latency, guidance=list(config.guidance)),
-                   tuning=tuning, wall_time=time.perf_counter() - started, rows=rows)
+    summary.update(
+        config={
+            'model': config.model,
+            'depth': config.depth,
+            'runs': config.runs,
+            'seed': config.seed,
+            'uncertainty': config.uncertainty,
+            'current': config.current,
+            'noise': config.noise,
+            'latency': config.latency,
+            'guidance': list(config.guidance),
+        },
+        tuning=tuning,
+        wall_time=time.perf_counter() - started,
+        rows=rows,
+    )
     return summary
 
 
 def _stats(values) -> dict:
     values = np.asarray([v for v in values if v is not None], dtype=float)
     if values.size == 0:
-        return dict(median=None, p95=None, max=None, n=0)
-    return dict(median=float(np.median(values)), p95=float(np.percentile(values, 95)), max=float(np.max(values)),
-                n=int(values.size))
+        return {'median': None, 'p95': None, 'max': None, 'n': 0}
+    return {
+        'median': float(np.median(values)),
+        'p95': float(np.percentile(values, 95)),
+        'max': float(np.max(values)),
+        'n': int(values.size),
+    }
 
 
 def summarize(rows, guidance: Sequence[str]) -> dict:
-    """Per guidance: ``runs``, ``success_rate``, ``surfaced_rate``, ``truth_feasible_rate`` (draws
+    """
+    Summarize a campaign's rows per guidance.
+
+    Per guidance: ``runs``, ``success_rate``, ``surfaced_rate``, ``truth_feasible_rate`` (draws
     whose own optimum exists: a drawn vehicle may be unable to surface at the target pitch with
     its fin), ``success_rate_feasible`` (success among those), ``pitch_error_deg`` (|error|) and
     ``time_ratio`` {median, p95, max, n} over the runs that surfaced.  The first guidance's
-    figures are also at the top level."""
+    figures are also at the top level.
+    """
     by = {}
     for name in guidance:
-        mine = [r for r in rows if r["guidance"] == name]
+        mine = [r for r in rows if r['guidance'] == name]
         n = len(mine)
-        feasible = [r for r in mine if r["t_f_star"] is not None]
-        by[name] = dict(runs=n, success_rate=sum(r["success"] for r in mine) / n if n else None,
-                        truth_feasible_rate=len(feasible) / n if n else None,
-                        success_rate_feasible=(sum(r["success"] for r in feasible) / len(feasible)
-                                               if feasible else None),
-                        surfaced_rate=sum(r["surfaced"] for r in mine) / n if n else None,
-                        pitch_error_deg=_stats(abs(r["pitch_error_deg"]) if r["pitch_error_deg"] is not None else None
-                                               for r in mine),
-                        time_ratio=_stats(r["time_ratio"] for r in mine))
+        feasible = [r for r in mine if r['t_f_star'] is not None]
+        by[name] = {
+            'runs': n,
+            'success_rate': sum(r['success'] for r in mine) / n if n else None,
+            'truth_feasible_rate': len(feasible) / n if n else None,
+            'success_rate_feasible': (
+                sum(r['success'] for r in feasible) / len(feasible) if feasible else None
+            ),
+            'surfaced_rate': sum(r['surfaced'] for r in mine) / n if n else None,
+            'pitch_error_deg': _stats(
+                abs(r['pitch_error_deg']) if r['pitch_error_deg'] is not None else None
+                for r in mine
+            ),
+            'time_ratio': _stats(r['time_ratio'] for r in mine),
+        }
     return dict(by[guidance[0]], by_guidance=by)

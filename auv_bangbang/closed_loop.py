@@ -1,6 +1,9 @@
-"""One surfacing mission flown offline: the loop the three nodes close over topics, as a for-loop.
+"""
+One surfacing mission flown offline: the loop the three nodes close over topics, as a for-loop.
 
-The pieces are the ones the nodes host: :class:`~auv_bangbang.vehicle.TruthSimulator` (``sim_node``:
+The pieces are the ones the nodes host: :class:`~auv_bangbang.vehicle.TruthSimulator`
+
+(``sim_node``:
 the truth model, the sensors), :func:`~auv_bangbang.planning.solve_surfacing` on the planner's
 model (``planner_node``), :class:`~auv_bangbang.tracking.PitchTracker` (``pid_node``).  They are
 stepped the way ``sim_node`` in lockstep and ``pid_node`` with ``control_on_odometry`` step them:
@@ -13,25 +16,27 @@ Guidance ``open_loop`` is the paper's scheme: plan once, track the planned pitch
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, field, replace
+import math
 from typing import Optional
 
 import numpy as np
 
 from .auv_models import make_model
-from .planning import PLANNER_SEARCH, SurfacingRequest, solve_surfacing
+from .planning import PLANNER_SEARCH, solve_surfacing, SurfacingRequest
 from .tracking import PitchTracker, TrackerSettings
 from .vehicle import SensorModel, TruthSimulator
 
-__all__ = ["GUIDANCE", "MissionSetup", "fly_mission", "truth_model", "planner_request"]
 
-GUIDANCE = ("open_loop",)
+__all__ = ['GUIDANCE', 'MissionSetup', 'fly_mission', 'truth_model', 'planner_request']
+
+GUIDANCE = ('open_loop',)
 
 
 @dataclass(frozen=True)
 class MissionSetup:
-    """Everything one mission needs (plain data, picklable).  SI units, radians, degrees where named.
+    """
+    Everything one mission needs (plain data, picklable).  SI units, radians, degrees where named.
 
     ``model_constants`` apply to the planner's model and the vehicle alike (``model_constants``
     of the nodes' shared block); ``truth_constants`` and ``current`` (north, down m/s) to the
@@ -41,7 +46,7 @@ class MissionSetup:
     planned durations (plus 10 s).
     """
 
-    model: str = "paper"
+    model: str = 'paper'
     depth: float = 50.0
     target_pitch_deg: float = 10.0
     fin_limit_deg: float = 7.0
@@ -50,7 +55,7 @@ class MissionSetup:
     current: tuple = (0.0, 0.0)
     sensor: SensorModel = field(default_factory=SensorModel)
     tracker: TrackerSettings = field(default_factory=TrackerSettings)
-    guidance: str = "open_loop"
+    guidance: str = 'open_loop'
     odom_rate: float = 20.0
     integration_step: float = 0.005
     planner_options: dict = field(default_factory=lambda: dict(PLANNER_SEARCH))
@@ -60,11 +65,11 @@ class MissionSetup:
 
     def __post_init__(self):
         if self.guidance not in GUIDANCE:
-            raise ValueError(f"guidance must be one of {GUIDANCE}, got {self.guidance!r}")
+            raise ValueError(f'guidance must be one of {GUIDANCE}, got {self.guidance!r}')
         if not (math.isfinite(self.depth) and self.depth > 0):
-            raise ValueError(f"depth must be a positive number of metres, got {self.depth}")
+            raise ValueError(f'depth must be a positive number of metres, got {self.depth}')
         if not (math.isfinite(self.odom_rate) and self.odom_rate > 0):
-            raise ValueError(f"odom_rate must be > 0 Hz, got {self.odom_rate}")
+            raise ValueError(f'odom_rate must be > 0 Hz, got {self.odom_rate}')
 
 
 def _nominal(setup: MissionSetup):
@@ -76,25 +81,40 @@ def _nominal(setup: MissionSetup):
 
 
 def truth_model(setup: MissionSetup):
-    """The vehicle as simulated: the planner's model, then ``truth_constants``, in ``current``."""
+    """Return the vehicle as simulated: the planner's model, ``truth_constants``, ``current``."""
     model = _nominal(setup).with_constants(setup.truth_constants)
     return model.with_current(*setup.current) if any(setup.current) else model
 
 
 def planner_request(setup: MissionSetup, start, truth: bool = False) -> SurfacingRequest:
-    """The planner's request from ``start`` ([u, w, q, theta, x, z]); with ``truth`` the request
+    """
+    Build the planner's request from a start state.
+
+    Return the planner's request from ``start`` ([u, w, q, theta, x, z]); with ``truth`` the
+    request
     plans on the vehicle's own model (its constants and the current): the truth optimum, checked
-    to 1e-4 (m, rad; a drawn vehicle's optimum need not verify to the planner's 1e-6)."""
+    to 1e-4 (m, rad; a drawn vehicle's optimum need not verify to the planner's 1e-6).
+    """
     constants = tuple(setup.model_constants) + (tuple(setup.truth_constants) if truth else ())
-    return SurfacingRequest(model=setup.model, constants=constants, fin_limit=math.radians(setup.fin_limit_deg),
-                            start=tuple(float(v) for v in start), pitch_deg=setup.target_pitch_deg,
-                            options=dict(setup.planner_options), seed=setup.planner_seed,
-                            spacing=setup.path_spacing, current=tuple(setup.current) if truth else (0.0, 0.0),
-                            tolerance=1e-4 if truth else None)
+    return SurfacingRequest(
+        model=setup.model,
+        constants=constants,
+        fin_limit=math.radians(setup.fin_limit_deg),
+        start=tuple(float(v) for v in start),
+        pitch_deg=setup.target_pitch_deg,
+        options=dict(setup.planner_options),
+        seed=setup.planner_seed,
+        spacing=setup.path_spacing,
+        current=tuple(setup.current) if truth else (0.0, 0.0),
+        tolerance=1e-4 if truth else None,
+    )
 
 
 def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
-    """Fly one mission; returns plain data (SI, degrees where the key says so):
+    """
+    Fly one mission offline.
+
+    Fly one mission; returns plain data (SI, degrees where the key says so):
 
     ``planned`` (a plan was found), ``plan_message``, ``planned_t_f`` (s), ``surfaced``,
     ``status`` (surfaced, diverged, timeout, no plan), ``surfacing_time`` (s from the plan's
@@ -107,18 +127,27 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
     tracker = PitchTracker(setup.tracker)
     first = sim.measure()
     plan = solve_surfacing(planner_request(setup, first.state))
-    out = dict(planned=bool(plan["success"]), plan_message=plan["message"], planned_t_f=plan["t_f"],
-               plan_wall_time=plan.get("wall_time"), surfaced=False, status="no plan", surfacing_time=None,
-               pitch_at_surface_deg=None, max_depth_excursion=None, max_depth=float(sim.state[5]))
-    if not plan["success"]:
+    out = {
+        'planned': bool(plan['success']),
+        'plan_message': plan['message'],
+        'planned_t_f': plan['t_f'],
+        'plan_wall_time': plan.get('wall_time'),
+        'surfaced': False,
+        'status': 'no plan',
+        'surfacing_time': None,
+        'pitch_at_surface_deg': None,
+        'max_depth_excursion': None,
+        'max_depth': float(sim.state[5]),
+    }
+    if not plan['success']:
         return out
     stamp = first.stamp
-    plan_times = np.asarray(plan["times"])
-    plan_depth = np.asarray(plan["states"])[:, 5]
-    tracker.set_schedule(stamp, [0.0, *plan["switch_times"]], plan["controls"])
-    tracker.set_plan(stamp, plan_times, np.asarray(plan["states"])[:, 3])
+    plan_times = np.asarray(plan['times'])
+    plan_depth = np.asarray(plan['states'])[:, 5]
+    tracker.set_schedule(stamp, [0.0, *plan['switch_times']], plan['controls'])
+    tracker.set_plan(stamp, plan_times, np.asarray(plan['states'])[:, 3])
     period = 1.0 / setup.odom_rate
-    n_max = int(math.ceil((setup.max_time_factor * plan["t_f"] + 10.0) / period))
+    n_max = int(math.ceil((setup.max_time_factor * plan['t_f'] + 10.0) / period))
     excursion, deepest = 0.0, float(sim.state[5])
     rows = []
     for k in range(n_max + 1):
@@ -128,17 +157,23 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
             sim.set_fin(tracker.control(y.stamp))
         if record:
             rows.append((sim.t, *sim.state, *y.state, sim.fin))
-        if sim.status != "running" or k == n_max:
+        if sim.status != 'running' or k == n_max:
             break
         sim.advance((k + 1) * period)
-        if sim.status != "surfaced":
+        if sim.status != 'surfaced':
             planned = float(np.interp(sim.t - stamp, plan_times, plan_depth))
             excursion = max(excursion, abs(float(sim.state[5]) - planned))
         deepest = max(deepest, float(sim.state[5]))
-    out.update(status=sim.status if sim.status != "running" else "timeout", surfaced=sim.status == "surfaced",
-               max_depth_excursion=excursion, max_depth=deepest)
-    if sim.status == "surfaced":
-        out.update(surfacing_time=sim.event_time - stamp, pitch_at_surface_deg=math.degrees(sim.state[3]))
+    out.update(
+        status=sim.status if sim.status != 'running' else 'timeout',
+        surfaced=sim.status == 'surfaced',
+        max_depth_excursion=excursion,
+        max_depth=deepest,
+    )
+    if sim.status == 'surfaced':
+        out.update(
+            surfacing_time=sim.event_time - stamp, pitch_at_surface_deg=math.degrees(sim.state[3])
+        )
     if record:
         data = np.array(rows)
         out.update(times=data[:, 0], states=data[:, 1:7], measured=data[:, 7:13], fins=data[:, 13])

@@ -1,4 +1,5 @@
-"""Integration of bang-bang arc sequences.
+"""
+Integration of bang-bang arc sequences.
 
 Two integrators serve two purposes:
 
@@ -19,6 +20,7 @@ from typing import Callable
 import numpy as np
 from scipy.integrate import solve_ivp
 
+
 try:  # numba is a pinned dependency, but the package still works without it.
     import numba
     from numba.core.registry import CPUDispatcher
@@ -26,8 +28,16 @@ except ImportError:  # pragma: no cover - exercised only without numba
     numba = None
     CPUDispatcher = ()
 
-__all__ = ["propagate_batch", "rk4_steps", "simulate_arcs", "ArcTrajectory", "CompiledDynamics", "compiled_dynamics",
-           "is_compiled", "DivergenceError"]
+__all__ = [
+    'propagate_batch',
+    'rk4_steps',
+    'simulate_arcs',
+    'ArcTrajectory',
+    'CompiledDynamics',
+    'compiled_dynamics',
+    'is_compiled',
+    'DivergenceError',
+]
 
 
 class DivergenceError(RuntimeError):
@@ -41,9 +51,24 @@ def _horizon_cost(elapsed, x, violation, target, weights, penalty, norm_form):
     return elapsed + penalty * (sq + violation)
 
 
-def _propagate_batched(f, x0, zeta, controls, max_step, lower, upper, has_path, shared_steps,
-                       free_last, target, weights, penalty, norm_form):
-    """RK4 over arcs for a batch of duration vectors, calling batched ``f(X, u)``.
+def _propagate_batched(
+    f,
+    x0,
+    zeta,
+    controls,
+    max_step,
+    lower,
+    upper,
+    has_path,
+    shared_steps,
+    free_last,
+    target,
+    weights,
+    penalty,
+    norm_form,
+):
+    """
+    RK4 over arcs for a batch of duration vectors, calling batched ``f(X, u)``.
 
     Every arc uses ``ceil(max_b zeta_bk / max_step)`` steps for the whole batch.
     Returns final states ``(B, n)``, the integrated squared path-bound
@@ -87,8 +112,12 @@ def _propagate_batched(f, x0, zeta, controls, max_step, lower, upper, has_path, 
 
 
 def _rk4_inplace(rhs, p, x, u, h, xs, k1, k2, k3, k4):
-    """One classical RK4 step of ``h`` with control ``u`` and constants ``p``, updating ``x`` in
-    place (scratch arrays given)."""
+    """
+    Take one classical RK4 step in place.
+
+    One classical RK4 step of ``h`` with control ``u`` and constants ``p``, updating ``x`` in
+    place (scratch arrays given).
+    """
     n = x.shape[0]
     rhs(x, u, k1, p)
     for j in range(n):
@@ -105,12 +134,28 @@ def _rk4_inplace(rhs, p, x, u, h, xs, k1, k2, k3, k4):
 
 
 #: The compiled kernels' RK4 step (inlined into them by numba).
-rk4_inplace = numba.njit(inline="always")(_rk4_inplace) if numba else _rk4_inplace
+rk4_inplace = numba.njit(inline='always')(_rk4_inplace) if numba else _rk4_inplace
 
 
-def _propagate_pointwise(rhs, p, x0, zeta, controls, max_step, lower, upper, has_path, shared_steps,
-                         free_last, target, weights, penalty, norm_form):
-    """Compiled twin of :func:`_propagate_batched` for a pointwise ``rhs(x, u, out, p)``.
+def _propagate_pointwise(
+    rhs,
+    p,
+    x0,
+    zeta,
+    controls,
+    max_step,
+    lower,
+    upper,
+    has_path,
+    shared_steps,
+    free_last,
+    target,
+    weights,
+    penalty,
+    norm_form,
+):
+    """
+    Compiled twin of :func:`_propagate_batched` for a pointwise ``rhs(x, u, out, p)``.
 
     With ``shared_steps`` every batch member uses the step count of the longest
     arc in the batch (smooth finite differences); otherwise each member uses its
@@ -211,15 +256,18 @@ _rk4_steps_compiled = numba.njit(cache=False, nogil=True)(_rk4_steps_pointwise) 
 
 
 def rk4_steps(dynamics, x0, u: float, step: float, n_steps: int) -> np.ndarray:
-    """Fixed-step RK4 of one state with a constant control (the simulator's integrator).
+    """
+    Fixed-step RK4 of one state with a constant control (the simulator's integrator).
 
     Returns the states after 0..``n_steps`` steps of ``step`` seconds, shape
     ``(n_steps + 1, n)``; a diverging run comes back with non-finite rows.
     """
     x0 = np.ascontiguousarray(x0, dtype=float).reshape(-1)
-    with np.errstate(all="ignore"):
+    with np.errstate(all='ignore'):
         if is_compiled(dynamics):
-            return _rk4_steps_compiled(dynamics.pointwise, dynamics.params, x0, float(u), float(step), int(n_steps))
+            return _rk4_steps_compiled(
+                dynamics.pointwise, dynamics.params, x0, float(u), float(step), int(n_steps)
+            )
         out = np.empty((int(n_steps) + 1, x0.size))
         x = x0.copy()
         out[0] = x
@@ -235,7 +283,8 @@ def rk4_steps(dynamics, x0, u: float, step: float, n_steps: int) -> np.ndarray:
 
 
 class CompiledDynamics:
-    """Dynamics built from a pointwise numba function ``rhs(x, u, out, p)``.
+    """
+    Dynamics built from a pointwise numba function ``rhs(x, u, out, p)``.
 
     ``p`` is a float array of the model's constants (``params``, empty by default): models
     that differ only in their constants share one compiled ``rhs`` and one compiled set of
@@ -245,15 +294,17 @@ class CompiledDynamics:
 
     def __init__(self, pointwise, params=None):
         self.params = np.ascontiguousarray(np.zeros(0) if params is None else params, dtype=float)
-        self.__doc__ = getattr(pointwise, "__doc__", None)
-        self.__name__ = getattr(pointwise, "__name__", "dynamics")
+        self.__doc__ = getattr(pointwise, '__doc__', None)
+        self.__name__ = getattr(pointwise, '__name__', 'dynamics')
         if numba is None:  # pragma: no cover
             self.pointwise = pointwise
             return
-        self.pointwise = pointwise if isinstance(pointwise, CPUDispatcher) else numba.njit(pointwise)
+        self.pointwise = (
+            pointwise if isinstance(pointwise, CPUDispatcher) else numba.njit(pointwise)
+        )
 
-    def with_params(self, params) -> "CompiledDynamics":
-        """The same compiled function with other constants."""
+    def with_params(self, params) -> 'CompiledDynamics':
+        """Return the same compiled function with other constants."""
         return CompiledDynamics(self.pointwise, params)
 
     def __call__(self, x, u):
@@ -277,19 +328,27 @@ _batch_compiled = numba.njit(cache=False)(_batch) if numba else None
 
 
 def compiled_dynamics(pointwise) -> CompiledDynamics:
-    """Decorator: turn a pointwise ``rhs(x, u, out, p)`` into batched compiled dynamics (no constants)."""
+    """Turn a pointwise ``rhs(x, u, out, p)`` into batched compiled dynamics (no constants)."""
     return CompiledDynamics(pointwise)
 
 
 def is_compiled(dynamics: Callable) -> bool:
-    """True when ``dynamics`` has a compiled pointwise form (fast path)."""
+    """Return True when ``dynamics`` has a compiled pointwise form (fast path)."""
     return numba is not None and isinstance(dynamics, CompiledDynamics)
 
 
-def propagate_batch(problem, zeta: np.ndarray, controls: np.ndarray, max_step: float,
-                    shared_steps: bool = True, free_last: bool = False, penalty: float = 1.0,
-                    penalty_form: str = "squared"):
-    """Final states and path violations for a batch of arc-duration vectors.
+def propagate_batch(
+    problem,
+    zeta: np.ndarray,
+    controls: np.ndarray,
+    max_step: float,
+    shared_steps: bool = True,
+    free_last: bool = False,
+    penalty: float = 1.0,
+    penalty_form: str = 'squared',
+):
+    """
+    Return final states and path violations for a batch of arc-duration vectors.
 
     ``zeta`` has shape ``(B, K)`` (s), ``controls`` shape ``(K,)``.  Returns
     ``(x_final (B, n), violation (B,), last (B,))``; diverging members come back
@@ -303,19 +362,34 @@ def propagate_batch(problem, zeta: np.ndarray, controls: np.ndarray, max_step: f
     zeta = np.ascontiguousarray(np.atleast_2d(zeta), dtype=float)
     controls = np.ascontiguousarray(controls, dtype=float)
     if zeta.shape[1] != controls.size:
-        raise ValueError(f"{problem.name}: {zeta.shape[1]} arc durations for {controls.size} controls")
+        raise ValueError(
+            f'{problem.name}: {zeta.shape[1]} arc durations for {controls.size} controls'
+        )
     lower, upper = problem.path_bound_arrays()
-    args = (problem.x0, zeta, controls, float(max_step), lower, upper, problem.has_path_bounds,
-            bool(shared_steps), bool(free_last), problem.target_filled,
-            problem.constrained_mask.astype(float), float(penalty), penalty_form == "norm")
-    with np.errstate(all="ignore"):
+    args = (
+        problem.x0,
+        zeta,
+        controls,
+        float(max_step),
+        lower,
+        upper,
+        problem.has_path_bounds,
+        bool(shared_steps),
+        bool(free_last),
+        problem.target_filled,
+        problem.constrained_mask.astype(float),
+        float(penalty),
+        penalty_form == 'norm',
+    )
+    with np.errstate(all='ignore'):
         if is_compiled(problem.dynamics):
             return _propagate_compiled(problem.dynamics.pointwise, problem.dynamics.params, *args)
         return _propagate_batched(problem.dynamics, *args)
 
 
 class ArcTrajectory:
-    """Accurate trajectory of one arc sequence, sampled on demand.
+    """
+    Accurate trajectory of one arc sequence, sampled on demand.
 
     Attributes: ``arcs`` (s), ``controls``, ``switch_times`` (s, start of each
     arc after the first), ``final_time`` (s), ``final_state``.
@@ -338,11 +412,14 @@ class ArcTrajectory:
             def rhs(_t, y, _u=u):
                 return f(y.reshape(1, -1), _u)[0]
 
-            sol = solve_ivp(rhs, (t0, t0 + dt), x, method="DOP853", rtol=rtol, atol=atol,
-                            dense_output=True)
+            sol = solve_ivp(
+                rhs, (t0, t0 + dt), x, method='DOP853', rtol=rtol, atol=atol, dense_output=True
+            )
             if sol.status < 0 or not np.all(np.isfinite(sol.y[:, -1])):
-                raise DivergenceError(f"{problem.name}: integration failed on arc {k + 1} at "
-                                      f"t = {sol.t[-1]:.3f} s ({sol.message})")
+                raise DivergenceError(
+                    f'{problem.name}: integration failed on arc {k + 1} at '
+                    f't = {sol.t[-1]:.3f} s ({sol.message})'
+                )
             x = sol.y[:, -1].copy()
             self._segments.append((t0, t0 + dt, sol.sol, x.copy()))
         self.final_state = x
@@ -358,7 +435,7 @@ class ArcTrajectory:
     def control_at(self, t) -> np.ndarray:
         """Control level at times ``t`` (right-continuous at switches)."""
         t = np.asarray(t, dtype=float)
-        idx = np.searchsorted(self.boundaries[1:-1], t, side="right")
+        idx = np.searchsorted(self.boundaries[1:-1], t, side='right')
         return self.controls[np.clip(idx, 0, self.controls.size - 1)]
 
     def sample(self, t) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""Improved particle swarm optimisation (IPSO) with the paper's inertia weight.
+"""
+Improved particle swarm optimisation (IPSO) with the paper's inertia weight.
 
 The swarm state (:class:`SwarmState`) is kept apart from the update rules
 (:func:`inertia_weights`, :func:`update_velocity`, :func:`update_position`), and
@@ -26,11 +27,12 @@ from typing import Callable, Optional
 import numpy as np
 from scipy.optimize import OptimizeResult
 
-__all__ = ["SwarmState", "IPSOResult", "ipso_minimize", "inertia_weights", "as_generator"]
+
+__all__ = ['SwarmState', 'IPSOResult', 'ipso_minimize', 'inertia_weights', 'as_generator']
 
 
 def as_generator(seed=None) -> np.random.Generator:
-    """A ``numpy.random.Generator`` from a seed, a generator, or None (fresh entropy)."""
+    """Return a ``numpy.random.Generator`` from a seed, a generator, or None (fresh entropy)."""
     if isinstance(seed, np.random.Generator):
         return seed
     return np.random.default_rng(seed)
@@ -51,7 +53,8 @@ class SwarmState:
 
 
 class IPSOResult(OptimizeResult):
-    """Result of :func:`ipso_minimize`.
+    """
+    Result of :func:`ipso_minimize`.
 
     Fields: ``x`` (best position), ``fun`` (best cost), ``nit``, ``nfev``
     (objective evaluations, one per particle), ``message``, ``success``,
@@ -61,26 +64,30 @@ class IPSOResult(OptimizeResult):
 
 
 def inertia_weights(pbest_cost: np.ndarray, gbest_cost: float) -> np.ndarray:
-    """Eq. 3: ``w_i = 1 / (1 + exp(-alpha F(pbest_i)))``, ``alpha = 1 / F(gbest)``.
+    """
+    Eq. 3: ``w_i = 1 / (1 + exp(-alpha F(pbest_i)))``, ``alpha = 1 / F(gbest)``.
 
     ``alpha`` uses ``|F(gbest)|`` so the weights stay in (0, 1) for costs of
     either sign; a zero or non-finite best cost gives ``alpha = 1``.
     """
     g = abs(float(gbest_cost))
     alpha = 1.0 / g if np.isfinite(g) and g > 0.0 else 1.0
-    with np.errstate(over="ignore"):
+    with np.errstate(over='ignore'):
         return 1.0 / (1.0 + np.exp(-alpha * np.nan_to_num(pbest_cost, nan=np.inf, posinf=1e300)))
 
 
-def update_velocity(state: SwarmState, c1: float, c2: float, vmax: np.ndarray,
-                    rng: np.random.Generator) -> np.ndarray:
+def update_velocity(
+    state: SwarmState, c1: float, c2: float, vmax: np.ndarray, rng: np.random.Generator
+) -> np.ndarray:
     """Eq. 1 with per-particle weights, clamped to ``|v| <= vmax``."""
     n, d = state.position.shape
     r1 = rng.random((n, d))
     r2 = rng.random((n, d))
-    v = (state.weights[:, None] * state.velocity
-         + c1 * r1 * (state.pbest_position - state.position)
-         + c2 * r2 * (state.gbest_position[None, :] - state.position))
+    v = (
+        state.weights[:, None] * state.velocity
+        + c1 * r1 * (state.pbest_position - state.position)
+        + c2 * r2 * (state.gbest_position[None, :] - state.position)
+    )
     return np.clip(v, -vmax, vmax)
 
 
@@ -104,16 +111,26 @@ def _evaluate(objective, positions, lower, upper):
     return np.where(np.isfinite(costs), costs, np.inf), positions
 
 
-def ipso_minimize(objective: Callable[[np.ndarray], np.ndarray], lower, upper, *,
-                  n_particles: int = 30, c1: float = 2.1, c2: float = 2.1,
-                  max_iterations: int = 200, stall_tol: float = 1e-4, stall_iterations: int = 10,
-                  velocity_clamp: float = 0.2, initial_positions: Optional[np.ndarray] = None,
-                  rng=None, callback: Optional[Callable[[int, SwarmState], bool]] = None
-                  ) -> IPSOResult:
-    """Minimise a vectorised objective over a box with IPSO.
+def ipso_minimize(
+    objective: Callable[[np.ndarray], np.ndarray],
+    lower,
+    upper,
+    *,
+    n_particles: int = 30,
+    c1: float = 2.1,
+    c2: float = 2.1,
+    max_iterations: int = 200,
+    stall_tol: float = 1e-4,
+    stall_iterations: int = 10,
+    velocity_clamp: float = 0.2,
+    initial_positions: Optional[np.ndarray] = None,
+    rng=None,
+    callback: Optional[Callable[[int, SwarmState], bool]] = None,
+) -> IPSOResult:
+    """
+    Minimise a vectorised objective over a box with IPSO.
 
-    Parameters
-    ----------
+    The inputs (swarm settings: see the module docstring):
     objective: maps positions ``(n_particles, dims)`` to costs ``(n_particles,)``;
         non-finite costs count as +inf.  It may instead return
         ``(costs, repaired_positions)``: the swarm then moves the particles to
@@ -126,16 +143,20 @@ def ipso_minimize(objective: Callable[[np.ndarray], np.ndarray], lower, upper, *
     """
     lower = np.asarray(lower, dtype=float).reshape(-1)
     upper = np.asarray(upper, dtype=float).reshape(-1)
-    if lower.shape != upper.shape or not np.all(np.isfinite(lower)) or not np.all(np.isfinite(upper)):
-        raise ValueError("ipso: lower and upper must be finite arrays of the same shape")
+    if (
+        lower.shape != upper.shape
+        or not np.all(np.isfinite(lower))
+        or not np.all(np.isfinite(upper))
+    ):
+        raise ValueError('ipso: lower and upper must be finite arrays of the same shape')
     if np.any(upper <= lower):
-        raise ValueError("ipso: every upper bound must exceed its lower bound")
+        raise ValueError('ipso: every upper bound must exceed its lower bound')
     if n_particles < 2:
-        raise ValueError(f"ipso: n_particles must be >= 2, got {n_particles}")
+        raise ValueError(f'ipso: n_particles must be >= 2, got {n_particles}')
     if max_iterations < 1 or stall_iterations < 1:
-        raise ValueError("ipso: max_iterations and stall_iterations must be >= 1")
+        raise ValueError('ipso: max_iterations and stall_iterations must be >= 1')
     if not (c1 >= 0 and c2 >= 0 and velocity_clamp > 0):
-        raise ValueError("ipso: c1, c2 must be >= 0 and velocity_clamp > 0")
+        raise ValueError('ipso: c1, c2 must be >= 0 and velocity_clamp > 0')
     rng = as_generator(rng)
     dims = lower.size
     span = upper - lower
@@ -145,20 +166,26 @@ def ipso_minimize(objective: Callable[[np.ndarray], np.ndarray], lower, upper, *
     if initial_positions is not None:
         init = np.atleast_2d(np.asarray(initial_positions, dtype=float))[:n_particles]
         if init.shape[1] != dims:
-            raise ValueError(f"ipso: initial positions need {dims} columns, got {init.shape[1]}")
+            raise ValueError(f'ipso: initial positions need {dims} columns, got {init.shape[1]}')
         position[: init.shape[0]] = np.clip(init, lower, upper)
     velocity = (2.0 * rng.random((n_particles, dims)) - 1.0) * vmax
     cost, position = _evaluate(objective, position, lower, upper)
     nfev = n_particles
     best = int(np.argmin(cost))
-    state = SwarmState(position=position, velocity=velocity, cost=cost,
-                       pbest_position=position.copy(), pbest_cost=cost.copy(),
-                       gbest_position=position[best].copy(), gbest_cost=float(cost[best]),
-                       weights=np.empty(n_particles))
+    state = SwarmState(
+        position=position,
+        velocity=velocity,
+        cost=cost,
+        pbest_position=position.copy(),
+        pbest_cost=cost.copy(),
+        gbest_position=position[best].copy(),
+        gbest_cost=float(cost[best]),
+        weights=np.empty(n_particles),
+    )
     state.weights = inertia_weights(state.pbest_cost, state.gbest_cost)
     history = [state.gbest_cost]
     weight_history = [float(np.mean(state.weights))]
-    message = "maximum number of iterations reached"
+    message = 'maximum number of iterations reached'
     nit = 0
     for nit in range(1, max_iterations + 1):
         state.velocity = update_velocity(state, c1, c2, vmax, rng)
@@ -176,13 +203,25 @@ def ipso_minimize(objective: Callable[[np.ndarray], np.ndarray], lower, upper, *
         history.append(state.gbest_cost)
         weight_history.append(float(np.mean(state.weights)))
         if callback is not None and callback(nit, state):
-            message = "stopped by callback"
+            message = 'stopped by callback'
             break
-        if (len(history) > stall_iterations and np.isfinite(state.gbest_cost)
-                and history[-1 - stall_iterations] - history[-1] < stall_tol):
-            message = f"best cost changed less than {stall_tol:g} over {stall_iterations} iterations"
+        if (
+            len(history) > stall_iterations
+            and np.isfinite(state.gbest_cost)
+            and history[-1 - stall_iterations] - history[-1] < stall_tol
+        ):
+            message = (
+                f'best cost changed less than {stall_tol:g} over {stall_iterations} iterations'
+            )
             break
-    return IPSOResult(x=state.gbest_position.copy(), fun=state.gbest_cost, nit=nit, nfev=nfev,
-                      success=bool(np.isfinite(state.gbest_cost)), message=message,
-                      history=np.asarray(history), weight_history=np.asarray(weight_history),
-                      state=state)
+    return IPSOResult(
+        x=state.gbest_position.copy(),
+        fun=state.gbest_cost,
+        nit=nit,
+        nfev=nfev,
+        success=bool(np.isfinite(state.gbest_cost)),
+        message=message,
+        history=np.asarray(history),
+        weight_history=np.asarray(weight_history),
+        state=state,
+    )

@@ -1,4 +1,5 @@
-"""The end-to-end surfacing mission, the ROS way: three node processes, a plan, PID tracking.
+"""
+The end-to-end surfacing mission, the ROS way: three node processes, a plan, PID tracking.
 
 :class:`Mission` starts ``sim_node`` (paused at the start state), ``planner_node`` and
 ``pid_node`` as separate processes on a private ROS domain with localhost discovery and
@@ -10,26 +11,26 @@ the whole mission, a summary table, plots, CSV data and ``summary.json``.
 
 from __future__ import annotations
 
+from contextlib import ExitStack
 import csv
 import json
 import math
-import time
-from contextlib import ExitStack
 from pathlib import Path as FilePath
+import time
 from typing import Callable, Optional
 
 import numpy as np
 
 from .launch_file import read_launch
-from .launcher import NodeProcess, clean_shared_memory, share_dir
+from .launcher import clean_shared_memory, NodeProcess, share_dir
 
 
 def launch_file_path():
-    """The mission's launch file (installed, or in the source tree)."""
-    return share_dir() / "launch" / "surfacing.launch.xml"
+    """Return the mission's launch file (installed, or in the source tree)."""
+    return share_dir() / 'launch' / 'surfacing.launch.xml'
 
 
-__all__ = ["Mission", "MissionSummary", "run_demo"]
+__all__ = ['Mission', 'MissionSummary', 'run_demo']
 
 STAGE_TIMEOUT = 90.0  # s of wall time for start-up and for a plan
 
@@ -39,38 +40,58 @@ class MissionError(RuntimeError):
 
 
 class Mission:
-    """The three nodes and a recording client on one private domain.
+    """
+    The three nodes and a recording client on one private domain.
 
     ``model``, ``depth`` (m) and ``rtf`` (real-time factor) configure the run; ``mode`` is the
-    pid_node mode (``auto``: chosen by :meth:`tune`); ``log_dir`` receives each node's log; ``progress`` (a callable taking one
+    pid_node mode (``auto``: chosen by :meth:`tune`); ``log_dir`` receives each node's log;
+
+    ``progress`` (a callable taking one
     line) reports stages.  ``sim_parameters`` and ``pid_parameters`` add to (and override) the
-    nodes' parameters, e.g. ``truth_constants`` and ``odom_noise`` for sim_node, gains for pid_node.
+
+    nodes' parameters, e.g. ``truth_constants`` and ``odom_noise`` for sim_node, gains for
+    pid_node.
     ``record``: an MCAP file to which every topic the mission sees is written (:mod:`.recording`).
     """
 
-    def __init__(self, model: str = "paper", depth: float = 50.0, rtf: float = 10.0,
-                 mode: str = "auto", log_dir: Optional[str] = None,
-                 progress: Optional[Callable[[str], None]] = None, domain: Optional[int] = None,
-                 sim_parameters: Optional[dict] = None, pid_parameters: Optional[dict] = None,
-                 record: Optional[str] = None):
+    def __init__(
+        self,
+        model: str = 'paper',
+        depth: float = 50.0,
+        rtf: float = 10.0,
+        mode: str = 'auto',
+        log_dir: Optional[str] = None,
+        progress: Optional[Callable[[str], None]] = None,
+        domain: Optional[int] = None,
+        sim_parameters: Optional[dict] = None,
+        pid_parameters: Optional[dict] = None,
+        record: Optional[str] = None,
+    ):
         if not (math.isfinite(depth) and depth > 0):
-            raise ValueError(f"depth must be a positive number of metres, got {depth}")
+            raise ValueError(f'depth must be a positive number of metres, got {depth}')
         if not (math.isfinite(rtf) and 0.1 <= rtf <= 100):
-            raise ValueError(f"the real-time factor must be in [0.1, 100], got {rtf}")
+            raise ValueError(f'the real-time factor must be in [0.1, 100], got {rtf}')
         self.model, self.depth, self.rtf, self.mode = model, float(depth), float(rtf), mode
         self.log_dir = log_dir
         self.progress = progress or (lambda line: None)
         self.fixed_domain = domain
         self.record_path = record
         self.recorder = None
-        self.extra = {"sim_node": dict(sim_parameters or {}), "pid_node": dict(pid_parameters or {}),
-                      "planner_node": {}}
+        self.extra = {
+            'sim_node': dict(sim_parameters or {}),
+            'pid_node': dict(pid_parameters or {}),
+            'planner_node': {},
+        }
         # the nodes are those of the launch file a user runs with `ros2 launch`
-        self.launch_nodes = {node.name: node for node in read_launch(launch_file_path(), {"model": model})}
-        for name in ("sim_node", "planner_node", "pid_node"):
+        self.launch_nodes = {
+            node.name: node for node in read_launch(launch_file_path(), {'model': model})
+        }
+        for name in ('sim_node', 'planner_node', 'pid_node'):
             node = self.launch_nodes.get(name)
-            if node is None or node.exec != name or node.pkg != "auv_bangbang":
-                raise MissionError(f"{launch_file_path()} must start auv_bangbang's {name} under its own name")
+            if node is None or node.executable != name or node.pkg != 'auv_bangbang':
+                raise MissionError(
+                    f"{launch_file_path()} must start auv_bangbang's {name} under its own name"
+                )
         self.started_wall = time.monotonic()
         self.stack = ExitStack()
         self.nodes: dict[str, NodeProcess] = {}
@@ -79,27 +100,35 @@ class Mission:
         self.plan_stamp = None
         self.planner_values = {}
         self.gains = None
-        self.active_mode = "pid" if mode == "auto" else mode
+        self.active_mode = 'pid' if mode == 'auto' else mode
 
     # ---- processes ----------------------------------------------------------------------
-    def say(self, stage: str, text: str = "") -> None:
-        self.progress(f"[{time.monotonic() - self.started_wall:6.1f} s] {stage:<9} {text}")
+    def say(self, stage: str, text: str = '') -> None:
+        self.progress(f'[{time.monotonic() - self.started_wall:6.1f} s] {stage:<9} {text}')
 
     def _parameters(self, name: str) -> dict:
-        """The mission's parameters on top of the launch file's: the demo's loop and start."""
-        common = {"start_depth": self.depth}
-        if name == "sim_node":
-            own = {**common, "real_time_factor": self.rtf, "start_paused": True, "lockstep": True}
-        elif name == "planner_node":
+        """Return the mission's parameters on top of the launch file's (the demo's loop, start)."""
+        common = {'start_depth': self.depth}
+        if name == 'sim_node':
+            own = {**common, 'real_time_factor': self.rtf, 'start_paused': True, 'lockstep': True}
+        elif name == 'planner_node':
             own = common
         else:
-            own = {"mode": "pid" if self.mode == "auto" else self.mode, "control_on_odometry": True}
+            own = {
+                'mode': 'pid' if self.mode == 'auto' else self.mode,
+                'control_on_odometry': True,
+            }
         return {**own, **self.extra[name]}
 
     def start_node(self, name: str) -> NodeProcess:
         launched = self.launch_nodes[name]
-        node = NodeProcess(name, self.domain, launched.params_files, {**launched.parameters, **self._parameters(name)},
-                           log_dir=self.log_dir).start()
+        node = NodeProcess(
+            name,
+            self.domain,
+            launched.params_files,
+            {**launched.parameters, **self._parameters(name)},
+            log_dir=self.log_dir,
+        ).start()
         self.nodes[name] = node
         return node
 
@@ -112,12 +141,15 @@ class Mission:
             self.domain = self.stack.enter_context(domain_id())
         else:
             self.domain = self.fixed_domain
-        self.say("start", f"ROS_DOMAIN_ID {self.domain}, model {self.model}, {self.depth:g} m, "
-                          f"real-time factor {self.rtf:g}, pid mode {self.mode}")
-        for name in ("sim_node", "planner_node", "pid_node"):
+        self.say(
+            'start',
+            f'ROS_DOMAIN_ID {self.domain}, model {self.model}, {self.depth:g} m, '
+            f'real-time factor {self.rtf:g}, pid mode {self.mode}',
+        )
+        for name in ('sim_node', 'planner_node', 'pid_node'):
             self.start_node(name)
         self.stack.callback(self.stop)
-        self.probe = RosProbe(self.domain, name="auv_mission")
+        self.probe = RosProbe(self.domain, name='auv_mission')
         self.stack.callback(self.probe.close)
         if self.record_path:
             from .recording import McapRecorder
@@ -141,30 +173,54 @@ class Mission:
 
         from .ros_probe import LATCHED
 
-        topics = [("/auv/state", Float64MultiArray, 10), ("/diagnostics", DiagnosticArray, 10),
-                  ("/auv/plan/path", Path, LATCHED), ("/auv/plan/fin_schedule", JointTrajectory, LATCHED)]
+        topics = [
+            ('/auv/state', Float64MultiArray, 10),
+            ('/diagnostics', DiagnosticArray, 10),
+            ('/auv/plan/path', Path, LATCHED),
+            ('/auv/plan/fin_schedule', JointTrajectory, LATCHED),
+        ]
         if self.recorder is not None:
-            topics += [("/auv/odom", Odometry, 10), ("/auv/fin_cmd", Float64, 10), ("/clock", Clock, 10)]
+            topics += [
+                ('/auv/odom', Odometry, 10),
+                ('/auv/fin_cmd', Float64, 10),
+                ('/clock', Clock, 10),
+            ]
         for topic, msg_type, qos in topics:
-            write = None if self.recorder is None else (lambda msg, t=topic: self.recorder.write(t, msg))
+            write = (
+                None
+                if self.recorder is None
+                else (lambda msg, t=topic: self.recorder.write(t, msg))
+            )
             self.probe.subscribe(topic, msg_type, qos, callback=write)
         records = self.probe.records
-        self.states, self.diagnostics = records["/auv/state"], records["/diagnostics"]
-        self.paths, self.schedules = records["/auv/plan/path"], records["/auv/plan/fin_schedule"]
+        self.states, self.diagnostics = records['/auv/state'], records['/diagnostics']
+        self.paths, self.schedules = records['/auv/plan/path'], records['/auv/plan/fin_schedule']
 
     def _wait_ready(self):
         from nav_msgs.srv import GetPlan
 
         probe = self.probe
-        checks = [("sim_node", lambda: len(self.states) > 0),
-                  ("planner_node", lambda: probe.wait_for_service(GetPlan, "/auv/plan_surfacing", 0.05)),
-                  ("pid_node", lambda: probe.node.count_subscribers("/auv/plan/path") > 0
-                   and probe.node.count_publishers("/auv/fin_cmd") > 0)]
+        checks = [
+            ('sim_node', lambda: len(self.states) > 0),
+            ('planner_node', lambda: probe.wait_for_service(GetPlan, '/auv/plan_surfacing', 0.05)),
+            (
+                'pid_node',
+                lambda: (
+                    probe.node.count_subscribers('/auv/plan/path') > 0
+                    and probe.node.count_publishers('/auv/fin_cmd') > 0
+                ),
+            ),
+        ]
         for name, ready in checks:
             node = self.nodes[name]
-            if not probe.spin_until(lambda: ready() or not node.running, STAGE_TIMEOUT) or not node.running:
-                raise MissionError(f"{name} did not start (exit code {node.returncode}):\n{node.log()}")
-            self.say("ready", name)
+            if (
+                not probe.spin_until(lambda: ready() or not node.running, STAGE_TIMEOUT)
+                or not node.running
+            ):
+                raise MissionError(
+                    f'{name} did not start (exit code {node.returncode}):\n{node.log()}'
+                )
+            self.say('ready', name)
 
     def stop(self) -> None:
         """Stop every node (SIGINT, then harder) and clean shared memory."""
@@ -174,8 +230,12 @@ class Mission:
 
     # ---- steps --------------------------------------------------------------------------
     def sim_status(self, prefix: str):
-        return [s for m in self.diagnostics for s in m.status
-                if "sim_node" in s.name and s.message.startswith(prefix)]
+        return [
+            s
+            for m in self.diagnostics
+            for s in m.status
+            if 'sim_node' in s.name and s.message.startswith(prefix)
+        ]
 
     def last_state(self):
         return self.states[-1].data if self.states else None
@@ -186,20 +246,29 @@ class Mission:
 
         from .ros_convert import path_profile, seconds
 
-        self.say("plan", "calling /auv/plan_surfacing (start: live odometry)")
+        self.say('plan', 'calling /auv/plan_surfacing (start: live odometry)')
         before = len(self.diagnostics)
-        path = self.probe.call(GetPlan, "/auv/plan_surfacing", GetPlan.Request(), timeout=timeout,
-                               wait_service=timeout).plan
+        path = self.probe.call(
+            GetPlan,
+            '/auv/plan_surfacing',
+            GetPlan.Request(),
+            timeout=timeout,
+            wait_service=timeout,
+        ).plan
         self.probe.spin_until(lambda: self._planner_status(before), 5.0)
         status = self._planner_status(before)
         if not path.poses:
-            reason = status[-1].message if status else "no reason published"
-            raise MissionError(f"the planner returned no plan: {reason}")
+            reason = status[-1].message if status else 'no reason published'
+            raise MissionError(f'the planner returned no plan: {reason}')
         self.planner_values = {kv.key: kv.value for kv in status[-1].values} if status else {}
         self.plan_path, self.plan_stamp = path, seconds(path.header.stamp)
         times, _, _ = path_profile(path)
-        self.say("plan", f"t_f {times[-1]:.3f} s, switches at {self.planner_values.get('switch_times', '?')} s, "
-                         f"solved in {float(self.planner_values.get('solve_time', 'nan')):.2f} s")
+        self.say(
+            'plan',
+            f't_f {times[-1]:.3f} s, switches at {self.planner_values.get("switch_times", "?")} '
+            's, '
+            f'solved in {float(self.planner_values.get("solve_time", "nan")):.2f} s',
+        )
         return path
 
     @property
@@ -218,39 +287,69 @@ class Mission:
         return []
 
     def _planner_status(self, since: int):
-        return [s for m in self.diagnostics[since:] for s in m.status if "planner_node" in s.name]
+        return [s for m in self.diagnostics[since:] for s in m.status if 'planner_node' in s.name]
 
     def tune(self, seed: int = 0):
         """Tune the PID on the current plan (IPSO-SQP, ISE) and set the gains on pid_node."""
         from .auv_models import make_model
-        from .pid import Reference, choose_controller
+        from .pid import choose_controller, Reference
         from .ros_convert import path_profile, schedule_of, seconds
 
         times, pitch, _ = path_profile(self.plan_path)
-        if not self.probe.spin_until(lambda: any(abs(seconds(m.header.stamp) - self.plan_stamp) < 1e-6
-                                                 for m in self.schedules), 5.0):
+        if not self.probe.spin_until(
+            lambda: any(
+                abs(seconds(m.header.stamp) - self.plan_stamp) < 1e-6 for m in self.schedules
+            ),
+            5.0,
+        ):
             raise MissionError("the plan's fin schedule did not arrive")
-        schedule = next(m for m in reversed(self.schedules) if abs(seconds(m.header.stamp) - self.plan_stamp) < 1e-6)
+        schedule = next(
+            m
+            for m in reversed(self.schedules)
+            if abs(seconds(m.header.stamp) - self.plan_stamp) < 1e-6
+        )
         starts, fins = schedule_of(schedule)
         start = np.array(self.last_state()[1:7])
         reference = Reference(times=times, pitch=pitch, switch_times=starts, fins=fins)
         started = time.perf_counter()
         # "auto": both controllers, with and without the plan's pitch rate in the derivative.
         # lockstep and control_on_odometry close the loop without delay: tune for that loop
-        modes = ("pid", "feedforward_pid") if self.mode == "auto" else (self.mode,)
-        tuned = choose_controller(make_model(self.model), reference, start=start, modes=modes, seed=seed,
-                                  control_period=1.0 / 20.0, delayed=False)
+        modes = ('pid', 'feedforward_pid') if self.mode == 'auto' else (self.mode,)
+        tuned = choose_controller(
+            make_model(self.model),
+            reference,
+            start=start,
+            modes=modes,
+            seed=seed,
+            control_period=1.0 / 20.0,
+            delayed=False,
+        )
         mode = tuned.mode
         self.active_mode = mode
-        self.gains = dict(tuned.gains, mode=mode, reference_rate=tuned.reference_rate, ise=tuned.ise,
-                          tune_time=time.perf_counter() - started)
-        results = self.probe.set_parameters("pid_node", {**{k: tuned.gains[k] for k in ("kp", "ki", "kd")},
-                                                         "reference_rate": tuned.reference_rate, "mode": mode})
+        self.gains = dict(
+            tuned.gains,
+            mode=mode,
+            reference_rate=tuned.reference_rate,
+            ise=tuned.ise,
+            tune_time=time.perf_counter() - started,
+        )
+        results = self.probe.set_parameters(
+            'pid_node',
+            {
+                **{k: tuned.gains[k] for k in ('kp', 'ki', 'kd')},
+                'reference_rate': tuned.reference_rate,
+                'mode': mode,
+            },
+        )
         if not all(r.successful for r in results):
-            raise MissionError(f"pid_node refused the tuned gains: {[r.reason for r in results]}")
-        self.say("tune", f"{mode}: kp {tuned.gains['kp']:.2f} ki {tuned.gains['ki']:.2f} kd {tuned.gains['kd']:.2f}, "
-                         f"reference rate {'on' if tuned.reference_rate else 'off'}, "
-                         f"ISE {tuned.ise:.3g} rad^2 s ({self.gains['tune_time']:.1f} s)")
+            raise MissionError(f'pid_node refused the tuned gains: {[r.reason for r in results]}')
+        self.say(
+            'tune',
+            f'{mode}: kp {tuned.gains["kp"]:.2f} ki {tuned.gains["ki"]:.2f} kd '
+            f'{tuned.gains["kd"]:.2f}, '
+            f'reference rate {"on" if tuned.reference_rate else "off"}, '
+            f'ISE {tuned.ise:.3g} rad^2 s ({self.gains["tune_time"]:.1f} s)',
+        )
         return tuned
 
     def go(self) -> None:
@@ -258,12 +357,14 @@ class Mission:
         from std_srvs.srv import SetBool
 
         self.probe.spin_for(0.3)  # let pid_node take the latched plan first
-        if not self.probe.call(SetBool, "/auv/sim/pause", SetBool.Request(data=False)).success:
-            raise MissionError("sim_node did not resume")
-        self.say("go", "simulated time running")
+        if not self.probe.call(SetBool, '/auv/sim/pause', SetBool.Request(data=False)).success:
+            raise MissionError('sim_node did not resume')
+        self.say('go', 'simulated time running')
 
-    def wait_surfaced(self, sim_timeout: float, on_progress: Optional[Callable[[], None]] = None) -> bool:
-        """Spin until the vehicle surfaces, diverges, or ``sim_timeout`` s of simulated time pass."""
+    def wait_surfaced(
+        self, sim_timeout: float, on_progress: Optional[Callable[[], None]] = None
+    ) -> bool:
+        """Spin until the vehicle surfaces, diverges, or ``sim_timeout`` simulated seconds pass."""
         t_start = self.last_state()[0]
         next_report = time.monotonic()
         wall_limit = time.monotonic() + sim_timeout / self.rtf * 3 + 30
@@ -275,19 +376,31 @@ class Mission:
             state = self.last_state()
             if time.monotonic() >= next_report:
                 next_report += 1.0
-                self.say("track", f"sim t = {state[0] - (self.plan_stamp or 0):6.2f} s  depth {state[6]:7.2f} m  "
-                                  f"pitch {math.degrees(state[4]):6.2f} deg  fin {math.degrees(state[7]):5.2f} deg")
-            return (self.sim_status("surfaced") or self.sim_status("diverged")
-                    or state[0] - t_start > sim_timeout or time.monotonic() > wall_limit)
+                self.say(
+                    'track',
+                    f'sim t = {state[0] - (self.plan_stamp or 0):6.2f} s  depth {state[6]:7.2f} '
+                    'm  '
+                    f'pitch {math.degrees(state[4]):6.2f} deg  fin {math.degrees(state[7]):5.2f} '
+                    'deg',
+                )
+            return (
+                self.sim_status('surfaced')
+                or self.sim_status('diverged')
+                or state[0] - t_start > sim_timeout
+                or time.monotonic() > wall_limit
+            )
 
         self.probe.spin_until(done, sim_timeout / self.rtf * 3 + 60)
-        surfaced = bool(self.sim_status("surfaced"))
-        self.say("end", "surfaced" if surfaced else ("diverged" if self.sim_status("diverged") else "timeout"))
+        surfaced = bool(self.sim_status('surfaced'))
+        self.say(
+            'end',
+            'surfaced' if surfaced else ('diverged' if self.sim_status('diverged') else 'timeout'),
+        )
         self.probe.spin_for(0.3)
         return surfaced
 
     # ---- results ------------------------------------------------------------------------
-    def summary(self, target_pitch_deg: float = 10.0) -> "MissionSummary":
+    def summary(self, target_pitch_deg: float = 10.0) -> 'MissionSummary':
         return MissionSummary.from_mission(self, target_pitch_deg)
 
 
@@ -298,7 +411,7 @@ class MissionSummary:
         self.values, self.run, self.plan = values, run, plan
 
     @classmethod
-    def from_mission(cls, mission: Mission, target_pitch_deg: float) -> "MissionSummary":
+    def from_mission(cls, mission: Mission, target_pitch_deg: float) -> 'MissionSummary':
         from .ros_convert import path_profile
 
         times, pitch, depth = path_profile(mission.plan_path)
@@ -308,34 +421,42 @@ class MissionSummary:
         data = np.array([m.data for m in mission.states])
         data = data[data[:, 0] >= t0 - 1e-9]
         rel = data[:, 0] - t0
-        surfaced = mission.sim_status("surfaced")
+        surfaced = mission.sim_status('surfaced')
         event = {kv.key: kv.value for kv in surfaced[0].values} if surfaced else {}
-        t_surf = float(event["event_time"]) - t0 if surfaced else None
+        t_surf = float(event['event_time']) - t0 if surfaced else None
         end = t_surf if t_surf is not None else t_f
         reference = np.interp(rel, times, pitch)
         error = reference - data[:, 4]
-        window = (rel <= min(end, t_f) + 1e-9)
+        window = rel <= min(end, t_f) + 1e-9
         err_deg = np.degrees(error[window])
         depth_at_tf = float(np.interp(t_f, rel, data[:, 6]))
         pv = mission.planner_values
-        values = dict(
-            model=mission.model, depth=mission.depth, real_time_factor=mission.rtf, pid_mode=mission.mode,
-            surfaced=bool(surfaced), planned_t_f=t_f,
-            planned_switch_times=mission.planned_switch_times(),
-            surfacing_time=t_surf,
-            surfacing_time_error=None if t_surf is None else t_surf - t_f,
-            pitch_at_surface_deg=float(event["pitch_deg"]) if surfaced else None,
-            target_pitch_deg=target_pitch_deg,
-            max_abs_pitch_error_deg=float(np.max(np.abs(err_deg))) if err_deg.size else None,
-            rms_pitch_error_deg=float(np.sqrt(np.mean(err_deg ** 2))) if err_deg.size else None,
-            terminal_depth_error=abs(depth_at_tf),
-            solve_time=float(pv["solve_time"]) if "solve_time" in pv else None,
-            seed=int(pv["seed"]) if "seed" in pv else None, pid_mode_used=mission.active_mode,
-            gains=mission.gains, simulated_vehicle=mission.extra["sim_node"],
+        values = {
+            'model': mission.model,
+            'depth': mission.depth,
+            'real_time_factor': mission.rtf,
+            'pid_mode': mission.mode,
+            'surfaced': bool(surfaced),
+            'planned_t_f': t_f,
+            'planned_switch_times': mission.planned_switch_times(),
+            'surfacing_time': t_surf,
+            'surfacing_time_error': None if t_surf is None else t_surf - t_f,
+            'pitch_at_surface_deg': float(event['pitch_deg']) if surfaced else None,
+            'target_pitch_deg': target_pitch_deg,
+            'max_abs_pitch_error_deg': float(np.max(np.abs(err_deg))) if err_deg.size else None,
+            'rms_pitch_error_deg': float(np.sqrt(np.mean(err_deg**2))) if err_deg.size else None,
+            'terminal_depth_error': abs(depth_at_tf),
+            'solve_time': float(pv['solve_time']) if 'solve_time' in pv else None,
+            'seed': int(pv['seed']) if 'seed' in pv else None,
+            'pid_mode_used': mission.active_mode,
+            'gains': mission.gains,
+            'simulated_vehicle': mission.extra['sim_node'],
+        }
+        values['within_tolerance'] = bool(
+            surfaced
+            and abs(values['pitch_at_surface_deg'] - target_pitch_deg) <= 2.0
+            and abs(t_surf - t_f) <= 0.05 * t_f
         )
-        values["within_tolerance"] = bool(
-            surfaced and abs(values["pitch_at_surface_deg"] - target_pitch_deg) <= 2.0
-            and abs(t_surf - t_f) <= 0.05 * t_f)
         run = np.column_stack([rel, data[:, 1:8], reference, error])
         plan = np.column_stack([times, pitch, depth, xs])
         return cls(values, run, plan)
@@ -344,63 +465,105 @@ class MissionSummary:
         v = self.values
 
         def num(x, fmt):
-            return "-" if x is None else format(x, fmt)
+            return '-' if x is None else format(x, fmt)
 
-        rows = [("planned t_f (s)", num(v["planned_t_f"], ".3f")),
-                ("planned switch times (s)", ", ".join(f"{t:.3f}" for t in v["planned_switch_times"]) or "-"),
-                ("achieved surfacing time (s)", num(v["surfacing_time"], ".3f")),
-                ("pitch at the surface (deg)", f"{num(v['pitch_at_surface_deg'], '.2f')} (target {v['target_pitch_deg']:g})"),
-                ("max |pitch error| (deg)", num(v["max_abs_pitch_error_deg"], ".3f")),
-                ("RMS pitch error (deg)", num(v["rms_pitch_error_deg"], ".3f")),
-                ("depth at planned t_f (m)", num(v["terminal_depth_error"], ".3f")),
-                ("plan solve time (s)", num(v["solve_time"], ".2f")),
-                ("surfaced within tolerance", "yes" if v["within_tolerance"] else "NO")]
+        rows = [
+            ('planned t_f (s)', num(v['planned_t_f'], '.3f')),
+            (
+                'planned switch times (s)',
+                ', '.join(f'{t:.3f}' for t in v['planned_switch_times']) or '-',
+            ),
+            ('achieved surfacing time (s)', num(v['surfacing_time'], '.3f')),
+            (
+                'pitch at the surface (deg)',
+                f'{num(v["pitch_at_surface_deg"], ".2f")} (target {v["target_pitch_deg"]:g})',
+            ),
+            ('max |pitch error| (deg)', num(v['max_abs_pitch_error_deg'], '.3f')),
+            ('RMS pitch error (deg)', num(v['rms_pitch_error_deg'], '.3f')),
+            ('depth at planned t_f (m)', num(v['terminal_depth_error'], '.3f')),
+            ('plan solve time (s)', num(v['solve_time'], '.2f')),
+            ('surfaced within tolerance', 'yes' if v['within_tolerance'] else 'NO'),
+        ]
         width = max(len(r[0]) for r in rows)
-        return "\n".join(f"  {name:<{width}}  {value}" for name, value in rows)
+        return '\n'.join(f'  {name:<{width}}  {value}' for name, value in rows)
 
     def write(self, out: FilePath) -> None:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "summary.json").write_text(json.dumps(self.values, indent=2) + "\n")
-        with open(out / "run.csv", "w", newline="") as handle:
+        (out / 'summary.json').write_text(json.dumps(self.values, indent=2) + '\n')
+        with open(out / 'run.csv', 'w', newline='') as handle:
             writer = csv.writer(handle)
-            writer.writerow(["t_s", "u_mps", "w_mps", "q_radps", "theta_rad", "x_m", "z_m", "fin_rad",
-                             "theta_ref_rad", "pitch_error_rad"])
+            writer.writerow(
+                [
+                    't_s',
+                    'u_mps',
+                    'w_mps',
+                    'q_radps',
+                    'theta_rad',
+                    'x_m',
+                    'z_m',
+                    'fin_rad',
+                    'theta_ref_rad',
+                    'pitch_error_rad',
+                ]
+            )
             writer.writerows(np.round(self.run, 9).tolist())
-        with open(out / "plan.csv", "w", newline="") as handle:
+        with open(out / 'plan.csv', 'w', newline='') as handle:
             writer = csv.writer(handle)
-            writer.writerow(["t_s", "theta_rad", "z_m", "x_m"])
+            writer.writerow(['t_s', 'theta_rad', 'z_m', 'x_m'])
             writer.writerows(np.round(self.plan, 9).tolist())
-        self.plot(out / "mission.png")
+        self.plot(out / 'mission.png')
 
     def plot(self, path: FilePath) -> None:
-        """The mission figure (:func:`auv_bangbang.plots.mission_plot`)."""
+        """Draw the mission figure (:func:`auv_bangbang.plots.mission_plot`)."""
         from .plots import mission_plot
 
         mission_plot(self.values, self.run, self.plan, path)
 
 
-def run_demo(model: str = "paper", depth: float = 50.0, rtf: float = 10.0, out: str = "out/demo",
-             mode: str = "auto", tune: bool = True, seed: int = 0, print_fn=print,
-             sim_parameters: Optional[dict] = None) -> int:
-    """The ``auv-bangbang demo`` command; returns the exit status (0: surfaced within tolerance).
-    ``sim_parameters``: the simulated vehicle's differences (truth_constants, current, noise)."""
+def run_demo(
+    model: str = 'paper',
+    depth: float = 50.0,
+    rtf: float = 10.0,
+    out: str = 'out/demo',
+    mode: str = 'auto',
+    tune: bool = True,
+    seed: int = 0,
+    print_fn=print,
+    sim_parameters: Optional[dict] = None,
+) -> int:
+    """
+    Run the ``auv-bangbang demo`` command.
+
+    Run the ``auv-bangbang demo`` command; return the exit status (0: surfaced within tolerance).
+    ``sim_parameters``: the simulated vehicle's differences (truth_constants, current, noise).
+    """
     out_dir = FilePath(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     try:
-        with Mission(model, depth, rtf, mode, log_dir=str(out_dir / "logs"), progress=print_fn,
-                     sim_parameters=sim_parameters, record=str(out_dir / "mission.mcap")) as mission:
+        with Mission(
+            model,
+            depth,
+            rtf,
+            mode,
+            log_dir=str(out_dir / 'logs'),
+            progress=print_fn,
+            sim_parameters=sim_parameters,
+            record=str(out_dir / 'mission.mcap'),
+        ) as mission:
             mission.plan()
-            if tune and mode != "feedforward":
+            if tune and mode != 'feedforward':
                 mission.tune(seed)
             mission.go()
             mission.wait_surfaced(sim_timeout=2.0 * mission.planned_t_f + 10.0)
             summary = mission.summary()
     except MissionError as exc:
-        print_fn(f"auv-bangbang demo: {exc}")
+        print_fn(f'auv-bangbang demo: {exc}')
         return 1
     summary.write(out_dir)
-    print_fn("\nmission summary")
+    print_fn('\nmission summary')
     print_fn(summary.table())
-    print_fn(f"\nwritten: {out_dir / 'summary.json'}, {out_dir / 'run.csv'}, {out_dir / 'plan.csv'}, "
-             f"{out_dir / 'mission.png'}, {out_dir / 'mission.mcap'}, logs in {out_dir / 'logs'}")
-    return 0 if summary.values["within_tolerance"] else 1
+    print_fn(
+        f'\nwritten: {out_dir / "summary.json"}, {out_dir / "run.csv"}, {out_dir / "plan.csv"}, '
+        f'{out_dir / "mission.png"}, {out_dir / "mission.mcap"}, logs in {out_dir / "logs"}'
+    )
+    return 0 if summary.values['within_tolerance'] else 1

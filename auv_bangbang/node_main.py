@@ -1,4 +1,5 @@
-"""Entry points of the node executables (``ros2 run auv_bangbang <node>``, the launcher).
+"""
+Entry points of the node executables (``ros2 run auv_bangbang <node>``, the launcher).
 
 A node stops cleanly on Ctrl-C (SIGINT) and SIGTERM at any moment: while its modules load and
 compile (here: nothing to clean up, exit 0), while it is built and while it spins
@@ -8,27 +9,40 @@ charge from the first instant.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 import importlib
 import os
 import signal
 import sys
 import threading
-from contextlib import contextmanager
 
-__all__ = ["run", "sim_node", "planner_node", "pid_node", "NODE_MODULES", "blocked_interrupts", "stop_requested"]
+
+__all__ = [
+    'run',
+    'sim_node',
+    'planner_node',
+    'pid_node',
+    'NODE_MODULES',
+    'blocked_interrupts',
+    'stop_requested',
+]
 
 #: Executable name -> Python module with a ``main()``.
 NODE_MODULES = {
-    "sim_node": "sim_node.sim_node",
-    "planner_node": "auv_bangbang.planner_node",
-    "pid_node": "auv_bangbang.pid_node",
+    'sim_node': 'sim_node.sim_node',
+    'planner_node': 'auv_bangbang.planner_node',
+    'pid_node': 'auv_bangbang.pid_node',
 }
 
 
 @contextmanager
 def blocked_interrupts():
-    """Block SIGINT in this thread for the block: a child process started meanwhile inherits the
-    blocked signal (through exec) and cannot be interrupted before it is ready to handle it."""
+    """
+    Block SIGINT in this thread for the block.
+
+    Block SIGINT in this thread for the block: a child process started meanwhile inherits the
+    blocked signal (through exec) and cannot be interrupted before it is ready to handle it.
+    """
     previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
@@ -46,7 +60,7 @@ def _request_stop(_signum, _frame):
 
 
 def stop_requested() -> bool:
-    """True once SIGINT or SIGTERM arrived (the handler of :func:`run`)."""
+    """Return True once SIGINT or SIGTERM arrived (the handler of :func:`run`)."""
     return _STOP.is_set()
 
 
@@ -61,10 +75,12 @@ def _stopped_while_loading() -> None:
 
 
 def run(name: str) -> int:
-    """Import the node's module and run its ``main()``; 0 if stopped while loading.
+    """
+    Import the node's module and run its ``main()``; 0 if stopped while loading.
 
     SIGINT and SIGTERM only record the stop (:func:`stop_requested`); rclpy's handlers, which
-    ``main()`` installs, chain to that and shut the node's context down."""
+    ``main()`` installs, chain to that and shut the node's context down.
+    """
     signal.signal(signal.SIGINT, _request_stop)
     signal.signal(signal.SIGTERM, _request_stop)
     # a runner may start the process with SIGINT blocked (see blocked_interrupts): from here on a
@@ -77,21 +93,24 @@ def run(name: str) -> int:
 
 
 def sim_node() -> int:
-    return run("sim_node")
+    return run('sim_node')
 
 
 def planner_node() -> int:
-    return run("planner_node")
+    return run('planner_node')
 
 
 def pid_node() -> int:
-    return run("pid_node")
+    return run('pid_node')
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     if len(sys.argv) < 2 or sys.argv[1] not in NODE_MODULES:
-        print(f"usage: python -m auv_bangbang.node_main {{{','.join(NODE_MODULES)}}} [--ros-args ...]",
-              file=sys.stderr)
+        print(
+            f'usage: python -m auv_bangbang.node_main {{{",".join(NODE_MODULES)}}} [--ros-args '
+            '...]',
+            file=sys.stderr,
+        )
         raise SystemExit(2)
     node = sys.argv.pop(1)
     raise SystemExit(run(node))

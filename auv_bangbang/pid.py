@@ -1,4 +1,5 @@
-"""Pitch programming (the paper's Section 5): a discrete PID on the pitch error and its tuning.
+"""
+Pitch programming (the paper's Section 5): a discrete PID on the pitch error and its tuning.
 
 Sign convention: the error is ``e = theta_d - theta`` (rad) and the fin command is
 ``fin = ff + kp e + ki integral(e) - kd d(theta)/dt`` (rad), clamped to +-limit.  A positive fin
@@ -22,32 +23,44 @@ IPSO then SLSQP, minimising ISE = integral of e(t)^2 over the plan (Eq. 20).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Optional
 
 import numpy as np
-from scipy.optimize import OptimizeResult, minimize
+from scipy.optimize import minimize, OptimizeResult
 
 from .integrate import is_compiled, rk4_inplace
 from .ipso import as_generator, ipso_minimize
+
 
 try:
     import numba
 except ImportError:  # pragma: no cover
     numba = None
 
-__all__ = ["PAPER_GAINS", "MODES", "PitchPID", "Reference", "TrackingRun", "PIDTuningResult",
-           "simulate_tracking", "tracking_cost", "tune_pid", "choose_controller"]
+__all__ = [
+    'PAPER_GAINS',
+    'MODES',
+    'PitchPID',
+    'Reference',
+    'TrackingRun',
+    'PIDTuningResult',
+    'simulate_tracking',
+    'tracking_cost',
+    'tune_pid',
+    'choose_controller',
+]
 
 #: The paper's gains (Kp, Ki, Kd) for the paper model.
 PAPER_GAINS = (-600.0, 0.0, -285.2014)
-MODES = ("pid", "feedforward", "feedforward_pid")
-_MODE_CODE = {"pid": 0, "feedforward": 1, "feedforward_pid": 2}
+MODES = ('pid', 'feedforward', 'feedforward_pid')
+_MODE_CODE = {'pid': 0, 'feedforward': 1, 'feedforward_pid': 2}
 
 
 def _pid_update(mem, e, meas, ff, dt, kp, ki, kd, limit, tau, ref_rate):
-    """One PID step; ``mem`` = [integral, previous measurement, filtered derivative, started].
+    """
+    One PID step; ``mem`` = [integral, previous measurement, filtered derivative, started].
 
     Returns the clamped fin command and updates ``mem`` in place.
     """
@@ -64,7 +77,11 @@ def _pid_update(mem, e, meas, ff, dt, kp, ki, kd, limit, tau, ref_rate):
     unclamped = ff + kp * e + ki * (mem[0] + e * dt) + kd * (mem[2] + ref_rate)
     out = min(max(unclamped, -limit), limit)
     # conditional integration: integrate unless saturated and the error pushes further out
-    if out == unclamped or (unclamped > limit and ki * e < 0.0) or (unclamped < -limit and ki * e > 0.0):
+    if (
+        out == unclamped
+        or (unclamped > limit and ki * e < 0.0)
+        or (unclamped < -limit and ki * e > 0.0)
+    ):
         mem[0] += e * dt
     return out
 
@@ -83,11 +100,11 @@ class PitchPID:
     derivative_tau: float = 0.0
 
     def __post_init__(self):
-        for name in ("kp", "ki", "kd", "limit", "derivative_tau"):
+        for name in ('kp', 'ki', 'kd', 'limit', 'derivative_tau'):
             if not np.isfinite(getattr(self, name)):
-                raise ValueError(f"PID {name} must be finite")
+                raise ValueError(f'PID {name} must be finite')
         if not self.limit > 0 or self.derivative_tau < 0:
-            raise ValueError("PID limit must be > 0 and derivative_tau >= 0")
+            raise ValueError('PID limit must be > 0 and derivative_tau >= 0')
         self.memory = np.zeros(4)
 
     def reset(self) -> None:
@@ -99,50 +116,98 @@ class PitchPID:
         """Integral of the error (rad s)."""
         return float(self.memory[0])
 
-    def update(self, theta_ref: float, theta: float, dt: float, feedforward: float = 0.0,
-               reference_rate: float = 0.0) -> float:
-        """Fin command (rad) for reference and measured pitch (rad) after ``dt`` s;
-        ``reference_rate`` (rad/s) is the reference's pitch rate, 0 if unknown."""
-        if not all(np.isfinite(v) for v in (theta_ref, theta, feedforward, reference_rate)) or not dt > 0:
-            raise ValueError("PID update needs finite pitch, reference, rate, feedforward and dt > 0")
-        return float(_pid_update(self.memory, theta_ref - theta, theta, feedforward, dt, self.kp,
-                                 self.ki, self.kd, self.limit, self.derivative_tau, reference_rate))
+    def update(
+        self,
+        theta_ref: float,
+        theta: float,
+        dt: float,
+        feedforward: float = 0.0,
+        reference_rate: float = 0.0,
+    ) -> float:
+        """
+        Compute the fin command (rad).
+
+        Fin command (rad) for reference and measured pitch (rad) after ``dt`` s;
+        ``reference_rate`` (rad/s) is the reference's pitch rate, 0 if unknown.
+        """
+        if (
+            not all(np.isfinite(v) for v in (theta_ref, theta, feedforward, reference_rate))
+            or not dt > 0
+        ):
+            raise ValueError(
+                'PID update needs finite pitch, reference, rate, feedforward and dt > 0'
+            )
+        return float(
+            _pid_update(
+                self.memory,
+                theta_ref - theta,
+                theta,
+                feedforward,
+                dt,
+                self.kp,
+                self.ki,
+                self.kd,
+                self.limit,
+                self.derivative_tau,
+                reference_rate,
+            )
+        )
 
 
 @dataclass(frozen=True)
 class Reference:
     """The plan as the controller sees it: pitch profile and fin schedule over [0, t_f]."""
 
-    times: np.ndarray       # s, increasing, from 0
-    pitch: np.ndarray       # rad
+    times: np.ndarray  # s, increasing, from 0
+    pitch: np.ndarray  # rad
     switch_times: np.ndarray  # s: start of every arc (first 0)
-    fins: np.ndarray        # rad, one per arc
+    fins: np.ndarray  # rad, one per arc
 
     @classmethod
-    def from_result(cls, result, spacing: float = 0.05) -> "Reference":
+    def from_result(cls, result, spacing: float = 0.05) -> 'Reference':
         times = np.append(np.arange(0.0, result.t_f, spacing), result.t_f)
-        return cls(times=times, pitch=result.sample(times)[:, 3],
-                   switch_times=np.concatenate([[0.0], result.switch_times]), fins=np.asarray(result.controls))
+        return cls(
+            times=times,
+            pitch=result.sample(times)[:, 3],
+            switch_times=np.concatenate([[0.0], result.switch_times]),
+            fins=np.asarray(result.controls),
+        )
 
     @property
     def final_time(self) -> float:
         return float(self.times[-1])
 
     def pitch_rate_at(self, t) -> np.ndarray:
-        """The reference's pitch rate (rad/s), from the profile's samples."""
+        """Return the reference's pitch rate (rad/s), from the profile's samples."""
         return np.interp(t, self.times, np.gradient(self.pitch, self.times))
 
     def pitch_at(self, t) -> np.ndarray:
         return np.interp(t, self.times, self.pitch)
 
     def fin_at(self, t) -> np.ndarray:
-        idx = np.searchsorted(self.switch_times, np.asarray(t, dtype=float), side="right") - 1
+        idx = np.searchsorted(self.switch_times, np.asarray(t, dtype=float), side='right') - 1
         return self.fins[np.clip(idx, 0, self.fins.size - 1)]
 
 
-def _closed_loop(rhs, p, x0, ref_pitch, ref_rate, ref_fin, n_plan, gains, limit, period, substeps, tau, mode, record,
-                 delayed):
-    """Batched closed-loop RK4: returns (ise, max |e|, trajectory of member 0 (n+1, 9) or empty).
+def _closed_loop(
+    rhs,
+    p,
+    x0,
+    ref_pitch,
+    ref_rate,
+    ref_fin,
+    n_plan,
+    gains,
+    limit,
+    period,
+    substeps,
+    tau,
+    mode,
+    record,
+    delayed,
+):
+    """
+    Batched closed-loop RK4: returns (ise, max |e|, trajectory of member 0 (n+1, 9) or empty).
 
     Control instants 0..n_plan track the plan (ISE over them); later ones hold the fin neutral.
     With ``delayed`` the controller sees the pitch measured one period earlier (a networked loop).
@@ -178,7 +243,9 @@ def _closed_loop(rhs, p, x0, ref_pitch, ref_rate, ref_fin, n_plan, gains, limit,
             elif mode == 1:
                 fin = min(max(ff, -limit), limit)
             else:
-                fin = _pid_update_compiled(mem, ec, measured, ff, period, kp, ki, kd, limit, tau, ref_rate[i])
+                fin = _pid_update_compiled(
+                    mem, ec, measured, ff, period, kp, ki, kd, limit, tau, ref_rate[i]
+                )
             if record and b == 0:
                 traj[i, 0] = i * period
                 for j in range(n):
@@ -208,12 +275,12 @@ _closed_loop_compiled = numba.njit(cache=False, nogil=True)(_closed_loop) if num
 class TrackingRun:
     """One closed-loop run: samples at the control instants."""
 
-    times: np.ndarray      # s
-    states: np.ndarray     # (N, 6) [u, w, q, theta, x, z]
-    fin: np.ndarray        # rad
-    error: np.ndarray      # rad, theta_d - theta
-    ise: float             # rad^2 s
-    max_abs_error: float   # rad
+    times: np.ndarray  # s
+    states: np.ndarray  # (N, 6) [u, w, q, theta, x, z]
+    fin: np.ndarray  # rad
+    error: np.ndarray  # rad, theta_d - theta
+    ise: float  # rad^2 s
+    max_abs_error: float  # rad
 
     def surfacing(self):
         """(time s, state) where the depth first reaches 0 (linear interpolation), or None."""
@@ -223,80 +290,199 @@ class TrackingRun:
             return None
         i = below[0]
         a = z[i - 1] / (z[i - 1] - z[i])
-        return (float(self.times[i - 1] + a * (self.times[i] - self.times[i - 1])),
-                self.states[i - 1] + a * (self.states[i] - self.states[i - 1]))
+        return (
+            float(self.times[i - 1] + a * (self.times[i] - self.times[i - 1])),
+            self.states[i - 1] + a * (self.states[i] - self.states[i - 1]),
+        )
 
 
 def _grid(reference: Reference, period: float, extra_time: float):
     n_plan = max(1, int(np.ceil(reference.final_time / period - 1e-9)))
     n_total = n_plan + int(np.ceil(max(extra_time, 0.0) / period - 1e-9))
     t = np.arange(n_total + 1) * period
-    return (t, np.ascontiguousarray(reference.pitch_at(t)), np.ascontiguousarray(reference.fin_at(t), dtype=float),
-            n_plan)
+    return (
+        t,
+        np.ascontiguousarray(reference.pitch_at(t)),
+        np.ascontiguousarray(reference.fin_at(t), dtype=float),
+        n_plan,
+    )
 
 
-def _run(model, reference, gains, start, mode, period, step, tau, record, extra_time=0.0, delayed=False,
-         reference_rate=True):
+def _run(
+    model,
+    reference,
+    gains,
+    start,
+    mode,
+    period,
+    step,
+    tau,
+    record,
+    extra_time=0.0,
+    delayed=False,
+    reference_rate=True,
+):
     if mode not in MODES:
-        raise ValueError(f"PID mode must be one of {MODES}, got {mode!r}")
+        raise ValueError(f'PID mode must be one of {MODES}, got {mode!r}')
     if not (period > 0 and step > 0):
-        raise ValueError("control_period and step must be > 0")
+        raise ValueError('control_period and step must be > 0')
     if not is_compiled(model.dynamics):  # pragma: no cover - models are always compiled with numba
-        raise ValueError("closed-loop simulation needs compiled model dynamics")
+        raise ValueError('closed-loop simulation needs compiled model dynamics')
     t, ref_pitch, ref_fin, n_plan = _grid(reference, period, extra_time)
-    ref_rate = np.ascontiguousarray(np.where(t <= reference.final_time, reference.pitch_rate_at(t), 0.0)
-                                    if reference_rate else np.zeros_like(t))
+    ref_rate = np.ascontiguousarray(
+        np.where(t <= reference.final_time, reference.pitch_rate_at(t), 0.0)
+        if reference_rate
+        else np.zeros_like(t)
+    )
     x0 = np.ascontiguousarray(model.start if start is None else start, dtype=float)
     substeps = max(1, int(np.ceil(period / step - 1e-9)))
     gains = np.ascontiguousarray(np.atleast_2d(gains), dtype=float)
-    with np.errstate(all="ignore"):
-        return _closed_loop_compiled(model.dynamics.pointwise, model.dynamics.params, x0, ref_pitch, ref_rate, ref_fin, n_plan, gains,
-                                     float(model.fin_limit), float(period), substeps, float(tau),
-                                     _MODE_CODE[mode], record, bool(delayed))
+    with np.errstate(all='ignore'):
+        return _closed_loop_compiled(
+            model.dynamics.pointwise,
+            model.dynamics.params,
+            x0,
+            ref_pitch,
+            ref_rate,
+            ref_fin,
+            n_plan,
+            gains,
+            float(model.fin_limit),
+            float(period),
+            substeps,
+            float(tau),
+            _MODE_CODE[mode],
+            record,
+            bool(delayed),
+        )
 
 
-def tracking_cost(model, reference: Reference, gains, *, start=None, mode: str = "pid",
-                  control_period: float = 0.05, step: float = 0.005, derivative_tau: float = 0.0,
-                  delayed: bool = False, reference_rate: bool = True):
+def tracking_cost(
+    model,
+    reference: Reference,
+    gains,
+    *,
+    start=None,
+    mode: str = 'pid',
+    control_period: float = 0.05,
+    step: float = 0.005,
+    derivative_tau: float = 0.0,
+    delayed: bool = False,
+    reference_rate: bool = True,
+):
     """ISE (rad^2 s) and max |e| (rad) for a batch of gains ``(B, 3)``; inf if the run diverges."""
-    ise, worst, _ = _run(model, reference, gains, start, mode, control_period, step, derivative_tau, False,
-                         delayed=delayed, reference_rate=reference_rate)
+    ise, worst, _ = _run(
+        model,
+        reference,
+        gains,
+        start,
+        mode,
+        control_period,
+        step,
+        derivative_tau,
+        False,
+        delayed=delayed,
+        reference_rate=reference_rate,
+    )
     return ise, worst
 
 
-def simulate_tracking(model, reference: Reference, gains=PAPER_GAINS, *, start=None, mode: str = "pid",
-                      control_period: float = 0.05, step: float = 0.005, derivative_tau: float = 0.0,
-                      extra_time: float = 0.0, delayed: bool = False, reference_rate: bool = True) -> TrackingRun:
-    """Closed-loop run of ``model`` tracking ``reference`` over its duration, then ``extra_time``
+def simulate_tracking(
+    model,
+    reference: Reference,
+    gains=PAPER_GAINS,
+    *,
+    start=None,
+    mode: str = 'pid',
+    control_period: float = 0.05,
+    step: float = 0.005,
+    derivative_tau: float = 0.0,
+    extra_time: float = 0.0,
+    delayed: bool = False,
+    reference_rate: bool = True,
+) -> TrackingRun:
+    """
+    Run ``model`` in closed loop tracking ``reference``.
+
+    Closed-loop run of ``model`` tracking ``reference`` over its duration, then ``extra_time``
     (s) with the fin neutral (as pid_node does after a plan ends); ISE and max |e| over the plan.
     ``delayed``: the controller sees the pitch one control period late, as over topics;
-    ``reference_rate``: the derivative term includes the plan's pitch rate (pid_node's default)."""
-    ise, worst, traj = _run(model, reference, gains, start, mode, control_period, step, derivative_tau, True,
-                            extra_time, delayed, reference_rate)
-    return TrackingRun(times=traj[:, 0], states=traj[:, 1:7], fin=traj[:, 7], error=traj[:, 8],
-                       ise=float(ise[0]), max_abs_error=float(worst[0]))
+    ``reference_rate``: the derivative term includes the plan's pitch rate (pid_node's default).
+    """
+    ise, worst, traj = _run(
+        model,
+        reference,
+        gains,
+        start,
+        mode,
+        control_period,
+        step,
+        derivative_tau,
+        True,
+        extra_time,
+        delayed,
+        reference_rate,
+    )
+    return TrackingRun(
+        times=traj[:, 0],
+        states=traj[:, 1:7],
+        fin=traj[:, 7],
+        error=traj[:, 8],
+        ise=float(ise[0]),
+        max_abs_error=float(worst[0]),
+    )
 
 
 class PIDTuningResult(OptimizeResult):
-    """Result of :func:`tune_pid`: ``gains`` {kp, ki, kd}, ``x`` (same, array), ``ise``
+    """
+    Hold the result of :func:`tune_pid`.
+
+    Result of :func:`tune_pid`: ``gains`` {kp, ki, kd}, ``x`` (same, array), ``ise``
     (rad^2 s), ``max_abs_error`` (rad), ``swarm_ise`` (after IPSO), ``history`` (swarm best ISE
-    per iteration), ``nfev`` (closed-loop runs), ``success``, ``message``, ``seed``."""
+    per iteration), ``nfev`` (closed-loop runs), ``success``, ``message``, ``seed``.
+    """
 
 
-def tune_pid(model, reference: Reference, *, start=None, mode: str = "pid", bounds=((-1000.0, 0.0),) * 3,
-             n_particles: int = 30, c1: float = 2.1, c2: float = 2.1, max_iterations: int = 100,
-             stall_tol: float = 1e-9, stall_iterations: int = 15, control_period: float = 0.05,
-             step: float = 0.005, derivative_tau: float = 0.0, delayed: bool = False,
-             reference_rate: bool = True, seed=None,
-             rng: Optional[np.random.Generator] = None) -> PIDTuningResult:
-    """Gains minimising ISE: IPSO over the gain box (paper: swarm 30, c1 = c2 = 2.1,
-    [-1000, 0]^3), then SLSQP from the swarm's best.  ``seed`` or ``rng`` makes it reproducible."""
+def tune_pid(
+    model,
+    reference: Reference,
+    *,
+    start=None,
+    mode: str = 'pid',
+    bounds=((-1000.0, 0.0),) * 3,
+    n_particles: int = 30,
+    c1: float = 2.1,
+    c2: float = 2.1,
+    max_iterations: int = 100,
+    stall_tol: float = 1e-9,
+    stall_iterations: int = 15,
+    control_period: float = 0.05,
+    step: float = 0.005,
+    derivative_tau: float = 0.0,
+    delayed: bool = False,
+    reference_rate: bool = True,
+    seed=None,
+    rng: Optional[np.random.Generator] = None,
+) -> PIDTuningResult:
+    """
+    Tune the PID gains to minimise ISE.
+
+    Gains minimising ISE: IPSO over the gain box (paper: swarm 30, c1 = c2 = 2.1,
+    [-1000, 0]^3), then SLSQP from the swarm's best.  ``seed`` or ``rng`` makes it reproducible.
+    """
     lower = np.array([b[0] for b in bounds], dtype=float)
     upper = np.array([b[1] for b in bounds], dtype=float)
     if lower.shape != (3,) or np.any(upper <= lower):
-        raise ValueError("tune_pid: bounds must be three (low, high) pairs with low < high")
-    kwargs = dict(start=start, mode=mode, control_period=control_period, step=step, derivative_tau=derivative_tau,
-                  delayed=delayed, reference_rate=reference_rate)
+        raise ValueError('tune_pid: bounds must be three (low, high) pairs with low < high')
+    kwargs = {
+        'start': start,
+        'mode': mode,
+        'control_period': control_period,
+        'step': step,
+        'derivative_tau': derivative_tau,
+        'delayed': delayed,
+        'reference_rate': reference_rate,
+    }
     nfev = 0
 
     def objective(gains):
@@ -305,48 +491,105 @@ def tune_pid(model, reference: Reference, *, start=None, mode: str = "pid", boun
         return tracking_cost(model, reference, gains, **kwargs)[0]
 
     generator = as_generator(rng if rng is not None else seed)
-    swarm = ipso_minimize(objective, lower, upper, n_particles=n_particles, c1=c1, c2=c2,
-                          max_iterations=max_iterations, stall_tol=stall_tol,
-                          stall_iterations=stall_iterations, rng=generator)
+    swarm = ipso_minimize(
+        objective,
+        lower,
+        upper,
+        n_particles=n_particles,
+        c1=c1,
+        c2=c2,
+        max_iterations=max_iterations,
+        stall_tol=stall_tol,
+        stall_iterations=stall_iterations,
+        rng=generator,
+    )
     scale = upper - lower
 
     def scaled(z):  # SLSQP on gains scaled to [0, 1]: the box is 1000 wide
         return float(objective((lower + z * scale)[None, :])[0])
 
-    local = minimize(scaled, (swarm.x - lower) / scale, method="SLSQP", bounds=[(0.0, 1.0)] * 3,
-                     options=dict(maxiter=100, ftol=1e-12, eps=1e-7))
+    local = minimize(
+        scaled,
+        (swarm.x - lower) / scale,
+        method='SLSQP',
+        bounds=[(0.0, 1.0)] * 3,
+        options={'maxiter': 100, 'ftol': 1e-12, 'eps': 1e-7},
+    )
     best = lower + np.clip(local.x, 0.0, 1.0) * scale
     best_ise = scaled(np.clip(local.x, 0.0, 1.0))
     if not best_ise <= swarm.fun:  # SLSQP never makes it worse
         best, best_ise = swarm.x, float(swarm.fun)
     ise, worst = tracking_cost(model, reference, best[None, :], **kwargs)
     success = bool(np.isfinite(ise[0]))
-    return PIDTuningResult(success=success, message="gains found" if success else "every run diverged",
-                           x=best, gains=dict(kp=float(best[0]), ki=float(best[1]), kd=float(best[2])),
-                           ise=float(ise[0]), max_abs_error=float(worst[0]), swarm_ise=float(swarm.fun),
-                           history=swarm.history, nit=int(swarm.nit), nfev=int(nfev), seed=seed, mode=mode,
-                           reference_rate=bool(reference_rate))
+    return PIDTuningResult(
+        success=success,
+        message='gains found' if success else 'every run diverged',
+        x=best,
+        gains={'kp': float(best[0]), 'ki': float(best[1]), 'kd': float(best[2])},
+        ise=float(ise[0]),
+        max_abs_error=float(worst[0]),
+        swarm_ise=float(swarm.fun),
+        history=swarm.history,
+        nit=int(swarm.nit),
+        nfev=int(nfev),
+        seed=seed,
+        mode=mode,
+        reference_rate=bool(reference_rate),
+    )
 
 
-def choose_controller(model, reference: Reference, *, start=None, modes=("pid", "feedforward_pid"), seed=0,
-                      control_period: float = 0.05, delayed: bool = False,
-                      max_iterations: int = 60) -> PIDTuningResult:
-    """Tune every mode in ``modes``, with and without the plan's pitch rate in the derivative, and
+def choose_controller(
+    model,
+    reference: Reference,
+    *,
+    start=None,
+    modes=('pid', 'feedforward_pid'),
+    seed=0,
+    control_period: float = 0.05,
+    delayed: bool = False,
+    max_iterations: int = 60,
+) -> PIDTuningResult:
+    """
+    Tune every controller variant and keep the best.
+
+    Tune every mode in ``modes``, with and without the plan's pitch rate in the derivative, and
     keep the one whose simulated closed loop surfaces closest to the plan's final pitch and time
     (``miss`` = |pitch error| deg + 10 |time error| / t_f; ties: the lower ISE).  The result is
-    the winner's :class:`PIDTuningResult` with ``miss`` and ``candidates`` (mode, rate, miss, ISE)."""
+    the winner's :class:`PIDTuningResult` with ``miss`` and ``candidates`` (mode, rate, miss, ISE).
+    """
     target_pitch = math.degrees(float(reference.pitch[-1]))
     t_f = reference.final_time
     candidates = []
     for mode in modes:
         for rate in (True, False):
-            tuned = tune_pid(model, reference, start=start, mode=mode, seed=seed, control_period=control_period,
-                             delayed=delayed, reference_rate=rate, max_iterations=max_iterations)
-            run = simulate_tracking(model, reference, tuned.x, start=start, mode=mode,
-                                    control_period=control_period, delayed=delayed, reference_rate=rate,
-                                    extra_time=10.0)
+            tuned = tune_pid(
+                model,
+                reference,
+                start=start,
+                mode=mode,
+                seed=seed,
+                control_period=control_period,
+                delayed=delayed,
+                reference_rate=rate,
+                max_iterations=max_iterations,
+            )
+            run = simulate_tracking(
+                model,
+                reference,
+                tuned.x,
+                start=start,
+                mode=mode,
+                control_period=control_period,
+                delayed=delayed,
+                reference_rate=rate,
+                extra_time=10.0,
+            )
             hit = run.surfacing()
-            miss = (abs(math.degrees(hit[1][3]) - target_pitch) + 10.0 * abs(hit[0] - t_f) / t_f) if hit else math.inf
+            miss = (
+                (abs(math.degrees(hit[1][3]) - target_pitch) + 10.0 * abs(hit[0] - t_f) / t_f)
+                if hit
+                else math.inf
+            )
             candidates.append((miss, tuned.ise, tuned))
     miss, _, best = min(candidates, key=lambda c: (c[0], c[1]))
     best.miss = miss

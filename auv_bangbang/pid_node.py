@@ -1,4 +1,5 @@
-"""``pid_node``: tracks the planned pitch profile and commands the stern plane.
+"""
+``pid_node``: tracks the planned pitch profile and commands the stern plane.
 
 * subscribes ``auv/plan/path`` and ``auv/plan/fin_schedule`` (latched, from planner_node):
   theta_d(t) is interpolated from the path's stamped poses, the schedule gives the bang-bang fin
@@ -29,55 +30,120 @@ from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
 from .pid import MODES, PAPER_GAINS
-from .ros_common import OK, WARN, Param, ParameterSet, diagnostic_array, run_node
+from .ros_common import diagnostic_array, OK, Param, ParameterSet, run_node, WARN
 from .ros_convert import LATCHED, path_profile, pitch_of, pose_is_finite, schedule_of, seconds
 from .tracking import PitchTracker, TrackerSettings
+
 
 GAIN_LIMIT = 1e5
 
 PID_PARAMS = (
-    Param("mode", "pid", "Controller: pid (the paper), feedforward (planned fin schedule), "
-          "feedforward_pid (schedule plus PID).", choices=MODES),
-    Param("kp", PAPER_GAINS[0], "Proportional gain (rad of fin per rad of pitch error; negative: a "
-          "positive fin pitches the nose down).", -GAIN_LIMIT, GAIN_LIMIT),
-    Param("ki", PAPER_GAINS[1], "Integral gain (1/s).", -GAIN_LIMIT, GAIN_LIMIT),
-    Param("kd", PAPER_GAINS[2], "Derivative gain on the measured pitch (s).", -GAIN_LIMIT, GAIN_LIMIT),
-    Param("reference_rate", True, "Add kd times the plan's pitch rate to the derivative on the "
-          "measurement (derivative of the error for a smooth plan; no standing error, no kick on a replan)."),
-    Param("derivative_tau", 0.0, "Low-pass time constant of the derivative (s); 0 = unfiltered.", 0.0, 10.0),
-    Param("fin_limit_deg", 7.0, "Fin command limit (deg).", 0.5, 45.0),
-    Param("idle_fin_deg", 0.0, "Fin before a plan, after it ends and on the failsafe (deg).", -45.0, 45.0),
-    Param("control_rate", 20.0, "Fin command rate (Hz of ROS time).", 1.0, 500.0),
-    Param("control_on_odometry", False, "Command the fin on every odometry message, at its stamp, instead of "
-          "on the timer (which then runs only the failsafe): with sim_node's lockstep the loop has no "
-          "transport delay and repeats exactly."),
-    Param("odom_timeout", 0.5, "Odometry older than this (s of ROS time) triggers the failsafe.", 0.01, 60.0),
-    Param("surface_depth", 0.0, "Depth (m) at or above which the vehicle counts as surfaced.", -10.0, 10.0),
+    Param(
+        'mode',
+        'pid',
+        'Controller: pid (the paper), feedforward (planned fin schedule), '
+        'feedforward_pid (schedule plus PID).',
+        choices=MODES,
+    ),
+    Param(
+        'kp',
+        PAPER_GAINS[0],
+        'Proportional gain (rad of fin per rad of pitch error; negative: a '
+        'positive fin pitches the nose down).',
+        -GAIN_LIMIT,
+        GAIN_LIMIT,
+    ),
+    Param('ki', PAPER_GAINS[1], 'Integral gain (1/s).', -GAIN_LIMIT, GAIN_LIMIT),
+    Param(
+        'kd', PAPER_GAINS[2], 'Derivative gain on the measured pitch (s).', -GAIN_LIMIT, GAIN_LIMIT
+    ),
+    Param(
+        'reference_rate',
+        True,
+        "Add kd times the plan's pitch rate to the derivative on the "
+        'measurement (derivative of the error for a smooth plan; no standing error, no kick on '
+        'a replan).',
+    ),
+    Param(
+        'derivative_tau',
+        0.0,
+        'Low-pass time constant of the derivative (s); 0 = unfiltered.',
+        0.0,
+        10.0,
+    ),
+    Param('fin_limit_deg', 7.0, 'Fin command limit (deg).', 0.5, 45.0),
+    Param(
+        'idle_fin_deg',
+        0.0,
+        'Fin before a plan, after it ends and on the failsafe (deg).',
+        -45.0,
+        45.0,
+    ),
+    Param('control_rate', 20.0, 'Fin command rate (Hz of ROS time).', 1.0, 500.0),
+    Param(
+        'control_on_odometry',
+        False,
+        'Command the fin on every odometry message, at its stamp, instead of '
+        "on the timer (which then runs only the failsafe): with sim_node's lockstep the loop "
+        'has no '
+        'transport delay and repeats exactly.',
+    ),
+    Param(
+        'odom_timeout',
+        0.5,
+        'Odometry older than this (s of ROS time) triggers the failsafe.',
+        0.01,
+        60.0,
+    ),
+    Param(
+        'surface_depth',
+        0.0,
+        'Depth (m) at or above which the vehicle counts as surfaced.',
+        -10.0,
+        10.0,
+    ),
 )
 #: The parameters that configure the tracker (the rest configure the node).
-TRACKER_FIELDS = ("mode", "kp", "ki", "kd", "reference_rate", "derivative_tau", "fin_limit_deg", "idle_fin_deg",
-                  "control_rate", "odom_timeout", "surface_depth")
+TRACKER_FIELDS = (
+    'mode',
+    'kp',
+    'ki',
+    'kd',
+    'reference_rate',
+    'derivative_tau',
+    'fin_limit_deg',
+    'idle_fin_deg',
+    'control_rate',
+    'odom_timeout',
+    'surface_depth',
+)
 
 
 class PidNode(Node):
     """Hosts a :class:`~auv_bangbang.tracking.PitchTracker`: plans and odometry in, fin out."""
 
     def __init__(self):
-        super().__init__("pid_node")
+        super().__init__('pid_node')
         self.params = ParameterSet(self, PID_PARAMS, check=self._check, on_change=self._on_change)
         self.lock = threading.Lock()
         self.tracker = PitchTracker(self._settings(self.params.values))
-        self.fin_pub = self.create_publisher(Float64, "auv/fin_cmd", 10)
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(Path, "auv/plan/path", self._on_path, LATCHED)
-        self.create_subscription(JointTrajectory, "auv/plan/fin_schedule", self._on_schedule, LATCHED)
-        self.create_subscription(Odometry, "auv/odom", self._on_odom, 10)
+        self.fin_pub = self.create_publisher(Float64, 'auv/fin_cmd', 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(Path, 'auv/plan/path', self._on_path, LATCHED)
+        self.create_subscription(
+            JointTrajectory, 'auv/plan/fin_schedule', self._on_schedule, LATCHED
+        )
+        self.create_subscription(Odometry, 'auv/odom', self._on_odom, 10)
         self.timer = None
         self._start_timer()
-        self.create_timer(1.0, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(
+            1.0, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
         p = self.params.values
-        self.get_logger().info(f"mode {p['mode']}, gains kp {p['kp']:g} ki {p['ki']:g} kd {p['kd']:g}, "
-                               f"{p['control_rate']:g} Hz")
+        self.get_logger().info(
+            f'mode {p["mode"]}, gains kp {p["kp"]:g} ki {p["ki"]:g} kd {p["kd"]:g}, '
+            f'{p["control_rate"]:g} Hz'
+        )
 
     # ---- parameters -----------------------------------------------------------------------
     @staticmethod
@@ -91,14 +157,14 @@ class PidNode(Node):
     def _on_change(self, names):
         with self.lock:
             self.tracker.configure(self._settings(self.params.values))
-        if "control_rate" in names:
+        if 'control_rate' in names:
             self._start_timer()
-        self.get_logger().info(f"parameters changed: {sorted(names)}")
+        self.get_logger().info(f'parameters changed: {sorted(names)}')
 
     def _start_timer(self):
         if self.timer is not None:
             self.destroy_timer(self.timer)
-        self.timer = self.create_timer(1.0 / self.params["control_rate"], self._tick)
+        self.timer = self.create_timer(1.0 / self.params['control_rate'], self._tick)
 
     # ---- inputs ---------------------------------------------------------------------------
     def _now(self) -> float:
@@ -106,17 +172,19 @@ class PidNode(Node):
 
     def _on_path(self, msg: Path):
         if len(msg.poses) < 2 or not all(pose_is_finite(p.pose) for p in msg.poses):
-            self.get_logger().warn("ignoring a plan with fewer than two poses or non-finite poses")
+            self.get_logger().warn('ignoring a plan with fewer than two poses or non-finite poses')
             return
         times, pitch, _ = path_profile(msg)
         try:
             with self.lock:
                 replacing = self.tracker.set_plan(seconds(msg.header.stamp), times, pitch)
         except ValueError as exc:
-            self.get_logger().warn(f"ignoring a plan: {exc}")
+            self.get_logger().warn(f'ignoring a plan: {exc}')
             return
-        self.get_logger().info(f"{'new' if replacing else 'plan'}: {len(times)} poses, t_f {times[-1]:.3f} s, "
-                               f"starting at t = {seconds(msg.header.stamp):.3f} s")
+        self.get_logger().info(
+            f'{"new" if replacing else "plan"}: {len(times)} poses, t_f {times[-1]:.3f} s, '
+            f'starting at t = {seconds(msg.header.stamp):.3f} s'
+        )
 
     def _on_schedule(self, msg: JointTrajectory):
         try:
@@ -124,19 +192,22 @@ class PidNode(Node):
             with self.lock:
                 self.tracker.set_schedule(seconds(msg.header.stamp), times, fins)
         except (ValueError, IndexError) as exc:
-            self.get_logger().warn(f"ignoring fin schedule: {exc}")
+            self.get_logger().warn(f'ignoring fin schedule: {exc}')
 
     def _on_odom(self, msg: Odometry):
         pose = msg.pose.pose
         if not pose_is_finite(pose):
-            self.get_logger().warn("ignoring odometry with a non-finite pose", throttle_duration_sec=2.0)
+            self.get_logger().warn(
+                'ignoring odometry with a non-finite pose', throttle_duration_sec=2.0
+            )
             return
         stamp = seconds(msg.header.stamp)
         with self.lock:
             # age from the message's own stamp (simulated time); unstamped: from its arrival
-            self.tracker.measured(stamp if stamp > 0 else self._now(), pitch_of(pose.orientation),
-                                  pose.position.z)
-            answer = self.params["control_on_odometry"] and self.tracker.wants_command()
+            self.tracker.measured(
+                stamp if stamp > 0 else self._now(), pitch_of(pose.orientation), pose.position.z
+            )
+            answer = self.params['control_on_odometry'] and self.tracker.wants_command()
         if answer:
             self._control(self.tracker.odom_time)  # at the odometry's own instant
 
@@ -144,8 +215,11 @@ class PidNode(Node):
     def _tick(self):
         now = self._now()
         odom_time = self.tracker.odom_time
-        if (self.params["control_on_odometry"] and odom_time is not None
-                and now - odom_time <= self.params["odom_timeout"]):
+        if (
+            self.params['control_on_odometry']
+            and odom_time is not None
+            and now - odom_time <= self.params['odom_timeout']
+        ):
             return  # the odometry drives the loop; the timer keeps only the failsafe
         self._control(now)
 
@@ -156,28 +230,42 @@ class PidNode(Node):
             state = self.tracker.state
         self.fin_pub.publish(Float64(data=float(fin)))
         if state != before:
-            if state.startswith("failsafe"):  # rclpy wants one severity per call site
-                self.get_logger().warn(f"{before} -> {state}")
+            if state.startswith('failsafe'):  # rclpy wants one severity per call site
+                self.get_logger().warn(f'{before} -> {state}')
             else:
-                self.get_logger().info(f"{before} -> {state}")
+                self.get_logger().info(f'{before} -> {state}')
             self._publish_diagnostics()
 
     def _publish_diagnostics(self):
         p = self.params.values
         tracker = self.tracker
-        level = WARN if tracker.state.startswith("failsafe") else OK
-        values = {"state": tracker.state, "mode": p["mode"], "kp": p["kp"], "ki": p["ki"], "kd": p["kd"],
-                  "error_deg": math.degrees(tracker.error), "fin_deg": math.degrees(tracker.fin),
-                  "integral": tracker.pid.integral}
+        level = WARN if tracker.state.startswith('failsafe') else OK
+        values = {
+            'state': tracker.state,
+            'mode': p['mode'],
+            'kp': p['kp'],
+            'ki': p['ki'],
+            'kd': p['kd'],
+            'error_deg': math.degrees(tracker.error),
+            'fin_deg': math.degrees(tracker.fin),
+            'integral': tracker.pid.integral,
+        }
         if tracker.plan is not None:
             values.update(plan_stamp=tracker.plan[0], plan_t_f=float(tracker.plan[1][-1]))
-        self.diag_pub.publish(diagnostic_array(self.get_clock().now().to_msg(), "auv_bangbang: pid_node",
-                                               level, tracker.state, values))
+        self.diag_pub.publish(
+            diagnostic_array(
+                self.get_clock().now().to_msg(),
+                'auv_bangbang: pid_node',
+                level,
+                tracker.state,
+                values,
+            )
+        )
 
 
 def main(args=None) -> int:
     return run_node(PidNode, args)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     raise SystemExit(main())

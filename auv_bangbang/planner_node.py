@@ -1,4 +1,5 @@
-"""``planner_node``: serves time-optimal surfacing plans computed by IPSO-SQP.
+"""
+``planner_node``: serves time-optimal surfacing plans computed by IPSO-SQP.
 
 * service ``auv/plan_surfacing`` (``nav_msgs/srv/GetPlan``):
   - ``start``: an empty ``header.frame_id`` plans from the latest ``auv/odom`` (the live state,
@@ -29,10 +30,10 @@ import math
 import threading
 import time
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry, Path
 from nav_msgs.srv import GetPlan
+import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
@@ -40,34 +41,115 @@ from trajectory_msgs.msg import JointTrajectory
 
 from .auv_models import surfacing_problem
 from .planning import PLANNER_SEARCH, PlanWorker, SurfacingRequest
-from .ros_common import ERROR, MODEL_PARAMS, OK, Param, ParameterSet, diagnostic_array, model_from_parameters, \
-    run_node
-from .ros_convert import LATCHED, odometry_state, path_message, pitch_of, pose_is_finite, schedule_message, seconds
+from .ros_common import (
+    diagnostic_array,
+    ERROR,
+    model_from_parameters,
+    MODEL_PARAMS,
+    OK,
+    Param,
+    ParameterSet,
+    run_node,
+)
+from .ros_convert import (
+    LATCHED,
+    odometry_state,
+    path_message,
+    pitch_of,
+    pose_is_finite,
+    schedule_message,
+    seconds,
+)
+
 
 PLANNER_PARAMS = MODEL_PARAMS + (
-    Param("target_depth", 0.0, "Nest depth (m): the default goal.", 0.0, 1000.0),
-    Param("target_pitch_deg", 10.0, "Pitch at the nest (deg): the default goal.", -45.0, 45.0),
-    Param("path_spacing", 0.1, "Time between poses of the returned path (s).", 0.005, 5.0),
-    Param("world_frame", "odom_ned", "Frame of the plan and of given start poses."),
-    Param("odom_wait", 5.0, "A plan from the live state asked for before the first odometry waits this long "
-          "for it (s of wall time), then fails with the reason.", 0.0, 600.0),
-    Param("n_particles", PLANNER_SEARCH["n_particles"], "IPSO swarm size.", 2, 1000),
-    Param("c1", PLANNER_SEARCH["c1"], "IPSO cognitive coefficient.", 0.0, 4.0),
-    Param("c2", PLANNER_SEARCH["c2"], "IPSO social coefficient.", 0.0, 4.0),
-    Param("arc_lower", 1e-6, "Lower bound of every arc duration (s).", 0.0, 10.0),
-    Param("arc_upper", 0.0, "Upper bound of every arc duration (s); 0 = model default "
-          "(paper 30, remus100 100).", 0.0, 1000.0),
-    Param("initial_switches", PLANNER_SEARCH["initial_switches"], "Initial guess of the number of switches (paper Step 1).", 0, 20),
-    Param("max_switches", PLANNER_SEARCH["max_switches"], "Largest number of switches searched.", 0, 20),
-    Param("stall_tol", PLANNER_SEARCH["stall_tol"], "Swarm stops when the best cost changes less than this ...", 0.0, 1.0),
-    Param("stall_iterations", PLANNER_SEARCH["stall_iterations"], "... over this many iterations.", 1, 1000),
-    Param("max_iterations", PLANNER_SEARCH["max_iterations"], "Swarm iteration limit per structure.", 1, 10000),
-    Param("first_signs", [float(v) for v in PLANNER_SEARCH["first_signs"]], "First control signs to search, in order (-1: nose-up fin first)."),
-    Param("n_screen", PLANNER_SEARCH["n_screen"], "Personal bests screened by a cheap SLSQP per structure.", 1, 1000),
-    Param("n_cuts", PLANNER_SEARCH["n_cuts"], "Successive cuts per structure (searches below the structure's answer).", 0, 10),
-    Param("seed", 0, "Random seed of every solve (same request and seed -> same plan).", 0, 2**31 - 1),
-    Param("time_budget", PLANNER_SEARCH["time_budget"], "Wall-time budget of one solve (s); the structure search stops there.",
-          0.1, 3600.0),
+    Param('target_depth', 0.0, 'Nest depth (m): the default goal.', 0.0, 1000.0),
+    Param('target_pitch_deg', 10.0, 'Pitch at the nest (deg): the default goal.', -45.0, 45.0),
+    Param('path_spacing', 0.1, 'Time between poses of the returned path (s).', 0.005, 5.0),
+    Param('world_frame', 'odom_ned', 'Frame of the plan and of given start poses.'),
+    Param(
+        'odom_wait',
+        5.0,
+        'A plan from the live state asked for before the first odometry waits this long '
+        'for it (s of wall time), then fails with the reason.',
+        0.0,
+        600.0,
+    ),
+    Param('n_particles', PLANNER_SEARCH['n_particles'], 'IPSO swarm size.', 2, 1000),
+    Param('c1', PLANNER_SEARCH['c1'], 'IPSO cognitive coefficient.', 0.0, 4.0),
+    Param('c2', PLANNER_SEARCH['c2'], 'IPSO social coefficient.', 0.0, 4.0),
+    Param('arc_lower', 1e-6, 'Lower bound of every arc duration (s).', 0.0, 10.0),
+    Param(
+        'arc_upper',
+        0.0,
+        'Upper bound of every arc duration (s); 0 = model default (paper 30, remus100 100).',
+        0.0,
+        1000.0,
+    ),
+    Param(
+        'initial_switches',
+        PLANNER_SEARCH['initial_switches'],
+        'Initial guess of the number of switches (paper Step 1).',
+        0,
+        20,
+    ),
+    Param(
+        'max_switches',
+        PLANNER_SEARCH['max_switches'],
+        'Largest number of switches searched.',
+        0,
+        20,
+    ),
+    Param(
+        'stall_tol',
+        PLANNER_SEARCH['stall_tol'],
+        'Swarm stops when the best cost changes less than this ...',
+        0.0,
+        1.0,
+    ),
+    Param(
+        'stall_iterations',
+        PLANNER_SEARCH['stall_iterations'],
+        '... over this many iterations.',
+        1,
+        1000,
+    ),
+    Param(
+        'max_iterations',
+        PLANNER_SEARCH['max_iterations'],
+        'Swarm iteration limit per structure.',
+        1,
+        10000,
+    ),
+    Param(
+        'first_signs',
+        [float(v) for v in PLANNER_SEARCH['first_signs']],
+        'First control signs to search, in order (-1: nose-up fin first).',
+    ),
+    Param(
+        'n_screen',
+        PLANNER_SEARCH['n_screen'],
+        'Personal bests screened by a cheap SLSQP per structure.',
+        1,
+        1000,
+    ),
+    Param(
+        'n_cuts',
+        PLANNER_SEARCH['n_cuts'],
+        "Successive cuts per structure (searches below the structure's answer).",
+        0,
+        10,
+    ),
+    Param(
+        'seed', 0, 'Random seed of every solve (same request and seed -> same plan).', 0, 2**31 - 1
+    ),
+    Param(
+        'time_budget',
+        PLANNER_SEARCH['time_budget'],
+        'Wall-time budget of one solve (s); the structure search stops there.',
+        0.1,
+        3600.0,
+    ),
 )
 
 
@@ -79,46 +161,62 @@ class PlannerNode(Node):
     """Plans on request; publishes the latched plan and diagnostics."""
 
     def __init__(self):
-        super().__init__("planner_node")
+        super().__init__('planner_node')
         self.params = ParameterSet(self, PLANNER_PARAMS, check=self._check)
         self.model = model_from_parameters(self.params.values)
-        self.constants = tuple(e for e in self.params["model_constants"] if e.strip())
+        self.constants = tuple(e for e in self.params['model_constants'] if e.strip())
         self.odom = None
         self.odom_lock = threading.Lock()
         self.odom_seen = threading.Event()
         self.requests = 0
         io_group = MutuallyExclusiveCallbackGroup()
-        self.path_pub = self.create_publisher(Path, "auv/plan/path", LATCHED)
-        self.schedule_pub = self.create_publisher(JointTrajectory, "auv/plan/fin_schedule", LATCHED)
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(Odometry, "auv/odom", self._on_odom, 10, callback_group=io_group)
+        self.path_pub = self.create_publisher(Path, 'auv/plan/path', LATCHED)
+        self.schedule_pub = self.create_publisher(
+            JointTrajectory, 'auv/plan/fin_schedule', LATCHED
+        )
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(Odometry, 'auv/odom', self._on_odom, 10, callback_group=io_group)
         self._warm_up()
-        self.create_service(GetPlan, "auv/plan_surfacing", self._on_request,
-                            callback_group=MutuallyExclusiveCallbackGroup())
-        self.get_logger().info(f"planning for model {self.model.name} ({self.model.description}); "
-                               "service auv/plan_surfacing ready")
+        self.create_service(
+            GetPlan,
+            'auv/plan_surfacing',
+            self._on_request,
+            callback_group=MutuallyExclusiveCallbackGroup(),
+        )
+        self.get_logger().info(
+            f'planning for model {self.model.name} ({self.model.description}); '
+            'service auv/plan_surfacing ready'
+        )
 
     @staticmethod
     def _check(values):
         model_from_parameters(values)
-        if values["arc_upper"] and values["arc_upper"] <= values["arc_lower"]:
-            raise ValueError("arc_upper must be 0 (model default) or above arc_lower")
-        if values["initial_switches"] > values["max_switches"]:
-            raise ValueError("initial_switches must not exceed max_switches")
-        signs = values["first_signs"]
+        if values['arc_upper'] and values['arc_upper'] <= values['arc_lower']:
+            raise ValueError('arc_upper must be 0 (model default) or above arc_lower')
+        if values['initial_switches'] > values['max_switches']:
+            raise ValueError('initial_switches must not exceed max_switches')
+        signs = values['first_signs']
         if not signs or any(v not in (-1.0, 1.0) for v in signs) or len(set(signs)) != len(signs):
-            raise ValueError(f"first_signs must list -1 and/or 1 once each, got {signs}")
+            raise ValueError(f'first_signs must list -1 and/or 1 once each, got {signs}')
 
     def _warm_up(self):
         """Start the solver process and compile its integrators now, not on the first request."""
         self.worker = PlanWorker()
         try:
-            seconds_taken = self.worker.warm_up(self._request(self.model.start, self.params["target_pitch_deg"],
-                                                              self.params["target_depth"], None))
+            seconds_taken = self.worker.warm_up(
+                self._request(
+                    self.model.start,
+                    self.params['target_pitch_deg'],
+                    self.params['target_depth'],
+                    None,
+                )
+            )
         except BaseException:  # stopped (Ctrl-C) or failed while starting: no worker left behind
             self.worker.shutdown(force=True)
             raise
-        self.get_logger().info(f"solver process ready, integrators compiled in {seconds_taken:.1f} s")
+        self.get_logger().info(
+            f'solver process ready, integrators compiled in {seconds_taken:.1f} s'
+        )
 
     def destroy_node(self):
         self.worker.shutdown()
@@ -131,118 +229,171 @@ class PlannerNode(Node):
 
     def _request(self, x0, pitch_deg, depth, tolerance) -> SurfacingRequest:
         p = self.params.values
-        options = dict(n_particles=p["n_particles"], c1=p["c1"], c2=p["c2"], max_iterations=p["max_iterations"],
-                       stall_tol=p["stall_tol"], stall_iterations=p["stall_iterations"],
-                       initial_switches=p["initial_switches"], max_switches=p["max_switches"],
-                       n_screen=p["n_screen"], n_cuts=p["n_cuts"], time_budget=p["time_budget"],
-                       first_signs=tuple(int(v) for v in p["first_signs"]))
-        return SurfacingRequest(model=self.model.name, constants=self.constants, fin_limit=self.model.fin_limit,
-                                start=tuple(float(v) for v in x0), pitch_deg=float(pitch_deg),
-                                target_depth=float(depth), arc_lower=max(p["arc_lower"], 1e-9),
-                                arc_upper=p["arc_upper"] or None, tolerance=tolerance, options=options,
-                                seed=p["seed"], spacing=p["path_spacing"])
+        options = {
+            'n_particles': p['n_particles'],
+            'c1': p['c1'],
+            'c2': p['c2'],
+            'max_iterations': p['max_iterations'],
+            'stall_tol': p['stall_tol'],
+            'stall_iterations': p['stall_iterations'],
+            'initial_switches': p['initial_switches'],
+            'max_switches': p['max_switches'],
+            'n_screen': p['n_screen'],
+            'n_cuts': p['n_cuts'],
+            'time_budget': p['time_budget'],
+            'first_signs': tuple(int(v) for v in p['first_signs']),
+        }
+        return SurfacingRequest(
+            model=self.model.name,
+            constants=self.constants,
+            fin_limit=self.model.fin_limit,
+            start=tuple(float(v) for v in x0),
+            pitch_deg=float(pitch_deg),
+            target_depth=float(depth),
+            arc_lower=max(p['arc_lower'], 1e-9),
+            arc_upper=p['arc_upper'] or None,
+            tolerance=tolerance,
+            options=options,
+            seed=p['seed'],
+            spacing=p['path_spacing'],
+        )
 
     # ---- request -> problem ---------------------------------------------------------------
     def _start(self, request):
         """(start state, plan start time s, description)."""
         start = request.start
         if not start.header.frame_id:
-            wait = self.params["odom_wait"]
-            if not self.odom_seen.wait(wait):  # odometry keeps arriving meanwhile (its own callback group)
-                raise PlanRequestError(f"no odometry received on auv/odom within odom_wait = {wait:g} s: give a "
-                                       "start pose or start the simulator")
+            wait = self.params['odom_wait']
+            if not self.odom_seen.wait(
+                wait
+            ):  # odometry keeps arriving meanwhile (its own callback group)
+                raise PlanRequestError(
+                    f'no odometry received on auv/odom within odom_wait = {wait:g} s: give a '
+                    'start pose or start the simulator'
+                )
             with self.odom_lock:
                 odom = self.odom
             x0 = odometry_state(odom)
             if not np.all(np.isfinite(x0)):
-                raise PlanRequestError(f"the latest odometry is not finite: {x0.tolist()}")
-            return x0, seconds(odom.header.stamp), "live odometry"
-        if start.header.frame_id != self.params["world_frame"]:
-            raise PlanRequestError(f"start pose frame {start.header.frame_id!r} is not "
-                                   f"{self.params['world_frame']!r}")
+                raise PlanRequestError(f'the latest odometry is not finite: {x0.tolist()}')
+            return x0, seconds(odom.header.stamp), 'live odometry'
+        if start.header.frame_id != self.params['world_frame']:
+            raise PlanRequestError(
+                f'start pose frame {start.header.frame_id!r} is not {self.params["world_frame"]!r}'
+            )
         if not pose_is_finite(start.pose):
-            raise PlanRequestError("start pose has non-finite numbers")
+            raise PlanRequestError('start pose has non-finite numbers')
         x0 = self.model.start.copy()
         x0[1] = x0[2] = 0.0
         x0[3] = pitch_of(start.pose.orientation)
         x0[4], x0[5] = start.pose.position.x, start.pose.position.z
-        return x0, seconds(self.get_clock().now().to_msg()), "given pose"
+        return x0, seconds(self.get_clock().now().to_msg()), 'given pose'
 
     def _job(self, request, x0) -> SurfacingRequest:
         goal = request.goal
         if goal.header.frame_id:
             if not pose_is_finite(goal.pose):
-                raise PlanRequestError("goal pose has non-finite numbers")
+                raise PlanRequestError('goal pose has non-finite numbers')
             depth, pitch_deg = goal.pose.position.z, math.degrees(pitch_of(goal.pose.orientation))
         else:
-            depth, pitch_deg = self.params["target_depth"], self.params["target_pitch_deg"]
+            depth, pitch_deg = self.params['target_depth'], self.params['target_pitch_deg']
         tol = float(request.tolerance)
         if not math.isfinite(tol) or tol < 0:
-            raise PlanRequestError(f"tolerance must be finite and >= 0, got {tol}")
+            raise PlanRequestError(f'tolerance must be finite and >= 0, got {tol}')
         if x0[5] <= 0:
-            raise PlanRequestError(f"the start is at or above the surface (depth {x0[5]:.3f} m)")
+            raise PlanRequestError(f'the start is at or above the surface (depth {x0[5]:.3f} m)')
         if abs(x0[3]) >= math.radians(60):
-            raise PlanRequestError(f"start pitch {math.degrees(x0[3]):.1f} deg is outside +-60 deg")
+            raise PlanRequestError(
+                f'start pitch {math.degrees(x0[3]):.1f} deg is outside +-60 deg'
+            )
         request = self._request(x0, pitch_deg, depth, tol or None)
         try:  # the same checks the worker makes, answered at once
-            surfacing_problem(self.model, start=x0, pitch_deg=pitch_deg, target_depth=depth,
-                              arc_lower=request.arc_lower, arc_upper=request.arc_upper, tolerance=request.tolerance)
+            surfacing_problem(
+                self.model,
+                start=x0,
+                pitch_deg=pitch_deg,
+                target_depth=depth,
+                arc_lower=request.arc_lower,
+                arc_upper=request.arc_upper,
+                tolerance=request.tolerance,
+            )
         except ValueError as exc:
-            raise PlanRequestError(str(exc).replace("surfacing: ", "")) from None
+            raise PlanRequestError(str(exc).replace('surfacing: ', '')) from None
         return request
 
     # ---- service ----------------------------------------------------------------------------
     def _on_request(self, request, response):
         self.requests += 1
         started = time.perf_counter()
-        seed = self.params["seed"]
-        values = {"request": self.requests, "seed": seed, "model": self.model.name}
+        seed = self.params['seed']
+        values = {'request': self.requests, 'seed': seed, 'model': self.model.name}
         try:
             x0, t0, origin = self._start(request)
             values.update(start_state=x0, start_origin=origin, plan_stamp=t0)
             job = self._job(request, x0)
             try:
-                result = self.worker.solve(job, timeout=self.params["time_budget"] + 30.0)
+                result = self.worker.solve(job, timeout=self.params['time_budget'] + 30.0)
             except RuntimeError as exc:
                 raise PlanRequestError(str(exc)) from None
-            values.update(structures_tried=result["structures"], nfev=result["nfev"])
-            if not result["success"]:
-                raise PlanRequestError(f"no plan: {result['message']}")
+            values.update(structures_tried=result['structures'], nfev=result['nfev'])
+            if not result['success']:
+                raise PlanRequestError(f'no plan: {result["message"]}')
         except PlanRequestError as exc:
-            values["solve_time"] = time.perf_counter() - started
-            self.get_logger().warn(f"request {self.requests} failed: {exc}")
+            values['solve_time'] = time.perf_counter() - started
+            self.get_logger().warn(f'request {self.requests} failed: {exc}')
             self._diagnose(ERROR, str(exc), values)
             response.plan = Path()
             return response
         except Exception as exc:  # noqa: BLE001 - the node must survive any request
-            values["solve_time"] = time.perf_counter() - started
-            self.get_logger().error(f"request {self.requests} failed unexpectedly: {exc!r}")
-            self._diagnose(ERROR, f"internal error: {exc!r}", values)
+            values['solve_time'] = time.perf_counter() - started
+            self.get_logger().error(f'request {self.requests} failed unexpectedly: {exc!r}')
+            self._diagnose(ERROR, f'internal error: {exc!r}', values)
             response.plan = Path()
             return response
-        frame = self.params["world_frame"]
-        path = path_message(t0, result["times"], result["states"], frame)
-        schedule = schedule_message(t0, result["switch_times"], result["controls"], frame)
-        self.schedule_pub.publish(schedule)  # the schedule first: controllers pair it with the path
+        frame = self.params['world_frame']
+        path = path_message(t0, result['times'], result['states'], frame)
+        schedule = schedule_message(t0, result['switch_times'], result['controls'], frame)
+        self.schedule_pub.publish(
+            schedule
+        )  # the schedule first: controllers pair it with the path
         self.path_pub.publish(path)
-        values.update(t_f=result["t_f"], switch_times=result["switch_times"],
-                      fins_deg=np.degrees(result["controls"]), terminal_error=result["terminal_error"],
-                      solve_time=time.perf_counter() - started, solver_wall_time=result["wall_time"])
-        message = (f"plan found: t_f {result['t_f']:.4f} s, {len(result['switch_times'])} switch(es) at "
-                   f"{np.round(result['switch_times'], 4).tolist()} s")
-        self.get_logger().info(f"request {self.requests}: {message} ({values['solve_time']:.2f} s)")
+        values.update(
+            t_f=result['t_f'],
+            switch_times=result['switch_times'],
+            fins_deg=np.degrees(result['controls']),
+            terminal_error=result['terminal_error'],
+            solve_time=time.perf_counter() - started,
+            solver_wall_time=result['wall_time'],
+        )
+        message = (
+            f'plan found: t_f {result["t_f"]:.4f} s, {len(result["switch_times"])} switch(es) at '
+            f'{np.round(result["switch_times"], 4).tolist()} s'
+        )
+        self.get_logger().info(
+            f'request {self.requests}: {message} ({values["solve_time"]:.2f} s)'
+        )
         self._diagnose(OK, message, values)
         response.plan = path
         return response
 
     def _diagnose(self, level, message, values):
-        self.diag_pub.publish(diagnostic_array(self.get_clock().now().to_msg(), "auv_bangbang: planner_node",
-                                               level, message, values, hardware_id=self.model.name))
+        self.diag_pub.publish(
+            diagnostic_array(
+                self.get_clock().now().to_msg(),
+                'auv_bangbang: planner_node',
+                level,
+                message,
+                values,
+                hardware_id=self.model.name,
+            )
+        )
 
 
 def main(args=None) -> int:
-    return run_node(PlannerNode, args, executor_factory=lambda: MultiThreadedExecutor(num_threads=3))
+    return run_node(
+        PlannerNode, args, executor_factory=lambda: MultiThreadedExecutor(num_threads=3)
+    )
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     raise SystemExit(main())

@@ -1,4 +1,5 @@
-"""Surfacing plans computed in a worker process (no rclpy).
+"""
+Surfacing plans computed in a worker process (no rclpy).
 
 A node's executor threads and the solver would share one interpreter lock: with odometry
 arriving at a few hundred messages a second the solve slowed down 20-70 times in measurements.
@@ -8,25 +9,34 @@ compiled once per process, so the node keeps serving at full speed and the solve
 
 from __future__ import annotations
 
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
 import multiprocessing
 import signal
 import time
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
 from typing import Optional
 
 import numpy as np
 
 from .node_main import blocked_interrupts
 
-__all__ = ["PLANNER_SEARCH", "SurfacingRequest", "solve_surfacing", "PlanWorker"]
+
+__all__ = ['PLANNER_SEARCH', 'SurfacingRequest', 'solve_surfacing', 'PlanWorker']
 
 
 def _planner_search() -> dict:
     from .auv_models import SURFACING_SEARCH
 
-    return dict(n_particles=30, c1=2.1, c2=2.1, max_iterations=200, stall_tol=1e-4, stall_iterations=10,
-                **SURFACING_SEARCH, time_budget=30.0)
+    return dict(
+        n_particles=30,
+        c1=2.1,
+        c2=2.1,
+        max_iterations=200,
+        stall_tol=1e-4,
+        stall_iterations=10,
+        **SURFACING_SEARCH,
+        time_budget=30.0,
+    )
 
 
 #: planner_node's default solver options (SolverOptions fields): the paper's swarm, the
@@ -39,9 +49,9 @@ class SurfacingRequest:
     """Everything a worker needs to plan (plain data, picklable).  Units: SI, radians."""
 
     model: str
-    constants: tuple        # constant entries on top of the named model (AUVModel.with_constants)
+    constants: tuple  # constant entries on top of the named model (AUVModel.with_constants)
     fin_limit: float
-    start: tuple            # [u, w, q, theta, x, z]
+    start: tuple  # [u, w, q, theta, x, z]
     pitch_deg: float
     target_depth: float = 0.0
     arc_lower: float = 1e-6
@@ -50,7 +60,7 @@ class SurfacingRequest:
     options: dict = field(default_factory=dict)  # SolverOptions fields
     current: tuple = (0.0, 0.0)  # water current [north, down] m/s the plan assumes
     seed: int = 0
-    spacing: float = 0.1    # s between returned samples
+    spacing: float = 0.1  # s between returned samples
 
 
 _MODELS: dict = {}
@@ -61,43 +71,69 @@ def _model(request: SurfacingRequest):
 
     key = (request.model, tuple(request.constants), request.fin_limit, tuple(request.current))
     if key not in _MODELS:
-        model = make_model(request.model, fin_limit=request.fin_limit).with_constants(request.constants)
+        model = make_model(request.model, fin_limit=request.fin_limit).with_constants(
+            request.constants
+        )
         _MODELS[key] = model.with_current(*request.current) if any(request.current) else model
     return _MODELS[key]
 
 
 def solve_surfacing(request: SurfacingRequest) -> dict:
-    """Plan one request; returns plain data (``success``, ``message``, ``t_f``, ``arcs``,
+    """
+    Plan one request.
+
+    Plan one request; returns plain data (``success``, ``message``, ``t_f``, ``arcs``,
     ``controls``, ``switch_times``, ``terminal_error``, ``structures``, ``nfev``, ``times``,
-    ``states`` sampled every ``spacing`` s plus t_f, ``wall_time``)."""
+    ``states`` sampled every ``spacing`` s plus t_f, ``wall_time``).
+    """
     from .auv_models import simulate_schedule, surfacing_problem
     from .integrate import DivergenceError
-    from .solver import SolverOptions, solve_bangbang
+    from .solver import solve_bangbang, SolverOptions
 
     started = time.perf_counter()
     model = _model(request)
     start = np.asarray(request.start, dtype=float)
-    out = dict(success=False, message="", structures=0, nfev=0, t_f=float("inf"))
+    out = {'success': False, 'message': '', 'structures': 0, 'nfev': 0, 't_f': float('inf')}
     try:
-        problem = surfacing_problem(model, start=start, pitch_deg=request.pitch_deg,
-                                    target_depth=request.target_depth, arc_lower=request.arc_lower,
-                                    arc_upper=request.arc_upper, tolerance=request.tolerance)
+        problem = surfacing_problem(
+            model,
+            start=start,
+            pitch_deg=request.pitch_deg,
+            target_depth=request.target_depth,
+            arc_lower=request.arc_lower,
+            arc_upper=request.arc_upper,
+            tolerance=request.tolerance,
+        )
     except ValueError as exc:
         out.update(message=str(exc), wall_time=time.perf_counter() - started)
         return out
     try:  # a model that diverges from this start cannot be planned: say so at once
         simulate_schedule(model, [min(2.0, problem.arc_bounds[1])], [0.0], start=start)
     except DivergenceError as exc:
-        out.update(message=f"the model diverges from this start: {exc}", wall_time=time.perf_counter() - started)
+        out.update(
+            message=f'the model diverges from this start: {exc}',
+            wall_time=time.perf_counter() - started,
+        )
         return out
     result = solve_bangbang(problem, options=SolverOptions(**request.options), seed=request.seed)
-    out.update(success=bool(result.success), message=result.message, structures=len(result.structures),
-               nfev=int(result.nfev), wall_time=time.perf_counter() - started)
+    out.update(
+        success=bool(result.success),
+        message=result.message,
+        structures=len(result.structures),
+        nfev=int(result.nfev),
+        wall_time=time.perf_counter() - started,
+    )
     if result.success:
         times = np.append(np.arange(0.0, result.t_f, request.spacing), result.t_f)
-        out.update(t_f=float(result.t_f), arcs=result.arcs.tolist(), controls=result.controls.tolist(),
-                   switch_times=result.switch_times.tolist(), terminal_error=float(result.terminal_error),
-                   times=times.tolist(), states=result.sample(times).tolist())
+        out.update(
+            t_f=float(result.t_f),
+            arcs=result.arcs.tolist(),
+            controls=result.controls.tolist(),
+            switch_times=result.switch_times.tolist(),
+            terminal_error=float(result.terminal_error),
+            times=times.tolist(),
+            states=result.sample(times).tolist(),
+        )
     return out
 
 
@@ -107,7 +143,7 @@ def _ignore_interrupts():
 
 
 class PlanWorker:
-    """One solver process; :meth:`solve` blocks the calling thread only (no interpreter lock held)."""
+    """One solver process; :meth:`solve` blocks the calling thread only (no interpreter lock)."""
 
     def __init__(self):
         self._pool = None
@@ -116,15 +152,25 @@ class PlanWorker:
 
     def _start(self):
         # spawn: never fork a process that runs DDS threads
-        self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-                                         initializer=_ignore_interrupts)
+        self._pool = ProcessPoolExecutor(
+            max_workers=1,
+            mp_context=multiprocessing.get_context('spawn'),
+            initializer=_ignore_interrupts,
+        )
 
     def warm_up(self, request: SurfacingRequest, timeout: float = 300.0) -> float:
         """Compile the integrators in the worker with a tiny solve; returns the seconds taken."""
         started = time.perf_counter()
-        tiny = dict(max_iterations=1, n_screen=1, n_cuts=0, initial_switches=1, max_switches=1,
-                    first_signs=(1,), n_particles=2)
-        self.solve(SurfacingRequest(**{**asdict(request), "options": tiny}), timeout)
+        tiny = {
+            'max_iterations': 1,
+            'n_screen': 1,
+            'n_cuts': 0,
+            'initial_switches': 1,
+            'max_switches': 1,
+            'first_signs': (1,),
+            'n_particles': 2,
+        }
+        self.solve(SurfacingRequest(**{**asdict(request), 'options': tiny}), timeout)
         return time.perf_counter() - started
 
     def _submit(self, request):
@@ -135,7 +181,7 @@ class PlanWorker:
             return self._pool.submit(solve_surfacing, request)
 
     def solve(self, request: SurfacingRequest, timeout: float) -> dict:
-        """The worker's answer; on a timeout or a dead worker, a fresh worker and RuntimeError."""
+        """Solve in the worker; on a timeout or a dead worker, a fresh worker and RuntimeError."""
         self._busy = True
         future = self._submit(request)
         try:
@@ -143,7 +189,7 @@ class PlanWorker:
         except Exception as exc:  # noqa: BLE001 - timeout, broken pool, pickling: restart, report
             self.shutdown(force=True)
             self._start()
-            raise RuntimeError(f"solver worker failed: {exc!r}") from None
+            raise RuntimeError(f'solver worker failed: {exc!r}') from None
         finally:
             self._busy = False
 
@@ -152,7 +198,7 @@ class PlanWorker:
         if self._pool is None:
             return
         if force or self._busy:
-            for process in list(getattr(self._pool, "_processes", {}).values()):
+            for process in list(getattr(self._pool, '_processes', {}).values()):
                 if process.is_alive():
                     process.kill()
         self._pool.shutdown(wait=True, cancel_futures=True)

@@ -1,4 +1,5 @@
-"""Definition of a time-optimal bang-bang control problem.
+"""
+Definition of a time-optimal bang-bang control problem.
 
 A problem is a controlled system ``x' = f(x, u)`` with a scalar control that
 takes one of two levels, a start state, a target for some components of the
@@ -14,19 +15,21 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
-__all__ = ["BangBangProblem"]
+
+__all__ = ['BangBangProblem']
 
 
 def _as_vector(name: str, value, size: Optional[int] = None) -> np.ndarray:
     arr = np.asarray(value, dtype=float).reshape(-1)
     if size is not None and arr.size != size:
-        raise ValueError(f"{name} must have {size} components, got {arr.size}")
+        raise ValueError(f'{name} must have {size} components, got {arr.size}')
     return arr
 
 
 @dataclass(frozen=True)
 class BangBangProblem:
-    """A minimum-time problem with a two-level (bang-bang) scalar control.
+    """
+    A minimum-time problem with a two-level (bang-bang) scalar control.
 
     Parameters
     ----------
@@ -61,6 +64,7 @@ class BangBangProblem:
         components, in state units) for an answer to count as a success.
     swarm_step, accurate_step:
         Largest RK4 step (s) used for the swarm's fitness and for the SQP stage.
+
     """
 
     name: str
@@ -76,54 +80,58 @@ class BangBangProblem:
     state_names: Optional[Sequence[str]] = None
     state_units: Optional[Sequence[str]] = None
     state_scale: Optional[Sequence[float]] = None
-    control_name: str = "u"
+    control_name: str = 'u'
     control_scale: float = 1.0
-    control_unit: str = ""
+    control_unit: str = ''
     terminal_tolerance: float = 1e-6
     swarm_step: float = 0.05
     accurate_step: float = 2e-3
-    description: str = ""
+    description: str = ''
 
     def __post_init__(self):
-        x0 = _as_vector("x0", self.x0)
+        x0 = _as_vector('x0', self.x0)
         n = x0.size
-        target = _as_vector("target", self.target, n)
+        target = _as_vector('target', self.target, n)
         set_ = object.__setattr__
-        set_(self, "x0", x0)
-        set_(self, "target", target)
+        set_(self, 'x0', x0)
+        set_(self, 'target', target)
         if not np.all(np.isfinite(x0)):
-            raise ValueError(f"{self.name}: x0 must be finite, got {x0.tolist()}")
+            raise ValueError(f'{self.name}: x0 must be finite, got {x0.tolist()}')
         constrained = range(n) if self.constrained is None else self.constrained
         constrained = tuple(int(i) for i in constrained)
         if not constrained or any(i < 0 or i >= n for i in constrained):
-            raise ValueError(f"{self.name}: constrained indices must be in 0..{n - 1}")
-        set_(self, "constrained", constrained)
+            raise ValueError(f'{self.name}: constrained indices must be in 0..{n - 1}')
+        set_(self, 'constrained', constrained)
         if not np.all(np.isfinite(target[list(constrained)])):
-            raise ValueError(f"{self.name}: constrained target components must be finite")
+            raise ValueError(f'{self.name}: constrained target components must be finite')
         u_max = float(self.u_max)
         u_min = -u_max if self.u_min is None else float(self.u_min)
         if not (np.isfinite(u_max) and np.isfinite(u_min)) or u_max == u_min:
-            raise ValueError(f"{self.name}: control levels must be finite and distinct")
-        set_(self, "u_max", u_max)
-        set_(self, "u_min", u_min)
+            raise ValueError(f'{self.name}: control levels must be finite and distinct')
+        set_(self, 'u_max', u_max)
+        set_(self, 'u_min', u_min)
         lo, hi = (float(b) for b in self.arc_bounds)
         if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 <= lo < hi):
-            raise ValueError(f"{self.name}: arc bounds must satisfy 0 <= lower < upper, got {(lo, hi)}")
-        set_(self, "arc_bounds", (lo, hi))
-        for label, bounds in (("path_lower", self.path_lower), ("path_upper", self.path_upper)):
+            raise ValueError(
+                f'{self.name}: arc bounds must satisfy 0 <= lower < upper, got {(lo, hi)}'
+            )
+        set_(self, 'arc_bounds', (lo, hi))
+        for label, bounds in (('path_lower', self.path_lower), ('path_upper', self.path_upper)):
             for i, b in bounds.items():
                 if not 0 <= int(i) < n or not np.isfinite(b):
-                    raise ValueError(f"{self.name}: {label} needs state indices in 0..{n - 1} and finite bounds")
-        for label in ("terminal_tolerance", "swarm_step", "accurate_step"):
+                    raise ValueError(
+                        f'{self.name}: {label} needs state indices in 0..{n - 1} and finite bounds'
+                    )
+        for label in ('terminal_tolerance', 'swarm_step', 'accurate_step'):
             v = float(getattr(self, label))
             if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"{self.name}: {label} must be positive, got {v}")
+                raise ValueError(f'{self.name}: {label} must be positive, got {v}')
         if self.state_names is None:
-            set_(self, "state_names", tuple(f"x{i + 1}" for i in range(n)))
+            set_(self, 'state_names', tuple(f'x{i + 1}' for i in range(n)))
         if self.state_units is None:
-            set_(self, "state_units", ("",) * n)
+            set_(self, 'state_units', ('',) * n)
         if self.state_scale is None:
-            set_(self, "state_scale", (1.0,) * n)
+            set_(self, 'state_scale', (1.0,) * n)
 
     @property
     def n_states(self) -> int:
@@ -157,22 +165,24 @@ class BangBangProblem:
     def controls(self, n_switches: int, first_sign: int) -> np.ndarray:
         """Control level of each of the ``n_switches + 1`` arcs, alternating."""
         if n_switches < 0:
-            raise ValueError(f"{self.name}: number of switches must be >= 0, got {n_switches}")
+            raise ValueError(f'{self.name}: number of switches must be >= 0, got {n_switches}')
         if first_sign not in (1, -1):
-            raise ValueError(f"{self.name}: first control sign must be +1 or -1, got {first_sign}")
+            raise ValueError(f'{self.name}: first control sign must be +1 or -1, got {first_sign}')
         levels = np.empty(n_switches + 1)
         levels[0::2] = self.u_max if first_sign > 0 else self.u_min
         levels[1::2] = self.u_min if first_sign > 0 else self.u_max
         return levels
 
-    def with_start(self, x0) -> "BangBangProblem":
-        """A copy with another start state (validated)."""
+    def with_start(self, x0) -> 'BangBangProblem':
+        """Return a copy with another start state (validated)."""
         x0 = np.asarray(x0, dtype=float).reshape(-1)
         if x0.size != self.n_states:
-            raise ValueError(f"{self.name}: x0 must have {self.n_states} components, got {x0.size}")
+            raise ValueError(
+                f'{self.name}: x0 must have {self.n_states} components, got {x0.size}'
+            )
         return replace(self, x0=x0)
 
     def terminal_error(self, x_final: np.ndarray) -> float:
         """Euclidean norm of the constrained terminal-state error (state units)."""
         d = (np.asarray(x_final, dtype=float) - self.target)[list(self.constrained)]
-        return float(np.sqrt(np.sum(d * d))) if np.all(np.isfinite(d)) else float("inf")
+        return float(np.sqrt(np.sum(d * d))) if np.all(np.isfinite(d)) else float('inf')

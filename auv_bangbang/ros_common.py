@@ -1,4 +1,5 @@
-"""Shared rclpy helpers for the package's nodes: validated parameters, diagnostics, main().
+"""
+Shared rclpy helpers for the package's nodes: validated parameters, diagnostics, main().
 
 Parameters are declared with descriptors (description with unit, range, read-only) and
 validated here rather than by rclpy's type check, so a YAML ``50`` for a double is accepted as
@@ -8,23 +9,38 @@ time (``set_parameters`` returns it).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
+import math
 from typing import Any, Callable, Optional, Sequence
 
-import numpy as np
-import rclpy
-import rclpy.executors
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+import numpy as np
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+import rclpy
 from rclpy.exceptions import ParameterException
+import rclpy.executors
 from rclpy.executors import ExternalShutdownException
 
-from .auv_models import MODELS, AUVModel, make_model
+from .auv_models import AUVModel, make_model, MODELS
 from .node_main import stop_requested
 
-__all__ = ["Param", "ParameterSet", "MODEL_PARAMS", "model_from_parameters", "diagnostic_array",
-           "run_node", "OK", "WARN", "ERROR"]
+
+__all__ = [
+    'Param',
+    'ParameterSet',
+    'MODEL_PARAMS',
+    'model_from_parameters',
+    'diagnostic_array',
+    'run_node',
+    'OK',
+    'WARN',
+    'ERROR',
+]
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
@@ -44,77 +60,99 @@ class Param:
     def descriptor(self) -> ParameterDescriptor:
         text = self.description
         if self.choices:
-            text += f" One of: {', '.join(self.choices)}."
-        desc = ParameterDescriptor(name=self.name, description=text, read_only=self.read_only,
-                                   dynamic_typing=True)
-        if self.low is not None and self.high is not None and not isinstance(self.default, (list, str)):
+            text += f' One of: {", ".join(self.choices)}.'
+        desc = ParameterDescriptor(
+            name=self.name, description=text, read_only=self.read_only, dynamic_typing=True
+        )
+        if (
+            self.low is not None
+            and self.high is not None
+            and not isinstance(self.default, (list, str))
+        ):
             if isinstance(self.default, int) and not isinstance(self.default, bool):
-                desc.integer_range = [IntegerRange(from_value=int(self.low), to_value=int(self.high), step=0)]
+                desc.integer_range = [
+                    IntegerRange(from_value=int(self.low), to_value=int(self.high), step=0)
+                ]
             else:
-                desc.floating_point_range = [FloatingPointRange(from_value=float(self.low),
-                                                                to_value=float(self.high), step=0.0)]
+                desc.floating_point_range = [
+                    FloatingPointRange(
+                        from_value=float(self.low), to_value=float(self.high), step=0.0
+                    )
+                ]
         return desc
 
     def coerce(self, value):
-        """The validated value; raises ValueError with a reason."""
+        """Return the validated value; raises ValueError with a reason."""
         kind = type(self.default)
         if isinstance(self.default, bool):
             if not isinstance(value, bool):
-                raise ValueError(f"{self.name} must be true or false, got {value!r}")
+                raise ValueError(f'{self.name} must be true or false, got {value!r}')
             return value
         if isinstance(self.default, (int, float)):
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"{self.name} must be a number, got {value!r}")
+                raise ValueError(f'{self.name} must be a number, got {value!r}')
             if kind is int:
                 if float(value) != int(value):
-                    raise ValueError(f"{self.name} must be an integer, got {value!r}")
+                    raise ValueError(f'{self.name} must be an integer, got {value!r}')
                 value = int(value)
             else:
                 value = float(value)
             if not math.isfinite(value):
-                raise ValueError(f"{self.name} must be finite, got {value!r}")
+                raise ValueError(f'{self.name} must be finite, got {value!r}')
             self._check_range(value)
             return value
         if isinstance(self.default, str):
             if not isinstance(value, str):
-                raise ValueError(f"{self.name} must be a string, got {value!r}")
+                raise ValueError(f'{self.name} must be a string, got {value!r}')
             if self.choices and value not in self.choices:
-                raise ValueError(f"{self.name} must be one of {list(self.choices)}, got {value!r}")
+                raise ValueError(f'{self.name} must be one of {list(self.choices)}, got {value!r}')
             return value
         if isinstance(self.default, list):
-            values = list(value) if isinstance(value, (list, tuple)) or hasattr(value, "tolist") else None
+            values = (
+                list(value)
+                if isinstance(value, (list, tuple)) or hasattr(value, 'tolist')
+                else None
+            )
             if values is None:
-                raise ValueError(f"{self.name} must be a list, got {value!r}")
-            if all(isinstance(v, str) for v in values) and (not self.default or isinstance(self.default[0], str)):
+                raise ValueError(f'{self.name} must be a list, got {value!r}')
+            if all(isinstance(v, str) for v in values) and (
+                not self.default or isinstance(self.default[0], str)
+            ):
                 return [str(v) for v in values]
             try:
                 numbers = [float(v) for v in values]
             except (TypeError, ValueError):
-                raise ValueError(f"{self.name} must be a list of numbers, got {value!r}") from None
+                raise ValueError(f'{self.name} must be a list of numbers, got {value!r}') from None
             if not all(math.isfinite(v) for v in numbers):
-                raise ValueError(f"{self.name} must hold finite numbers, got {value!r}")
+                raise ValueError(f'{self.name} must hold finite numbers, got {value!r}')
             for v in numbers:
                 self._check_range(v)
             return numbers
-        raise TypeError(f"unsupported parameter type for {self.name}")  # pragma: no cover
+        raise TypeError(f'unsupported parameter type for {self.name}')  # pragma: no cover
 
     def _check_range(self, value):
         if self.low is not None and value < self.low:
-            raise ValueError(f"{self.name} = {value} is below its minimum {self.low}")
+            raise ValueError(f'{self.name} = {value} is below its minimum {self.low}')
         if self.high is not None and value > self.high:
-            raise ValueError(f"{self.name} = {value} is above its maximum {self.high}")
+            raise ValueError(f'{self.name} = {value} is above its maximum {self.high}')
 
 
 class ParameterSet:
-    """Declares ``specs`` on ``node``, validates them now and on every later change.
+    """
+    Declares ``specs`` on ``node``, validates them now and on every later change.
 
     ``check(values)`` (optional) validates the combination and raises ValueError;
     ``on_change(names)`` is called after an accepted run-time change.  ``values`` holds the
     current validated values by name.
     """
 
-    def __init__(self, node, specs: Sequence[Param], check: Optional[Callable[[dict], None]] = None,
-                 on_change: Optional[Callable[[set], None]] = None):
+    def __init__(
+        self,
+        node,
+        specs: Sequence[Param],
+        check: Optional[Callable[[dict], None]] = None,
+        on_change: Optional[Callable[[set], None]] = None,
+    ):
         self.specs = {spec.name: spec for spec in specs}
         self.check = check
         self.on_change = on_change
@@ -123,7 +161,7 @@ class ParameterSet:
             try:
                 raw = node.declare_parameter(spec.name, spec.default, spec.descriptor()).value
             except ParameterException as exc:
-                raise ValueError(f"parameter {spec.name}: {exc}") from None
+                raise ValueError(f'parameter {spec.name}: {exc}') from None
             self.values[spec.name] = spec.coerce([] if raw is None else raw)
         if check is not None:
             check(dict(self.values))
@@ -140,7 +178,7 @@ class ParameterSet:
                 if spec is None:
                     continue  # another owner's parameter (e.g. use_sim_time)
                 if spec.read_only:
-                    raise ValueError(f"{param.name} is read-only (set it at start-up)")
+                    raise ValueError(f'{param.name} is read-only (set it at start-up)')
                 updated[param.name] = spec.coerce(param.value)
             if self.check is not None:
                 self.check(dict(updated))
@@ -155,51 +193,82 @@ class ParameterSet:
 
 #: The vehicle model parameters shared by sim_node and planner_node (one YAML block for both).
 MODEL_PARAMS = (
-    Param("model", "paper", "Vehicle model.", choices=MODELS, read_only=True),
-    Param("model_constants", [""], "Overrides of the model's constants: 'name=value' sets, 'name*factor' "
-          "scales, '*=factor' scales every hydrodynamic coefficient and the thrust, e.g. ['thrust=800'] for "
-          "the paper model (table entries a1..c11) or ['B=306', 'M_uud*0.9'] for remus100.", read_only=True),
-    Param("fin_limit_deg", 7.0, "Stern plane (fin) limit, degrees.", 0.5, 45.0, read_only=True),
-    Param("start_depth", 50.0, "Initial depth (m, positive down).", 0.01, 10000.0, read_only=True),
-    Param("start_speed", 0.0, "Initial surge speed (m/s); 0 means the model's default start "
-          "(paper 6.901, remus100 1.544).", 0.0, 20.0, read_only=True),
-    Param("start_pitch_deg", 0.0, "Initial pitch (degrees, nose-up positive).", -60.0, 60.0, read_only=True),
+    Param('model', 'paper', 'Vehicle model.', choices=MODELS, read_only=True),
+    Param(
+        'model_constants',
+        [''],
+        "Overrides of the model's constants: 'name=value' sets, 'name*factor' "
+        "scales, '*=factor' scales every hydrodynamic coefficient and the thrust, e.g. "
+        "['thrust=800'] for "
+        "the paper model (table entries a1..c11) or ['B=306', 'M_uud*0.9'] for remus100.",
+        read_only=True,
+    ),
+    Param('fin_limit_deg', 7.0, 'Stern plane (fin) limit, degrees.', 0.5, 45.0, read_only=True),
+    Param('start_depth', 50.0, 'Initial depth (m, positive down).', 0.01, 10000.0, read_only=True),
+    Param(
+        'start_speed',
+        0.0,
+        "Initial surge speed (m/s); 0 means the model's default start "
+        '(paper 6.901, remus100 1.544).',
+        0.0,
+        20.0,
+        read_only=True,
+    ),
+    Param(
+        'start_pitch_deg',
+        0.0,
+        'Initial pitch (degrees, nose-up positive).',
+        -60.0,
+        60.0,
+        read_only=True,
+    ),
 )
 
 
-def model_from_parameters(values: dict, constants_key: str = "model_constants") -> AUVModel:
-    """The configured model and its start state; raises ValueError with a reason.
+def model_from_parameters(values: dict, constants_key: str = 'model_constants') -> AUVModel:
+    """
+    Return the configured model and its start state; raises ValueError with a reason.
 
     ``constants_key`` names the list of constant entries applied on top of the named model
-    (see :meth:`AUVModel.with_constants`)."""
-    model = make_model(values["model"], fin_limit=np.deg2rad(values["fin_limit_deg"]))
+    (see :meth:`AUVModel.with_constants`).
+    """
+    model = make_model(values['model'], fin_limit=np.deg2rad(values['fin_limit_deg']))
     model = model.with_constants(values[constants_key])
     start = model.start.copy()
-    if values["start_speed"] > 0:
-        start[0] = values["start_speed"]
-    start[3] = np.deg2rad(values["start_pitch_deg"])
-    start[5] = values["start_depth"]
+    if values['start_speed'] > 0:
+        start[0] = values['start_speed']
+    start[3] = np.deg2rad(values['start_pitch_deg'])
+    start[5] = values['start_depth']
     return replace(model, start=start)
 
 
-def diagnostic_array(stamp, name: str, level, message: str, values: dict, hardware_id: str = "") -> DiagnosticArray:
-    """A one-status DiagnosticArray; values are formatted as strings (floats to 6 significant digits)."""
+def diagnostic_array(
+    stamp, name: str, level, message: str, values: dict, hardware_id: str = ''
+) -> DiagnosticArray:
+    """Return a one-status DiagnosticArray; values as strings (floats to 6 significant digits)."""
+
     def text(v):
         if isinstance(v, float):
-            return f"{v:.6g}"
+            return f'{v:.6g}'
         if isinstance(v, (list, tuple, np.ndarray)):
-            return "[" + ", ".join(text(float(x)) for x in v) + "]"
+            return '[' + ', '.join(text(float(x)) for x in v) + ']'
         return str(v)
 
-    status = DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id,
-                              values=[KeyValue(key=k, value=text(v)) for k, v in values.items()])
+    status = DiagnosticStatus(
+        level=level,
+        name=name,
+        message=message,
+        hardware_id=hardware_id,
+        values=[KeyValue(key=k, value=text(v)) for k, v in values.items()],
+    )
     array = DiagnosticArray(status=[status])
     array.header.stamp = stamp
     return array
 
 
 def run_node(factory: Callable, args=None, executor_factory: Optional[Callable] = None) -> int:
-    """Init rclpy, build the node, spin, shut down; the exit status.
+    """
+    Init rclpy, build the node, spin, shut down; the exit status.
 
     An invalid configuration exits 1 with its reason.  Ctrl-C or SIGTERM at any moment (while
     the node is built, while it spins) exits 0 without a traceback: rclpy's signal handler shuts
@@ -212,14 +281,16 @@ def run_node(factory: Callable, args=None, executor_factory: Optional[Callable] 
         if stop_requested():  # a stop that came just before rclpy's handlers were in place
             return 0
         node = factory()
-        executor = executor_factory() if executor_factory else rclpy.executors.SingleThreadedExecutor()
+        executor = (
+            executor_factory() if executor_factory else rclpy.executors.SingleThreadedExecutor()
+        )
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as exc:
         if rclpy.ok():
-            rclpy.logging.get_logger("auv_bangbang").fatal(f"invalid configuration: {exc}")
+            rclpy.logging.get_logger('auv_bangbang').fatal(f'invalid configuration: {exc}')
             code = 1
     except Exception:  # noqa: BLE001 - an error is a bug unless the context was shut down under it
         if rclpy.ok():
@@ -228,7 +299,7 @@ def run_node(factory: Callable, args=None, executor_factory: Optional[Callable] 
         try:
             if node is not None:
                 node.destroy_node()
-        except Exception:  # noqa: BLE001 - destroying after a shutdown may fail; nothing is left to do
+        except Exception:  # noqa: BLE001 - destroying after a shutdown may fail: nothing left
             pass
         rclpy.try_shutdown()
     return code

@@ -1,4 +1,5 @@
-"""Conversions between ROS messages and the model state [u, w, q, theta, x, z].
+"""
+Conversions between ROS messages and the model state [u, w, q, theta, x, z].
 
 Frames: world ``odom_ned`` (x forward track, z down = depth), body ``base_link_frd``.  A pose
 carries (x, 0, z) and the pitch quaternion (cos theta/2, 0, sin theta/2, 0); a twist (u, 0, w)
@@ -9,20 +10,35 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Pose, PoseStamped
 from nav_msgs.msg import Odometry, Path
+import numpy as np
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-__all__ = ["FIN_JOINT", "LATCHED", "time_msg", "seconds", "pitch_of", "pose_of", "odometry_state", "pose_is_finite",
-           "path_message", "path_profile", "schedule_message", "schedule_of"]
 
-FIN_JOINT = "stern_plane"
+__all__ = [
+    'FIN_JOINT',
+    'LATCHED',
+    'time_msg',
+    'seconds',
+    'pitch_of',
+    'pose_of',
+    'odometry_state',
+    'pose_is_finite',
+    'path_message',
+    'path_profile',
+    'schedule_message',
+    'schedule_of',
+]
+
+FIN_JOINT = 'stern_plane'
 
 #: The QoS of the planner's plan topics: transient local, depth 1 (late subscribers get the plan).
-LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(
+    depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE
+)
 
 
 def time_msg(t: float) -> Time:
@@ -61,13 +77,15 @@ def pose_is_finite(pose: Pose) -> bool:
 def odometry_state(msg: Odometry) -> np.ndarray:
     """[u, w, q, theta, x, z] of an Odometry message (may hold non-finite values: check)."""
     pose, twist = msg.pose.pose, msg.twist.twist
-    theta = pitch_of(pose.orientation) if pose_is_finite(pose) else float("nan")
-    return np.array([twist.linear.x, twist.linear.z, twist.angular.y, theta, pose.position.x,
-                     pose.position.z], dtype=float)
+    theta = pitch_of(pose.orientation) if pose_is_finite(pose) else float('nan')
+    return np.array(
+        [twist.linear.x, twist.linear.z, twist.angular.y, theta, pose.position.x, pose.position.z],
+        dtype=float,
+    )
 
 
 def path_message(t0: float, times, states, frame: str) -> Path:
-    """A Path stamped at ``t0`` (s) with one pose per sample (stamp t0 + t)."""
+    """Return a Path stamped at ``t0`` (s) with one pose per sample (stamp t0 + t)."""
     path = Path()
     path.header.stamp = time_msg(t0)
     path.header.frame_id = frame
@@ -80,7 +98,7 @@ def path_message(t0: float, times, states, frame: str) -> Path:
 
 
 def path_profile(path: Path):
-    """(times s since the path's stamp, pitch rad, depth m) arrays of a Path."""
+    """Return (times s since the path's stamp, pitch rad, depth m) arrays of a Path."""
     t0 = seconds(path.header.stamp)
     times = np.array([seconds(p.header.stamp) - t0 for p in path.poses])
     pitch = np.array([pitch_of(p.pose.orientation) for p in path.poses])
@@ -94,14 +112,16 @@ def schedule_message(t0: float, switch_times, fins, frame: str) -> JointTrajecto
     msg.header.stamp = time_msg(t0)
     msg.header.frame_id = frame
     for t, fin in zip([0.0, *switch_times], fins):
-        msg.points.append(JointTrajectoryPoint(positions=[float(fin)], time_from_start=duration_msg(float(t))))
+        msg.points.append(
+            JointTrajectoryPoint(positions=[float(fin)], time_from_start=duration_msg(float(t)))
+        )
     return msg
 
 
 def schedule_of(msg: JointTrajectory):
     """(start times s since the stamp, fin angles rad) of a fin schedule."""
     if FIN_JOINT not in msg.joint_names:
-        raise ValueError(f"fin schedule has no joint {FIN_JOINT!r}")
+        raise ValueError(f'fin schedule has no joint {FIN_JOINT!r}')
     j = list(msg.joint_names).index(FIN_JOINT)
     times = np.array([seconds(p.time_from_start) for p in msg.points])
     fins = np.array([p.positions[j] for p in msg.points])

@@ -1,4 +1,5 @@
-"""A client-side rclpy helper: its own context and domain, topic recorders, service calls.
+"""
+A client-side rclpy helper: its own context and domain, topic recorders, service calls.
 
 Used by the demo and the tests to talk to the nodes over real topics without touching the
 global rclpy context (several probes can live in one process, one per domain).
@@ -16,13 +17,14 @@ from rclpy.node import Node
 
 from .ros_convert import LATCHED  # re-exported for clients
 
-__all__ = ["RosProbe", "LATCHED"]
+
+__all__ = ['RosProbe', 'LATCHED']
 
 
 class RosProbe:
     """A node in a private context on ``domain_id``; ``records[topic]`` lists received messages."""
 
-    def __init__(self, domain_id: int, name: str = "auv_probe"):
+    def __init__(self, domain_id: int, name: str = 'auv_probe'):
         self.context = Context()
         rclpy.init(context=self.context, domain_id=int(domain_id))
         self.node = Node(name, context=self.context)
@@ -47,12 +49,12 @@ class RosProbe:
         return store
 
     def advertise(self, topic: str, msg_type, qos=10, wait: float = 0.0):
-        """Create the publisher for ``topic`` now; with ``wait`` (s), spin until a subscriber matched."""
+        """Create the publisher for ``topic`` now; with ``wait`` (s), spin until one subscriber."""
         if topic not in self._publishers:
             self._publishers[topic] = self.node.create_publisher(msg_type, topic, qos)
         publisher = self._publishers[topic]
         if wait > 0 and not self.spin_until(lambda: publisher.get_subscription_count() > 0, wait):
-            raise TimeoutError(f"no subscriber matched {topic} within {wait:g} s")
+            raise TimeoutError(f'no subscriber matched {topic} within {wait:g} s')
         return publisher
 
     def publish(self, topic: str, msg) -> None:
@@ -79,15 +81,17 @@ class RosProbe:
         finally:
             self.node.destroy_client(client)
 
-    def call(self, srv_type, name: str, request, timeout: float = 30.0, wait_service: float = 30.0):
+    def call(
+        self, srv_type, name: str, request, timeout: float = 30.0, wait_service: float = 30.0
+    ):
         """Call a service and return the response; raises TimeoutError with the reason."""
         client = self.node.create_client(srv_type, name)
         try:
             if not self.spin_until(client.service_is_ready, wait_service):
-                raise TimeoutError(f"service {name} not available after {wait_service:g} s")
+                raise TimeoutError(f'service {name} not available after {wait_service:g} s')
             future = client.call_async(request)
             if not self.spin_until(future.done, timeout):
-                raise TimeoutError(f"service {name} did not answer within {timeout:g} s")
+                raise TimeoutError(f'service {name} did not answer within {timeout:g} s')
             return future.result()
         finally:
             self.node.destroy_client(client)
@@ -98,8 +102,9 @@ class RosProbe:
         from rclpy.parameter import Parameter
 
         request = SetParameters.Request(
-            parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in parameters.items()])
-        return self.call(SetParameters, f"/{node_name}/set_parameters", request, timeout).results
+            parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in parameters.items()]
+        )
+        return self.call(SetParameters, f'/{node_name}/set_parameters', request, timeout).results
 
     def close(self) -> None:
         self.executor.shutdown()

@@ -1,4 +1,5 @@
-"""IPSO-SQP time-optimal bang-bang solver with the paper's structure search.
+"""
+IPSO-SQP time-optimal bang-bang solver with the paper's structure search.
 
 :func:`solve_structure` solves one switch structure (number of switches,
 first control sign): IPSO on the penalised cost (Eq. 13) over arc durations,
@@ -10,8 +11,8 @@ verifies it with an adaptive high-accuracy integrator.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, replace
+import time
 from typing import Optional
 
 import numpy as np
@@ -19,14 +20,16 @@ from scipy.optimize import OptimizeResult
 
 from .integrate import DivergenceError, propagate_batch, simulate_arcs
 from .ipso import as_generator, ipso_minimize
-from .sqp import PENALTY_FORMS, SQP_MODES, penalty_fitness, refine_arcs
+from .sqp import penalty_fitness, PENALTY_FORMS, refine_arcs, SQP_MODES
 
-__all__ = ["SolverOptions", "BangBangResult", "solve_bangbang", "solve_structure", "collapse_arcs"]
+
+__all__ = ['SolverOptions', 'BangBangResult', 'solve_bangbang', 'solve_structure', 'collapse_arcs']
 
 
 @dataclass(frozen=True)
 class SolverOptions:
-    """Settings of the IPSO-SQP search (defaults: the paper's, plus documented additions).
+    """
+    Settings of the IPSO-SQP search (defaults: the paper's, plus documented additions).
 
     Swarm: ``n_particles`` 30, ``c1`` = ``c2`` = 2.1, stop when the best cost
     changes less than ``stall_tol`` over ``stall_iterations`` iterations or at
@@ -55,9 +58,9 @@ class SolverOptions:
     stall_iterations: int = 10
     velocity_clamp: float = 0.2
     penalty_weight: float = 1e3
-    swarm_penalty: str = "norm"
+    swarm_penalty: str = 'norm'
     swarm_penalty_weight: float = 10.0
-    sqp_mode: str = "exact"
+    sqp_mode: str = 'exact'
     n_refine: int = 2
     n_screen: int = 30
     screen_iterations: int = 40
@@ -73,33 +76,45 @@ class SolverOptions:
 
     def __post_init__(self):
         checks = [
-            (self.n_particles >= 2, "n_particles must be >= 2"),
-            (self.c1 >= 0 and self.c2 >= 0, "c1 and c2 must be >= 0"),
-            (self.max_iterations >= 1, "max_iterations must be >= 1"),
-            (self.stall_iterations >= 1, "stall_iterations must be >= 1"),
-            (self.stall_tol >= 0, "stall_tol must be >= 0"),
-            (self.velocity_clamp > 0, "velocity_clamp must be > 0"),
-            (self.penalty_weight > 0 and self.swarm_penalty_weight > 0,
-             "penalty weights must be > 0"),
-            (self.swarm_penalty in PENALTY_FORMS, f"swarm_penalty must be one of {PENALTY_FORMS}"),
-            (self.sqp_mode in SQP_MODES, f"sqp_mode must be one of {SQP_MODES}"),
-            (self.n_refine >= 1 and self.n_screen >= 1 and self.screen_iterations >= 1,
-             "n_refine, n_screen and screen_iterations must be >= 1"),
-            (0 <= self.initial_switches <= self.max_switches,
-             "initial_switches must be in [0, max_switches]"),
-            (len(self.first_signs) >= 1 and all(s in (1, -1) for s in self.first_signs),
-             "first_signs must hold +1 and/or -1"),
-            (self.collapse_tol >= 0 and self.improve_tol >= 0, "tolerances must be >= 0"),
-            (self.n_cuts >= 0 and 0 < self.cut_fraction < 1, "n_cuts >= 0 and 0 < cut_fraction < 1"),
-            (self.time_budget is None or self.time_budget > 0, "time_budget must be > 0"),
+            (self.n_particles >= 2, 'n_particles must be >= 2'),
+            (self.c1 >= 0 and self.c2 >= 0, 'c1 and c2 must be >= 0'),
+            (self.max_iterations >= 1, 'max_iterations must be >= 1'),
+            (self.stall_iterations >= 1, 'stall_iterations must be >= 1'),
+            (self.stall_tol >= 0, 'stall_tol must be >= 0'),
+            (self.velocity_clamp > 0, 'velocity_clamp must be > 0'),
+            (
+                self.penalty_weight > 0 and self.swarm_penalty_weight > 0,
+                'penalty weights must be > 0',
+            ),
+            (self.swarm_penalty in PENALTY_FORMS, f'swarm_penalty must be one of {PENALTY_FORMS}'),
+            (self.sqp_mode in SQP_MODES, f'sqp_mode must be one of {SQP_MODES}'),
+            (
+                self.n_refine >= 1 and self.n_screen >= 1 and self.screen_iterations >= 1,
+                'n_refine, n_screen and screen_iterations must be >= 1',
+            ),
+            (
+                0 <= self.initial_switches <= self.max_switches,
+                'initial_switches must be in [0, max_switches]',
+            ),
+            (
+                len(self.first_signs) >= 1 and all(s in (1, -1) for s in self.first_signs),
+                'first_signs must hold +1 and/or -1',
+            ),
+            (self.collapse_tol >= 0 and self.improve_tol >= 0, 'tolerances must be >= 0'),
+            (
+                self.n_cuts >= 0 and 0 < self.cut_fraction < 1,
+                'n_cuts >= 0 and 0 < cut_fraction < 1',
+            ),
+            (self.time_budget is None or self.time_budget > 0, 'time_budget must be > 0'),
         ]
         for ok, message in checks:
             if not ok:
-                raise ValueError(f"solver options: {message}")
+                raise ValueError(f'solver options: {message}')
 
 
 class BangBangResult(OptimizeResult):
-    """Answer of :func:`solve_bangbang`.
+    """
+    Answer of :func:`solve_bangbang`.
 
     Fields: ``success``, ``message``, ``x`` (= ``arcs``, s), ``t_f`` (s),
     ``arcs``, ``switch_times`` (s), ``controls`` (level of each arc),
@@ -121,19 +136,30 @@ class BangBangResult(OptimizeResult):
 
     def to_dict(self) -> dict:
         """JSON-ready summary (plain floats and lists)."""
+
         def num(v):
             return None if v is None or not np.isfinite(v) else float(v)
 
-        return dict(problem=self.problem.name, success=bool(self.success), message=self.message,
-                    t_f=num(self.t_f), arcs=[float(a) for a in self.arcs],
-                    switch_times=[float(t) for t in self.switch_times],
-                    controls=[float(u) for u in self.controls], first_control=int(self.first_control),
-                    n_switches=int(self.n_switches),
-                    terminal_state=[float(v) for v in self.terminal_state],
-                    terminal_error=num(self.terminal_error), nfev=int(self.nfev),
-                    wall_time=float(self.wall_time), seed=self.seed,
-                    structures=[{k: (num(v) if isinstance(v, float) else v) for k, v in s.items()}
-                                for s in self.structures])
+        return {
+            'problem': self.problem.name,
+            'success': bool(self.success),
+            'message': self.message,
+            't_f': num(self.t_f),
+            'arcs': [float(a) for a in self.arcs],
+            'switch_times': [float(t) for t in self.switch_times],
+            'controls': [float(u) for u in self.controls],
+            'first_control': int(self.first_control),
+            'n_switches': int(self.n_switches),
+            'terminal_state': [float(v) for v in self.terminal_state],
+            'terminal_error': num(self.terminal_error),
+            'nfev': int(self.nfev),
+            'wall_time': float(self.wall_time),
+            'seed': self.seed,
+            'structures': [
+                {k: (num(v) if isinstance(v, float) else v) for k, v in s.items()}
+                for s in self.structures
+            ],
+        }
 
 
 def collapse_arcs(arcs, controls, tol: float):
@@ -151,7 +177,7 @@ def collapse_arcs(arcs, controls, tol: float):
 
 
 def _distinct_starts(positions, costs, count, scale):
-    order = np.argsort(costs, kind="stable")
+    order = np.argsort(costs, kind='stable')
     chosen = []
     for i in order:
         if not np.isfinite(costs[i]):
@@ -164,13 +190,23 @@ def _distinct_starts(positions, costs, count, scale):
 
 
 def _feasible(problem, refined) -> bool:
-    return (np.isfinite(refined.t_f) and refined.terminal_error <= problem.terminal_tolerance
-            and refined.violation <= 1e-10)
+    return (
+        np.isfinite(refined.t_f)
+        and refined.terminal_error <= problem.terminal_tolerance
+        and refined.violation <= 1e-10
+    )
 
 
-def solve_structure(problem, n_switches: int, first_sign: int, options: SolverOptions = SolverOptions(),
-                    rng=None, t_max: Optional[float] = None) -> dict:
-    """IPSO then SLSQP for one structure, with successive cuts; returns a dict.
+def solve_structure(
+    problem,
+    n_switches: int,
+    first_sign: int,
+    options: SolverOptions = SolverOptions(),
+    rng=None,
+    t_max: Optional[float] = None,
+) -> dict:
+    """
+    IPSO then SLSQP for one structure, with successive cuts; returns a dict.
 
     After a feasible answer with final time ``t``, the search is repeated (up to
     ``options.n_cuts`` times) with the cut ``sum(zeta) <= t * (1 - cut_fraction)``,
@@ -183,21 +219,34 @@ def solve_structure(problem, n_switches: int, first_sign: int, options: SolverOp
     best cost per iteration of the first pass).
     """
     rng = as_generator(rng)
-    entry = dict(n_switches=int(n_switches), first_control=int(first_sign), t_f=float("inf"),
-                 arcs=None, feasible=False, terminal_error=float("inf"), nfev=0, cuts=0)
+    entry = {
+        'n_switches': int(n_switches),
+        'first_control': int(first_sign),
+        't_f': float('inf'),
+        'arcs': None,
+        'feasible': False,
+        'terminal_error': float('inf'),
+        'nfev': 0,
+        'cuts': 0,
+    }
     cut = t_max
-    passes = options.n_cuts + 1 if options.sqp_mode == "exact" else 1  # a cut needs a feasible answer
+    passes = (
+        options.n_cuts + 1 if options.sqp_mode == 'exact' else 1
+    )  # a cut needs a feasible answer
     for npass in range(passes):
         found = _structure_pass(problem, n_switches, first_sign, options, rng, cut)
-        entry["nfev"] += found.pop("nfev")
-        entry["cuts"] = npass + 1
+        entry['nfev'] += found.pop('nfev')
+        entry['cuts'] = npass + 1
         if npass == 0:
-            entry.update(swarm_fitness=found["swarm_fitness"], swarm_iterations=found["swarm_iterations"],
-                         history=found["history"])
-        if found["refined"] is None:
+            entry.update(
+                swarm_fitness=found['swarm_fitness'],
+                swarm_iterations=found['swarm_iterations'],
+                history=found['history'],
+            )
+        if found['refined'] is None:
             break
-        r = found["refined"]
-        if r.t_f < entry["t_f"]:
+        r = found['refined']
+        if r.t_f < entry['t_f']:
             entry.update(t_f=r.t_f, arcs=r.x, feasible=True, terminal_error=r.terminal_error)
         cut = r.t_f * (1.0 - options.cut_fraction)
     return entry
@@ -208,7 +257,7 @@ def _structure_pass(problem, n_switches, first_sign, options, rng, t_max):
     k = controls.size
     lo, hi = problem.arc_bounds
     lower, upper = np.full(k, lo), np.full(k, hi)
-    exact = options.sqp_mode == "exact"
+    exact = options.sqp_mode == 'exact'
 
     def fitness(positions):
         positions = positions.copy()
@@ -218,14 +267,21 @@ def _structure_pass(problem, n_switches, first_sign, options, rng, t_max):
             excess = np.maximum(head - t_max, 0.0)
             if options.free_last_arc:  # the last arc is a horizon up to the cut
                 positions[:, -1] = np.clip(t_max - head, lo, hi)
-        x, viol, last = propagate_batch(problem, positions, controls, problem.swarm_step,
-                                        shared_steps=False, free_last=options.free_last_arc,
-                                        penalty=options.swarm_penalty_weight,
-                                        penalty_form=options.swarm_penalty)
+        x, viol, last = propagate_batch(
+            problem,
+            positions,
+            controls,
+            problem.swarm_step,
+            shared_steps=False,
+            free_last=options.free_last_arc,
+            penalty=options.swarm_penalty_weight,
+            penalty_form=options.swarm_penalty,
+        )
         if options.free_last_arc:
             positions[:, -1] = np.maximum(last, lo)
-        cost = penalty_fitness(problem, x, viol, positions, options.swarm_penalty_weight,
-                               options.swarm_penalty)
+        cost = penalty_fitness(
+            problem, x, viol, positions, options.swarm_penalty_weight, options.swarm_penalty
+        )
         return cost + options.swarm_penalty_weight * excess, positions
 
     initial = None
@@ -233,19 +289,32 @@ def _structure_pass(problem, n_switches, first_sign, options, rng, t_max):
         m = options.n_particles
         radius = t_max * rng.random(m) ** (1.0 / k)
         initial = np.clip(rng.dirichlet(np.ones(k), size=m) * radius[:, None], lo, hi)
-    swarm = ipso_minimize(fitness, lower, upper, n_particles=options.n_particles, c1=options.c1,
-                          c2=options.c2, max_iterations=options.max_iterations,
-                          stall_tol=options.stall_tol, stall_iterations=options.stall_iterations,
-                          velocity_clamp=options.velocity_clamp, rng=rng, initial_positions=initial)
+    swarm = ipso_minimize(
+        fitness,
+        lower,
+        upper,
+        n_particles=options.n_particles,
+        c1=options.c1,
+        c2=options.c2,
+        max_iterations=options.max_iterations,
+        stall_tol=options.stall_tol,
+        stall_iterations=options.stall_iterations,
+        velocity_clamp=options.velocity_clamp,
+        rng=rng,
+        initial_positions=initial,
+    )
     nfev = swarm.nfev
     starts = [swarm.state.pbest_position, swarm.state.pbest_cost]
     if initial is not None:  # screen the spread start points too, not only the converged bests
-        starts = [np.vstack([starts[0], initial]), np.concatenate([starts[1], np.full(len(initial), 1e300)])]
+        starts = [
+            np.vstack([starts[0], initial]),
+            np.concatenate([starts[1], np.full(len(initial), 1e300)]),
+        ]
 
     def score(r):
         if exact:
             return r.t_f
-        return r.t_f + options.penalty_weight * (r.terminal_error ** 2 + r.violation)
+        return r.t_f + options.penalty_weight * (r.terminal_error**2 + r.violation)
 
     def acceptable(r, tol):
         if not np.isfinite(r.t_f) or (t_max is not None and r.t_f > t_max + 1e-9):
@@ -257,24 +326,47 @@ def _structure_pass(problem, n_switches, first_sign, options, rng, t_max):
     # is not lost; the best few screened points get the accurate refinement.
     screened = []
     for start in _distinct_starts(starts[0], starts[1], options.n_screen, upper - lower):
-        r = refine_arcs(problem, controls, start, mode=options.sqp_mode,
-                        penalty_weight=options.penalty_weight, steps=(problem.swarm_step,),
-                        max_iterations=options.screen_iterations, t_max=t_max)
+        r = refine_arcs(
+            problem,
+            controls,
+            start,
+            mode=options.sqp_mode,
+            penalty_weight=options.penalty_weight,
+            steps=(problem.swarm_step,),
+            max_iterations=options.screen_iterations,
+            t_max=t_max,
+        )
         nfev += r.nfev
         if acceptable(r, 1e3 * problem.terminal_tolerance):
             screened.append(r)
     screened.sort(key=score)
     best = None
-    for candidate in _distinct_starts(np.array([r.x for r in screened]).reshape(len(screened), k),
-                                      np.array([score(r) for r in screened]), options.n_refine,
-                                      upper - lower):
-        refined = refine_arcs(problem, controls, candidate, mode=options.sqp_mode,
-                              penalty_weight=options.penalty_weight, t_max=t_max)
+    for candidate in _distinct_starts(
+        np.array([r.x for r in screened]).reshape(len(screened), k),
+        np.array([score(r) for r in screened]),
+        options.n_refine,
+        upper - lower,
+    ):
+        refined = refine_arcs(
+            problem,
+            controls,
+            candidate,
+            mode=options.sqp_mode,
+            penalty_weight=options.penalty_weight,
+            t_max=t_max,
+        )
         nfev += refined.nfev
-        if acceptable(refined, problem.terminal_tolerance) and (best is None or score(refined) < score(best)):
+        if acceptable(refined, problem.terminal_tolerance) and (
+            best is None or score(refined) < score(best)
+        ):
             best = refined
-    return dict(refined=best, nfev=nfev, swarm_fitness=float(swarm.fun),
-                swarm_iterations=int(swarm.nit), history=swarm.history)
+    return {
+        'refined': best,
+        'nfev': nfev,
+        'swarm_fitness': float(swarm.fun),
+        'swarm_iterations': int(swarm.nit),
+        'history': swarm.history,
+    }
 
 
 def _verify(problem, arcs, controls):
@@ -285,14 +377,18 @@ def _verify(problem, arcs, controls):
     if problem.has_path_bounds:
         lo, hi = problem.path_bound_arrays()
         states = traj.sample(np.linspace(0.0, traj.final_time, 2001))
-        slack = max(1e-6, problem.terminal_tolerance)  # the end state itself may miss by the tolerance
+        slack = max(
+            1e-6, problem.terminal_tolerance
+        )  # the end state itself may miss by the tolerance
         path_ok = bool(np.all(states >= lo - slack) and np.all(states <= hi + slack))
     return traj, err, path_ok
 
 
-def solve_bangbang(problem, *, options: Optional[SolverOptions] = None, seed=None, rng=None,
-                   **overrides) -> BangBangResult:
-    """Minimum-time bang-bang control of ``problem`` by IPSO-SQP with structure search.
+def solve_bangbang(
+    problem, *, options: Optional[SolverOptions] = None, seed=None, rng=None, **overrides
+) -> BangBangResult:
+    """
+    Minimum-time bang-bang control of ``problem`` by IPSO-SQP with structure search.
 
     ``seed`` (int) or ``rng`` (``numpy.random.Generator``) makes the run
     reproducible.  Keyword ``overrides`` replace fields of ``options``
@@ -303,20 +399,23 @@ def solve_bangbang(problem, *, options: Optional[SolverOptions] = None, seed=Non
     generator = as_generator(rng if rng is not None else seed)
     tried: dict = {}
     budget_hit = False
-    exact = options.sqp_mode == "exact"
+    exact = options.sqp_mode == 'exact'
 
     def run(n, sign):
         # Every structure after the first only looks for an improvement on the
         # incumbent: its search is cut at the best final time found so far.
         nonlocal budget_hit
         if (n, sign) not in tried:
-            if options.time_budget is not None and time.perf_counter() - started > options.time_budget:
+            if (
+                options.time_budget is not None
+                and time.perf_counter() - started > options.time_budget
+            ):
                 budget_hit = True
                 return None
-            found = [e["t_f"] for e in tried.values() if e["feasible"]]
+            found = [e['t_f'] for e in tried.values() if e['feasible']]
             cut = min(found) * (1.0 - options.cut_fraction) if found and exact else None
             tried[(n, sign)] = solve_structure(problem, n, sign, options, generator, t_max=cut)
-            tried[(n, sign)]["cut"] = cut
+            tried[(n, sign)]['cut'] = cut
         return tried[(n, sign)]
 
     per_sign = {}
@@ -326,67 +425,121 @@ def solve_bangbang(problem, *, options: Optional[SolverOptions] = None, seed=Non
         i = 1
         while best is not None:
             candidates = [run(n, sign) for n in (n0 - i, n0 + i) if 0 <= n <= options.max_switches]
-            candidates = [c for c in candidates if c is not None and c["feasible"]]
+            candidates = [c for c in candidates if c is not None and c['feasible']]
             if not candidates:
                 break
-            challenger = min(candidates, key=lambda c: c["t_f"])
-            if challenger["t_f"] < best["t_f"] - options.improve_tol:
+            challenger = min(candidates, key=lambda c: c['t_f'])
+            if challenger['t_f'] < best['t_f'] - options.improve_tol:
                 best, i = challenger, i + 1
             else:
                 break
         if best is not None:
             per_sign[sign] = best
 
-    structures = [dict(n_switches=e["n_switches"], first_control=e["first_control"], t_f=e["t_f"],
-                       t_max=e["cut"],
-                       feasible=e["feasible"], terminal_error=e["terminal_error"],
-                       swarm_fitness=e["swarm_fitness"], swarm_iterations=e["swarm_iterations"],
-                       nfev=e["nfev"]) for e in tried.values()]
-    nfev = sum(e["nfev"] for e in tried.values())
-    feasible = [e for e in per_sign.values() if e["feasible"]]
+    structures = [
+        {
+            'n_switches': e['n_switches'],
+            'first_control': e['first_control'],
+            't_f': e['t_f'],
+            't_max': e['cut'],
+            'feasible': e['feasible'],
+            'terminal_error': e['terminal_error'],
+            'swarm_fitness': e['swarm_fitness'],
+            'swarm_iterations': e['swarm_iterations'],
+            'nfev': e['nfev'],
+        }
+        for e in tried.values()
+    ]
+    nfev = sum(e['nfev'] for e in tried.values())
+    feasible = [e for e in per_sign.values() if e['feasible']]
     if not feasible:
-        reason = "time budget exhausted before a feasible structure was found" if budget_hit else (
-            "no switch structure reached the target within the arc bounds "
-            f"(tried {len(tried)} structures, up to {options.max_switches} switches)")
+        reason = (
+            'time budget exhausted before a feasible structure was found'
+            if budget_hit
+            else (
+                'no switch structure reached the target within the arc bounds '
+                f'(tried {len(tried)} structures, up to {options.max_switches} switches)'
+            )
+        )
         return _failure(problem, reason, structures, nfev, started, seed)
-    winner = min(feasible, key=lambda e: e["t_f"])
-    controls = problem.controls(winner["n_switches"], winner["first_control"])
-    arcs, controls = collapse_arcs(winner["arcs"], controls, options.collapse_tol)
+    winner = min(feasible, key=lambda e: e['t_f'])
+    controls = problem.controls(winner['n_switches'], winner['first_control'])
+    arcs, controls = collapse_arcs(winner['arcs'], controls, options.collapse_tol)
     if arcs.size == 0:
-        return _failure(problem, "the answer has no arc longer than collapse_tol", structures, nfev,
-                        started, seed)
-    if arcs.size < winner["arcs"].size and options.sqp_mode == "exact":
-        polished = refine_arcs(problem, controls, arcs, mode="exact")
+        return _failure(
+            problem,
+            'the answer has no arc longer than collapse_tol',
+            structures,
+            nfev,
+            started,
+            seed,
+        )
+    if arcs.size < winner['arcs'].size and options.sqp_mode == 'exact':
+        polished = refine_arcs(problem, controls, arcs, mode='exact')
         nfev += polished.nfev
-        if _feasible(problem, polished) and polished.t_f <= winner["t_f"] + 1e-9:
+        if _feasible(problem, polished) and polished.t_f <= winner['t_f'] + 1e-9:
             arcs = polished.x
     try:
         traj, err, path_ok = _verify(problem, arcs, controls)
     except DivergenceError as exc:
         return _failure(problem, str(exc), structures, nfev, started, seed)
-    success = bool(err <= problem.terminal_tolerance and path_ok) if options.sqp_mode == "exact" else bool(path_ok)
-    if options.sqp_mode == "penalty":
-        message = f"penalty mode: terminal error {err:.3g} (biased by the penalty)"
+    success = (
+        bool(err <= problem.terminal_tolerance and path_ok)
+        if options.sqp_mode == 'exact'
+        else bool(path_ok)
+    )
+    if options.sqp_mode == 'penalty':
+        message = f'penalty mode: terminal error {err:.3g} (biased by the penalty)'
     elif success:
-        message = "time-optimal bang-bang control found"
+        message = 'time-optimal bang-bang control found'
     else:
-        message = (f"verification failed: terminal error {err:.3g} > {problem.terminal_tolerance:g}"
-                   if not err <= problem.terminal_tolerance else "verification failed: path bound violated")
+        message = (
+            f'verification failed: terminal error {err:.3g} > {problem.terminal_tolerance:g}'
+            if not err <= problem.terminal_tolerance
+            else 'verification failed: path bound violated'
+        )
     if budget_hit:
-        message += " (time budget reached: structure search stopped early)"
+        message += ' (time budget reached: structure search stopped early)'
     first = 1 if controls[0] == problem.u_max else -1
-    return BangBangResult(success=success, message=message, x=arcs, arcs=arcs, t_f=float(arcs.sum()),
-                          switch_times=traj.switch_times, controls=controls, first_control=first,
-                          n_switches=int(arcs.size - 1), terminal_state=traj.final_state,
-                          terminal_error=float(err), structures=structures, nfev=int(nfev),
-                          wall_time=time.perf_counter() - started, seed=seed, problem=problem,
-                          trajectory=traj, options=options)
+    return BangBangResult(
+        success=success,
+        message=message,
+        x=arcs,
+        arcs=arcs,
+        t_f=float(arcs.sum()),
+        switch_times=traj.switch_times,
+        controls=controls,
+        first_control=first,
+        n_switches=int(arcs.size - 1),
+        terminal_state=traj.final_state,
+        terminal_error=float(err),
+        structures=structures,
+        nfev=int(nfev),
+        wall_time=time.perf_counter() - started,
+        seed=seed,
+        problem=problem,
+        trajectory=traj,
+        options=options,
+    )
 
 
 def _failure(problem, reason, structures, nfev, started, seed) -> BangBangResult:
-    return BangBangResult(success=False, message=reason, x=np.empty(0), arcs=np.empty(0),
-                          t_f=float("inf"), switch_times=np.empty(0), controls=np.empty(0),
-                          first_control=0, n_switches=-1, terminal_state=np.full(problem.n_states, np.nan),
-                          terminal_error=float("inf"), structures=structures, nfev=int(nfev),
-                          wall_time=time.perf_counter() - started, seed=seed, problem=problem,
-                          trajectory=None)
+    return BangBangResult(
+        success=False,
+        message=reason,
+        x=np.empty(0),
+        arcs=np.empty(0),
+        t_f=float('inf'),
+        switch_times=np.empty(0),
+        controls=np.empty(0),
+        first_control=0,
+        n_switches=-1,
+        terminal_state=np.full(problem.n_states, np.nan),
+        terminal_error=float('inf'),
+        structures=structures,
+        nfev=int(nfev),
+        wall_time=time.perf_counter() - started,
+        seed=seed,
+        problem=problem,
+        trajectory=None,
+    )

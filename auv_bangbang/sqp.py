@@ -1,4 +1,5 @@
-"""SQP refinement of arc durations for a fixed switch structure (scipy SLSQP).
+"""
+SQP refinement of arc durations for a fixed switch structure (scipy SLSQP).
 
 Two modes:
 
@@ -18,21 +19,29 @@ smooth in ``zeta``).
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import OptimizeResult, minimize
+from scipy.optimize import minimize, OptimizeResult
 
 from .integrate import propagate_batch
 
-__all__ = ["ArcEvaluator", "penalty_fitness", "refine_arcs", "SQP_MODES"]
 
-SQP_MODES = ("exact", "penalty")
+__all__ = ['ArcEvaluator', 'penalty_fitness', 'refine_arcs', 'SQP_MODES']
 
-
-PENALTY_FORMS = ("squared", "norm")
+SQP_MODES = ('exact', 'penalty')
 
 
-def penalty_fitness(problem, x_final: np.ndarray, violation: np.ndarray, zeta: np.ndarray,
-                    weight: float, form: str = "squared") -> np.ndarray:
-    """Penalised cost of a batch; inf where the trajectory diverged.
+PENALTY_FORMS = ('squared', 'norm')
+
+
+def penalty_fitness(
+    problem,
+    x_final: np.ndarray,
+    violation: np.ndarray,
+    zeta: np.ndarray,
+    weight: float,
+    form: str = 'squared',
+) -> np.ndarray:
+    """
+    Penalised cost of a batch; inf where the trajectory diverged.
 
     ``squared`` is Eq. 13: ``sum(zeta) + weight * (|e|^2 + violation)``.
     ``norm`` is the exact penalty ``sum(zeta) + weight * (|e| + sqrt(violation))``:
@@ -40,14 +49,16 @@ def penalty_fitness(problem, x_final: np.ndarray, violation: np.ndarray, zeta: n
     worse one, which a large squared weight hides.
     """
     err = (x_final - problem.target[None, :])[:, list(problem.constrained)]
-    with np.errstate(all="ignore"):
+    with np.errstate(all='ignore'):
         sq = np.sum(err * err, axis=1)
-        if form == "squared":
+        if form == 'squared':
             cost = np.sum(zeta, axis=1) + weight * (sq + violation)
-        elif form == "norm":
-            cost = np.sum(zeta, axis=1) + weight * (np.sqrt(sq) + np.sqrt(np.maximum(violation, 0.0)))
+        elif form == 'norm':
+            cost = np.sum(zeta, axis=1) + weight * (
+                np.sqrt(sq) + np.sqrt(np.maximum(violation, 0.0))
+            )
         else:
-            raise ValueError(f"penalty form must be one of {PENALTY_FORMS}, got {form!r}")
+            raise ValueError(f'penalty form must be one of {PENALTY_FORMS}, got {form!r}')
     return np.where(np.isfinite(cost), cost, np.inf)
 
 
@@ -106,10 +117,21 @@ class ArcEvaluator:
         return self.dviol
 
 
-def refine_arcs(problem, controls, zeta0, *, mode: str = "exact", penalty_weight: float = 1e3,
-                max_iterations: int = 100, ftol: float = 1e-12, lower=None,
-                steps=None, t_max=None) -> OptimizeResult:
-    """SLSQP from ``zeta0`` for the arc sequence ``controls``.
+def refine_arcs(
+    problem,
+    controls,
+    zeta0,
+    *,
+    mode: str = 'exact',
+    penalty_weight: float = 1e3,
+    max_iterations: int = 100,
+    ftol: float = 1e-12,
+    lower=None,
+    steps=None,
+    t_max=None,
+) -> OptimizeResult:
+    """
+    SLSQP from ``zeta0`` for the arc sequence ``controls``.
 
     Runs SLSQP once per RK4 step size in ``steps`` (s), each from the previous
     answer; the default is ``8 * accurate_step`` (cheap, converges to within
@@ -125,8 +147,9 @@ def refine_arcs(problem, controls, zeta0, *, mode: str = "exact", penalty_weight
     if steps is None:
         steps = (8.0 * problem.accurate_step, problem.accurate_step)
     for step in steps:
-        res = _slsqp(problem, controls, zeta, step, mode, penalty_weight, max_iterations, ftol, lower,
-                     t_max)
+        res = _slsqp(
+            problem, controls, zeta, step, mode, penalty_weight, max_iterations, ftol, lower, t_max
+        )
         nit += res.nit
         nfev += res.nfev
         zeta = res.x
@@ -136,9 +159,11 @@ def refine_arcs(problem, controls, zeta0, *, mode: str = "exact", penalty_weight
     return res
 
 
-def _slsqp(problem, controls, zeta0, step, mode, penalty_weight, max_iterations, ftol, lower, t_max):
+def _slsqp(
+    problem, controls, zeta0, step, mode, penalty_weight, max_iterations, ftol, lower, t_max
+):
     if mode not in SQP_MODES:
-        raise ValueError(f"{problem.name}: SQP mode must be one of {SQP_MODES}, got {mode!r}")
+        raise ValueError(f'{problem.name}: SQP mode must be one of {SQP_MODES}, got {mode!r}')
     controls = np.asarray(controls, dtype=float)
     lo = problem.arc_bounds[0] if lower is None else float(lower)
     hi = problem.arc_bounds[1]
@@ -147,31 +172,62 @@ def _slsqp(problem, controls, zeta0, step, mode, penalty_weight, max_iterations,
     k = zeta0.size
     bounds = [(lo, hi)] * k
     ones = np.ones(k)
-    options = dict(maxiter=max_iterations, ftol=ftol)
-    cut = [] if t_max is None else [dict(type="ineq", fun=lambda z: t_max - float(np.sum(z)),
-                                         jac=lambda z: -ones)]
-    with np.errstate(all="ignore"):
-        if mode == "exact":
-            constraints = [dict(type="eq", fun=ev.error, jac=ev.error_jacobian)] + cut
+    options = {'maxiter': max_iterations, 'ftol': ftol}
+    cut = (
+        []
+        if t_max is None
+        else [{'type': 'ineq', 'fun': lambda z: t_max - float(np.sum(z)), 'jac': lambda z: -ones}]
+    )
+    with np.errstate(all='ignore'):
+        if mode == 'exact':
+            constraints = [{'type': 'eq', 'fun': ev.error, 'jac': ev.error_jacobian}] + cut
             if problem.has_path_bounds:
-                constraints.append(dict(type="ineq", fun=lambda z: -ev.violation_value(z),
-                                        jac=lambda z: -ev.violation_gradient(z)))
-            res = minimize(lambda z: float(np.sum(z)), zeta0, jac=lambda z: ones, method="SLSQP",
-                           bounds=bounds, constraints=constraints, options=options)
+                constraints.append(
+                    {
+                        'type': 'ineq',
+                        'fun': lambda z: -ev.violation_value(z),
+                        'jac': lambda z: -ev.violation_gradient(z),
+                    }
+                )
+            res = minimize(
+                lambda z: float(np.sum(z)),
+                zeta0,
+                jac=lambda z: ones,
+                method='SLSQP',
+                bounds=bounds,
+                constraints=constraints,
+                options=options,
+            )
         else:
+
             def fun(z):
                 e = ev.error(z)
                 return float(np.sum(z) + penalty_weight * (e @ e + ev.violation_value(z)))
 
             def jac(z):
                 e = ev.error(z)
-                return ones + penalty_weight * (2.0 * e @ ev.error_jacobian(z) + ev.violation_gradient(z))
+                return ones + penalty_weight * (
+                    2.0 * e @ ev.error_jacobian(z) + ev.violation_gradient(z)
+                )
 
-            res = minimize(fun, zeta0, jac=jac, method="SLSQP", bounds=bounds, constraints=cut,
-                           options=options)
+            res = minimize(
+                fun,
+                zeta0,
+                jac=jac,
+                method='SLSQP',
+                bounds=bounds,
+                constraints=cut,
+                options=options,
+            )
     zeta = np.clip(res.x, lo, hi)
     err = ev.error(zeta)
-    return OptimizeResult(x=zeta, t_f=float(np.sum(zeta)), terminal_error=float(np.linalg.norm(err))
-                          if np.all(np.isfinite(err)) else float("inf"),
-                          violation=ev.violation_value(zeta), nit=int(res.nit), nfev=ev.nfev,
-                          success=bool(res.success), message=str(res.message))
+    return OptimizeResult(
+        x=zeta,
+        t_f=float(np.sum(zeta)),
+        terminal_error=float(np.linalg.norm(err)) if np.all(np.isfinite(err)) else float('inf'),
+        violation=ev.violation_value(zeta),
+        nit=int(res.nit),
+        nfev=ev.nfev,
+        success=bool(res.success),
+        message=str(res.message),
+    )

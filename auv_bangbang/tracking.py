@@ -1,4 +1,5 @@
-"""Plan tracking: the controller ``pid_node`` hosts and the offline mission loop steps.
+"""
+Plan tracking: the controller ``pid_node`` hosts and the offline mission loop steps.
 
 :class:`PitchTracker` holds the plan in force (the pitch profile and the fin schedule, paired by
 their stamps), the :class:`~auv_bangbang.pid.PitchPID`, and the rules of when the fin is idle
@@ -8,22 +9,23 @@ times are seconds of the mission clock (simulated time on the nodes), angles rad
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Optional
 
 import numpy as np
 
 from .pid import MODES, PitchPID
 
-__all__ = ["TrackerSettings", "PitchTracker"]
+
+__all__ = ['TrackerSettings', 'PitchTracker']
 
 
 @dataclass
 class TrackerSettings:
     """``pid_node``'s controller parameters (SI, radians; angles given in degrees where named)."""
 
-    mode: str = "pid"
+    mode: str = 'pid'
     kp: float = 0.0
     ki: float = 0.0
     kd: float = 0.0
@@ -37,9 +39,9 @@ class TrackerSettings:
 
     def __post_init__(self):
         if self.mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
+            raise ValueError(f'mode must be one of {MODES}, got {self.mode!r}')
         if abs(self.idle_fin_deg) > self.fin_limit_deg:
-            raise ValueError("idle_fin_deg must be within the fin limit")
+            raise ValueError('idle_fin_deg must be within the fin limit')
 
 
 class PitchTracker:
@@ -47,20 +49,20 @@ class PitchTracker:
 
     def __init__(self, settings: TrackerSettings):
         self.pid = PitchPID(0.0, 0.0, 0.0, 1.0)
-        self.plan = None          # (stamp s, times s, pitch rad, pitch rate rad/s)
-        self.schedule = None      # (stamp s, start times s, fins rad)
-        self.complete = None      # the latest (plan, schedule) pair with matching stamps
-        self.theta = None         # last valid measured pitch (rad)
+        self.plan = None  # (stamp s, times s, pitch rad, pitch rate rad/s)
+        self.schedule = None  # (stamp s, start times s, fins rad)
+        self.complete = None  # the latest (plan, schedule) pair with matching stamps
+        self.theta = None  # last valid measured pitch (rad)
         self.depth = None
-        self.odom_time = None     # time (s) of the last valid odometry
+        self.odom_time = None  # time (s) of the last valid odometry
         self.last_tick = None
-        self.state = "waiting for a plan"
-        self.error = float("nan")
+        self.state = 'waiting for a plan'
+        self.error = float('nan')
         self.configure(settings)
         self.fin = self.idle_fin
 
     def configure(self, settings: TrackerSettings) -> None:
-        """New parameters; the controller's memory (integral, derivative history) is kept."""
+        """Apply new parameters; the controller's memory (integral, derivative history) is kept."""
         self.settings = settings
         self.pid.kp, self.pid.ki, self.pid.kd = settings.kp, settings.ki, settings.kd
         self.pid.limit = math.radians(settings.fin_limit_deg)
@@ -72,12 +74,16 @@ class PitchTracker:
 
     # ---- inputs ---------------------------------------------------------------------------
     def set_plan(self, stamp: float, times, pitch) -> bool:
-        """The pitch profile of a plan starting at ``stamp`` (s): ``times`` (s from the stamp),
-        ``pitch`` (rad).  Returns whether it replaced an earlier plan."""
+        """
+        Take the pitch profile of a plan.
+
+        Take the pitch profile of a plan starting at ``stamp`` (s): ``times`` (s from the stamp),
+        ``pitch`` (rad).  Returns whether it replaced an earlier plan.
+        """
         times = np.asarray(times, dtype=float)
         pitch = np.asarray(pitch, dtype=float)
         if times.size < 2 or not (np.all(np.isfinite(times)) and np.all(np.isfinite(pitch))):
-            raise ValueError("a plan needs at least two finite samples")
+            raise ValueError('a plan needs at least two finite samples')
         if not np.all(np.diff(times) > 0):
             raise ValueError("a plan's times must increase")
         replacing = self.plan is not None
@@ -85,30 +91,33 @@ class PitchTracker:
         return replacing
 
     def set_schedule(self, stamp: float, starts, fins) -> None:
-        """The fin schedule of a plan: arc start times (s from ``stamp``) and fins (rad)."""
+        """Take the fin schedule of a plan: arc start times (s from ``stamp``) and fins (rad)."""
         starts = np.asarray(starts, dtype=float)
         fins = np.asarray(fins, dtype=float)
         if starts.size == 0 or starts.size != fins.size or not np.all(np.isfinite(fins)):
-            raise ValueError("a fin schedule needs one finite fin per arc start")
+            raise ValueError('a fin schedule needs one finite fin per arc start')
         self.schedule = (float(stamp), starts, fins)
 
     def measured(self, stamp: float, theta: float, depth: float) -> None:
         """Odometry at ``stamp`` (s): pitch (rad) and depth (m)."""
         if not (math.isfinite(theta) and math.isfinite(depth) and math.isfinite(stamp)):
-            raise ValueError("odometry pitch, depth and stamp must be finite")
+            raise ValueError('odometry pitch, depth and stamp must be finite')
         self.theta, self.depth, self.odom_time = float(theta), float(depth), float(stamp)
 
     def wants_command(self) -> bool:
-        """With control on odometry: is the newest odometry one not yet answered?"""
-        return (self.last_tick is None or self.odom_time > self.last_tick + 1e-9
-                or self.state != "tracking")
+        """Return whether the newest odometry is not yet answered (control on odometry)."""
+        return (
+            self.last_tick is None
+            or self.odom_time > self.last_tick + 1e-9
+            or self.state != 'tracking'
+        )
 
     # ---- control --------------------------------------------------------------------------
     def control(self, now: float) -> float:
-        """The fin (rad) at ``now`` (s); updates ``state`` (a text) and the controller."""
+        """Command the fin (rad) at ``now`` (s); update ``state`` (a text) and the controller."""
         fin, state = self._command(now)
         self.last_tick = now
-        if state != "tracking":
+        if state != 'tracking':
             self.pid.reset()  # a later start of tracking begins without stale history
         self.fin, self.state = fin, state
         return fin
@@ -116,39 +125,47 @@ class PitchTracker:
     def _command(self, now: float):
         s = self.settings
         if self.odom_time is None:
-            return self.idle_fin, "waiting for odometry"
+            return self.idle_fin, 'waiting for odometry'
         if now - self.odom_time > s.odom_timeout:
-            return self.idle_fin, f"failsafe: odometry {now - self.odom_time:.2f} s old"
+            return self.idle_fin, f'failsafe: odometry {now - self.odom_time:.2f} s old'
         if self.plan is None:
-            return self.idle_fin, "waiting for a plan"
+            return self.idle_fin, 'waiting for a plan'
         if self.depth <= s.surface_depth:
-            return self.idle_fin, "surfaced"
+            return self.idle_fin, 'surfaced'
         active = self._active_plan(s.mode)
         if active is None:
             return self.idle_fin, "waiting for the plan's fin schedule"
         (stamp, times, pitch, rate), schedule = active
         tau = now - stamp
         if tau < 0:
-            return self.idle_fin, "plan starts in the future"
+            return self.idle_fin, 'plan starts in the future'
         if tau > times[-1]:
-            return self.idle_fin, "plan complete"
+            return self.idle_fin, 'plan complete'
         reference = float(np.interp(tau, times, pitch))
         reference_rate = float(np.interp(tau, times, rate)) if s.reference_rate else 0.0
         self.error = reference - self.theta
         feedforward = 0.0
-        if s.mode != "pid":
+        if s.mode != 'pid':
             _, starts, fins = schedule
-            feedforward = float(fins[max(0, np.searchsorted(starts, tau, side="right") - 1)])
-        if s.mode == "feedforward":
+            feedforward = float(fins[max(0, np.searchsorted(starts, tau, side='right') - 1)])
+        if s.mode == 'feedforward':
             limit = math.radians(s.fin_limit_deg)
-            return min(max(feedforward, -limit), limit), "tracking"
-        dt = now - self.last_tick if self.last_tick is not None and now > self.last_tick else 1.0 / s.control_rate
-        return self.pid.update(reference, self.theta, dt, feedforward, reference_rate), "tracking"
+            return min(max(feedforward, -limit), limit), 'tracking'
+        dt = (
+            now - self.last_tick
+            if self.last_tick is not None and now > self.last_tick
+            else 1.0 / s.control_rate
+        )
+        return self.pid.update(reference, self.theta, dt, feedforward, reference_rate), 'tracking'
 
     def _active_plan(self, mode) -> Optional[tuple]:
-        """(path, schedule) to follow.  The feed-forward modes need both halves of one plan (same
-        stamp): until a new path's schedule arrives, the previous complete plan stays active."""
-        if mode == "pid":
+        """
+        Return the (path, schedule) to follow.
+
+        (path, schedule) to follow.  The feed-forward modes need both halves of one plan (same
+        stamp): until a new path's schedule arrives, the previous complete plan stays active.
+        """
+        if mode == 'pid':
             return self.plan, None
         if self.schedule is not None and abs(self.schedule[0] - self.plan[0]) < 1e-6:
             self.complete = (self.plan, self.schedule)

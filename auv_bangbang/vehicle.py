@@ -1,4 +1,5 @@
-"""The simulated vehicle: the truth model integrated in time, and the sensors that measure it.
+"""
+The simulated vehicle: the truth model integrated in time, and the sensors that measure it.
 
 :class:`TruthSimulator` is what ``sim_node`` hosts and what the offline mission loop
 (:mod:`auv_bangbang.closed_loop`) steps: a model (possibly not the one the planner uses),
@@ -8,8 +9,8 @@ Gaussian noise, a latency).  Units: SI, radians; state ``[u, w, q, theta, x, z]`
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Optional
 
 import numpy as np
@@ -17,10 +18,18 @@ import numpy as np
 from .auv_models import ABSURD_RATE, ABSURD_SPEED, AUVModel
 from .integrate import rk4_steps
 
-__all__ = ["SensorModel", "Measurement", "TruthSimulator", "NOISE_ORDER", "DEFAULT_NOISE", "state_is_valid"]
+
+__all__ = [
+    'SensorModel',
+    'Measurement',
+    'TruthSimulator',
+    'NOISE_ORDER',
+    'DEFAULT_NOISE',
+    'state_is_valid',
+]
 
 #: Order of the noise standard deviations in ``sim_node``'s ``odom_noise`` parameter.
-NOISE_ORDER = ("depth", "pitch", "u", "w", "q", "x")
+NOISE_ORDER = ('depth', 'pitch', 'u', 'w', 'q', 'x')
 #: Index of each NOISE_ORDER channel in the state [u, w, q, theta, x, z].
 _STATE_INDEX = (5, 3, 0, 1, 2, 4)
 
@@ -32,13 +41,18 @@ DEFAULT_NOISE = (0.05, math.radians(0.2), 0.02, 0.02, math.radians(0.1), 0.5)
 
 def state_is_valid(x) -> bool:
     """Finite and inside the models' validity box (|u|, |w| <= 50 m/s, |q| <= 10 rad/s)."""
-    return bool(np.all(np.isfinite(x)) and abs(x[0]) <= ABSURD_SPEED and abs(x[1]) <= ABSURD_SPEED
-                and abs(x[2]) <= ABSURD_RATE)
+    return bool(
+        np.all(np.isfinite(x))
+        and abs(x[0]) <= ABSURD_SPEED
+        and abs(x[1]) <= ABSURD_SPEED
+        and abs(x[2]) <= ABSURD_RATE
+    )
 
 
 @dataclass(frozen=True)
 class SensorModel:
-    """Odometry as measured: the state ``latency`` s earlier plus white Gaussian noise.
+    """
+    Odometry as measured: the state ``latency`` s earlier plus white Gaussian noise.
 
     ``noise``: standard deviations in :data:`NOISE_ORDER` (depth m, pitch rad, u, w m/s, q rad/s,
     x m).  The noise of a measurement depends only on ``seed`` and the measured instant, so a
@@ -53,20 +67,23 @@ class SensorModel:
     def __post_init__(self):
         noise = tuple(float(v) for v in self.noise)
         if len(noise) != 6 or not all(math.isfinite(v) and v >= 0 for v in noise):
-            raise ValueError(f"odometry noise needs 6 finite standard deviations >= 0 ({', '.join(NOISE_ORDER)}), "
-                             f"got {list(self.noise)}")
+            raise ValueError(
+                'odometry noise needs 6 finite standard deviations >= 0 '
+                f'({", ".join(NOISE_ORDER)}), '
+                f'got {list(self.noise)}'
+            )
         if not (math.isfinite(self.latency) and self.latency >= 0):
-            raise ValueError(f"odometry latency must be finite and >= 0 s, got {self.latency}")
+            raise ValueError(f'odometry latency must be finite and >= 0 s, got {self.latency}')
         if int(self.seed) != self.seed or self.seed < 0:
-            raise ValueError(f"noise seed must be an integer >= 0, got {self.seed}")
-        object.__setattr__(self, "noise", noise)
+            raise ValueError(f'noise seed must be an integer >= 0, got {self.seed}')
+        object.__setattr__(self, 'noise', noise)
 
     @property
     def noisy(self) -> bool:
         return any(v > 0 for v in self.noise)
 
     def noise_at(self, instant: float) -> np.ndarray:
-        """The noise (state order) added to the measurement of ``instant`` (s)."""
+        """Return the noise (state order) added to the measurement of ``instant`` (s)."""
         out = np.zeros(6)
         if self.noisy:
             rng = np.random.default_rng([int(self.seed), int(round(instant * 1e6))])
@@ -83,7 +100,8 @@ class Measurement:
 
 
 class TruthSimulator:
-    """The vehicle: ``model`` integrated by fixed-step RK4 of at most ``integration_step`` s.
+    """
+    The vehicle: ``model`` integrated by fixed-step RK4 of at most ``integration_step`` s.
 
     :meth:`advance` integrates with a constant fin to a given time, :meth:`measure` returns the
     odometry of the current time.  ``status`` is ``running``, ``surfaced`` (depth reached 0: the
@@ -92,10 +110,16 @@ class TruthSimulator:
     when and what.
     """
 
-    def __init__(self, model: AUVModel, integration_step: float = 0.005, sensor: Optional[SensorModel] = None,
-                 stop_at_surface: bool = True, start=None):
+    def __init__(
+        self,
+        model: AUVModel,
+        integration_step: float = 0.005,
+        sensor: Optional[SensorModel] = None,
+        stop_at_surface: bool = True,
+        start=None,
+    ):
         if not (math.isfinite(integration_step) and integration_step > 0):
-            raise ValueError(f"integration step must be > 0 s, got {integration_step}")
+            raise ValueError(f'integration step must be > 0 s, got {integration_step}')
         self.model = model
         self.integration_step = float(integration_step)
         self.sensor = sensor or SensorModel()
@@ -105,11 +129,11 @@ class TruthSimulator:
 
     def reset(self, t: Optional[float] = None) -> None:
         """Back to the start state at time ``t`` (default: the current time, or 0), fin neutral."""
-        self.t = float(getattr(self, "t", 0.0) if t is None else t)
+        self.t = float(getattr(self, 't', 0.0) if t is None else t)
         self.state = self.start.copy()
         self.fin = 0.0
-        self.status = "running"
-        self.reason = ""
+        self.status = 'running'
+        self.reason = ''
         self.event_time = None
         # state history for the latency: times (k,) and states (k, 6), oldest first
         self._times = np.array([self.t])
@@ -125,15 +149,16 @@ class TruthSimulator:
     def advance(self, t_next: float) -> None:
         """Integrate with the held fin from the current time to ``t_next`` (s)."""
         duration = t_next - self.t
-        if self.status == "running" and duration > 0:
+        if self.status == 'running' and duration > 0:
             n = max(1, math.ceil(duration / self.integration_step - 1e-9))
             step = duration / n
             path = rk4_steps(self.model.dynamics, self.state, self.fin, step, n)
             times = self.t + step * np.arange(n + 1)
             end = self._event(path, times)
-            self._remember(times[1:end + 1], path[1:end + 1])
+            accepted = slice(1, end + 1)
+            self._remember(times[accepted], path[accepted])
         self.t = float(t_next)
-        if self.status != "running":
+        if self.status != 'running':
             self._remember(np.array([self.t]), self.state[None, :])
 
     def _event(self, path, times) -> int:
@@ -142,19 +167,23 @@ class TruthSimulator:
             x = path[i]
             if not state_is_valid(x):
                 self.state = path[i - 1].copy()
-                self.status, self.event_time = "diverged", float(times[i - 1])
-                self.reason = (f"state left the validity box at t = {times[i]:.3f} s "
-                               f"(|u|,|w| <= {ABSURD_SPEED} m/s, |q| <= {ABSURD_RATE} rad/s, finite)")
+                self.status, self.event_time = 'diverged', float(times[i - 1])
+                self.reason = (
+                    f'state left the validity box at t = {times[i]:.3f} s '
+                    f'(|u|,|w| <= {ABSURD_SPEED} m/s, |q| <= {ABSURD_RATE} rad/s, finite)'
+                )
                 return i - 1
             if x[5] <= 0.0 and self.stop_at_surface:
                 prev = path[i - 1]
                 a = prev[5] / (prev[5] - x[5]) if prev[5] > x[5] else 1.0
                 self.state = prev + a * (x - prev)
                 self.state[5] = 0.0
-                self.status = "surfaced"
+                self.status = 'surfaced'
                 self.event_time = float(times[i - 1] + a * (times[i] - times[i - 1]))
-                self.reason = (f"surfaced at t = {self.event_time:.3f} s, pitch "
-                               f"{math.degrees(self.state[3]):.3f} deg")
+                self.reason = (
+                    f'surfaced at t = {self.event_time:.3f} s, pitch '
+                    f'{math.degrees(self.state[3]):.3f} deg'
+                )
                 path[i] = self.state
                 times[i] = self.event_time
                 return i
@@ -167,12 +196,12 @@ class TruthSimulator:
             return
         self._times = np.concatenate([self._times, times])
         self._states = np.concatenate([self._states, states])
-        keep = np.searchsorted(self._times, self.t - self.sensor.latency - 1.0, side="right") - 1
+        keep = np.searchsorted(self._times, self.t - self.sensor.latency - 1.0, side='right') - 1
         if keep > 0:
             self._times, self._states = self._times[keep:], self._states[keep:]
 
     def true_state_at(self, instant: float) -> np.ndarray:
-        """The true state at a past ``instant`` (s) within the latency (linear interpolation)."""
+        """Return the true state at a past ``instant`` (s) within the latency (interpolated)."""
         if instant >= self._times[-1]:
             return self._states[-1].copy()
         if instant <= self._times[0]:
@@ -182,4 +211,6 @@ class TruthSimulator:
     def measure(self) -> Measurement:
         """Odometry now: the state at ``t - latency`` (not before the start) with its noise."""
         instant = max(self.t - self.sensor.latency, self._since)
-        return Measurement(stamp=instant, state=self.true_state_at(instant) + self.sensor.noise_at(instant))
+        return Measurement(
+            stamp=instant, state=self.true_state_at(instant) + self.sensor.noise_at(instant)
+        )

@@ -1,4 +1,5 @@
-"""Benchmark of the IPSO-SQP solver on the paper's problems (prints a table; no asserts).
+"""
+Benchmark of the IPSO-SQP solver on the paper's problems (prints a table; no asserts).
 
 For each benchmark over N seeds: global-optimum hit rate, median / max wall time of the full
 structure search, median trajectory integrations; side by side a plain multi-start SLSQP
@@ -15,17 +16,18 @@ import argparse
 import statistics
 import time
 
-import numpy as np
-
 from auv_bangbang.benchmarks import KNOWN_OPTIMA, make_problem
 from auv_bangbang.solver import solve_bangbang
 from auv_bangbang.sqp import refine_arcs
+import numpy as np
 
 
 def ipso_sqp(name, seeds):
-    opt = KNOWN_OPTIMA[name]["t_f"]
+    opt = KNOWN_OPTIMA[name]['t_f']
     problem = make_problem(name)
-    solve_bangbang(problem, seed=0, max_iterations=2, max_switches=1, initial_switches=1)  # compile
+    solve_bangbang(
+        problem, seed=0, max_iterations=2, max_switches=1, initial_switches=1
+    )  # compile
     hits, times, nfev = 0, [], []
     for seed in range(seeds):
         r = solve_bangbang(problem, seed=seed)
@@ -36,10 +38,10 @@ def ipso_sqp(name, seeds):
 
 
 def multistart_slsqp(name, seeds, budget):
-    """Random starts in the arc box, SLSQP (exact mode) on the optimal structure, for `budget` s."""
+    """Run SLSQP (exact mode) from random starts on the optimal structure for `budget` s."""
     known = KNOWN_OPTIMA[name]
     problem = make_problem(name)
-    controls = problem.controls(len(known["arcs"]) - 1, known["first_sign"])
+    controls = problem.controls(len(known['arcs']) - 1, known['first_sign'])
     lo, hi = problem.arc_bounds
     hits, starts = 0, []
     for seed in range(seeds):
@@ -48,7 +50,9 @@ def multistart_slsqp(name, seeds, budget):
         while time.perf_counter() - t0 < budget and not hit:
             r = refine_arcs(problem, controls, lo + rng.random(controls.size) * (hi - lo))
             n += 1
-            hit = r.terminal_error <= problem.terminal_tolerance and abs(r.t_f - known["t_f"]) < 1e-4
+            hit = (
+                r.terminal_error <= problem.terminal_tolerance and abs(r.t_f - known['t_f']) < 1e-4
+            )
         hits += hit
         starts.append(n)
     return hits, statistics.median(starts)
@@ -69,17 +73,33 @@ def casadi_collocation(name, n_intervals=100):
     h = tf / n_intervals
 
     def f(xk, uk):  # the same equations as the compiled dynamics, written for CasADi
-        if name == "vanderpol":
+        if name == 'vanderpol':
             return ca.vertcat(xk[1], -xk[0] - (xk[0] ** 2 - 1) * xk[1] + uk)
-        if name == "rayleigh":
+        if name == 'rayleigh':
             return ca.vertcat(xk[1], -xk[0] + xk[1] * (1.4 - 0.14 * xk[1] ** 2) + 4 * uk)
         x1, x2, x3 = xk[0], xk[1], xk[2]
         return ca.vertcat(
-            -0.877 * x1 + x3 - 0.088 * x1 * x3 + 0.47 * x1 ** 2 - 0.019 * x2 ** 2 - x1 ** 2 * x3
-            + 3.846 * x1 ** 3 - 0.215 * uk + 0.28 * x1 ** 2 * uk + 0.47 * x1 * uk ** 2 + 0.63 * uk ** 3,
+            -0.877 * x1
+            + x3
+            - 0.088 * x1 * x3
+            + 0.47 * x1**2
+            - 0.019 * x2**2
+            - x1**2 * x3
+            + 3.846 * x1**3
+            - 0.215 * uk
+            + 0.28 * x1**2 * uk
+            + 0.47 * x1 * uk**2
+            + 0.63 * uk**3,
             x3,
-            -4.208 * x1 - 0.396 * x3 - 0.47 * x1 ** 2 - 3.564 * x1 ** 3 - 20.967 * uk
-            + 6.265 * x1 ** 2 * uk + 46 * x1 * uk ** 2 + 61.4 * uk ** 3)
+            -4.208 * x1
+            - 0.396 * x3
+            - 0.47 * x1**2
+            - 3.564 * x1**3
+            - 20.967 * uk
+            + 6.265 * x1**2 * uk
+            + 46 * x1 * uk**2
+            + 61.4 * uk**3,
+        )
 
     for k in range(n_intervals):
         opti.subject_to(x[:, k + 1] == x[:, k] + h / 2 * (f(x[:, k], u[k]) + f(x[:, k + 1], u[k])))
@@ -90,37 +110,42 @@ def casadi_collocation(name, n_intervals=100):
     opti.minimize(tf)
     opti.set_initial(tf, 5.0)
     opti.set_initial(x, np.repeat(problem.x0[:, None], n_intervals + 1, axis=1))
-    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "max_iter": 3000})
+    opti.solver('ipopt', {'print_time': False}, {'print_level': 0, 'max_iter': 3000})
     t0 = time.perf_counter()
     try:
         sol = opti.solve()
         value = float(sol.value(tf))
     except RuntimeError:
-        value = float("nan")
+        value = float('nan')
     return value, time.perf_counter() - t0
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=20)
-    ap.add_argument("--problems", default="vanderpol,rayleigh,f8")
+    ap.add_argument('--seeds', type=int, default=20)
+    ap.add_argument('--problems', default='vanderpol,rayleigh,f8')
     args = ap.parse_args()
     rows = []
-    for name in args.problems.split(","):
+    for name in args.problems.split(','):
         hits, med, worst, nfev = ipso_sqp(name, args.seeds)
         ms_hits, ms_starts = multistart_slsqp(name, args.seeds, budget=med)
         cas = casadi_collocation(name)
         rows.append((name, hits, med, worst, nfev, ms_hits, ms_starts, cas))
-    print(f"IPSO-SQP full structure search, {args.seeds} seeds, default options")
-    print("| problem | optimum t_f | IPSO-SQP hits | median / max time (s) | median integrations "
-          "| multi-start SLSQP hits (same time, structure given) | median starts "
-          "| CasADi+IPOPT t_f, time (s) |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(f'IPSO-SQP full structure search, {args.seeds} seeds, default options')
+    print(
+        '| problem | optimum t_f | IPSO-SQP hits | median / max time (s) | median integrations '
+        '| multi-start SLSQP hits (same time, structure given) | median starts '
+        '| CasADi+IPOPT t_f, time (s) |'
+    )
+    print('|---|---|---|---|---|---|---|---|')
     for name, hits, med, worst, nfev, ms_hits, ms_starts, cas in rows:
-        cas_text = "not installed" if cas is None else f"{cas[0]:.4f}, {cas[1]:.2f}"
-        print(f"| {name} | {KNOWN_OPTIMA[name]['t_f']:.6f} | {hits}/{args.seeds} | {med:.2f} / {worst:.2f} "
-              f"| {nfev:.0f} | {ms_hits}/{args.seeds} | {ms_starts:.0f} | {cas_text} |")
+        cas_text = 'not installed' if cas is None else f'{cas[0]:.4f}, {cas[1]:.2f}'
+        print(
+            f'| {name} | {KNOWN_OPTIMA[name]["t_f"]:.6f} | {hits}/{args.seeds} | {med:.2f} / '
+            f'{worst:.2f} '
+            f'| {nfev:.0f} | {ms_hits}/{args.seeds} | {ms_starts:.0f} | {cas_text} |'
+        )
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     main()

@@ -2,14 +2,15 @@
 
 import os
 
+from auv_bangbang.launcher import clean_shared_memory, NodeProcess, share_dir
 import pytest
 
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ.pop("ROS_LOCALHOST_ONLY", None)
 
-from auv_bangbang.launcher import NodeProcess, clean_shared_memory, share_dir  # noqa: E402
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.pop('ROS_LOCALHOST_ONLY', None)
 
-CONFIG = share_dir() / "config" / "auv_bangbang.yaml"
+
+CONFIG = share_dir() / 'config' / 'auv_bangbang.yaml'
 
 
 @pytest.fixture
@@ -30,28 +31,29 @@ def probe(domain):
 
 @pytest.fixture
 def launch(domain, tmp_path, request):
-    """``launch(name, **parameters)`` starts a node process on the test's domain."""
+    """Start node processes on the test's domain (a node name, then its parameters)."""
     started = []
 
     def start(name, params_files=(CONFIG,), **parameters):
-        proc = NodeProcess(name, domain, params_files=params_files, parameters=parameters,
-                           log_dir=str(tmp_path)).start()
+        proc = NodeProcess(
+            name, domain, params_files=params_files, parameters=parameters, log_dir=str(tmp_path)
+        ).start()
         started.append(proc)
         return proc
 
     yield start
     for proc in started:
         proc.stop()
-    failed = getattr(request.node, "rep_call", None)
+    failed = getattr(request.node, 'rep_call', None)
     if failed is not None and failed.failed:
         for proc in started:
-            print(f"---- {proc.name} log ----\n{proc.log()}")
+            print(f'---- {proc.name} log ----\n{proc.log()}')
 
 
 @pytest.hookimpl(wrapper=True, tryfirst=True)
 def pytest_runtest_makereport(item, call):
     report = yield
-    setattr(item, "rep_" + report.when, report)
+    setattr(item, 'rep_' + report.when, report)
     return report
 
 

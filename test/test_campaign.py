@@ -1,76 +1,115 @@
 """The offline mission loop and Monte-Carlo campaigns (process pool, Dask, command line)."""
 
-import json
-import math
 from dataclasses import replace
-
-import numpy as np
-import pytest
+import json
 
 from auv_bangbang.auv_models import make_model
 from auv_bangbang.campaign import CampaignConfig, draw_runs, run_campaign, summarize
 from auv_bangbang.cli import main as cli_main
-from auv_bangbang.closed_loop import MissionSetup, fly_mission
+from auv_bangbang.closed_loop import fly_mission, MissionSetup
 from auv_bangbang.tracking import TrackerSettings
+import numpy as np
+import pytest
+
 
 #: feedforward_pid gains the demo's tuning picks for the paper model's nominal plan (seed 0)
-PAPER_TRACKER = TrackerSettings(mode="feedforward_pid", kp=-857.64, ki=-160.60, kd=-64.28, reference_rate=True)
+PAPER_TRACKER = TrackerSettings(
+    mode='feedforward_pid', kp=-857.64, ki=-160.60, kd=-64.28, reference_rate=True
+)
 
 
 def test_nominal_offline_mission_surfaces_as_planned():
     flown = fly_mission(MissionSetup(tracker=PAPER_TRACKER), record=True)
-    assert flown["planned"] and flown["planned_t_f"] == pytest.approx(21.8674, abs=1e-3)
-    assert flown["surfaced"] and flown["surfacing_time"] == pytest.approx(flown["planned_t_f"], abs=0.01)
-    assert flown["pitch_at_surface_deg"] == pytest.approx(10.0, abs=0.05)
-    assert flown["max_depth_excursion"] < 0.05
-    np.testing.assert_array_equal(flown["states"], flown["measured"])  # no noise, no latency
+    assert flown['planned'] and flown['planned_t_f'] == pytest.approx(21.8674, abs=1e-3)
+    assert flown['surfaced'] and flown['surfacing_time'] == pytest.approx(
+        flown['planned_t_f'], abs=0.01
+    )
+    assert flown['pitch_at_surface_deg'] == pytest.approx(10.0, abs=0.05)
+    assert flown['max_depth_excursion'] < 0.05
+    np.testing.assert_array_equal(flown['states'], flown['measured'])  # no noise, no latency
 
 
 def test_open_loop_fails_on_a_vehicle_that_is_not_the_model():
     # REMUS with 10 % less fin moment: the plan-once scheme never reaches the surface
-    tracker = TrackerSettings(mode="feedforward_pid", kp=-410.6, ki=-136.9, kd=0.0, reference_rate=False)
-    weak = fly_mission(MissionSetup(model="remus100", tracker=tracker, truth_constants=("M_uud*0.9",)))
-    assert weak["planned_t_f"] == pytest.approx(63.595, abs=0.01)  # the planner does not know
-    assert not weak["surfaced"] and weak["status"] == "timeout" and weak["max_depth_excursion"] > 1.0
+    tracker = TrackerSettings(
+        mode='feedforward_pid', kp=-410.6, ki=-136.9, kd=0.0, reference_rate=False
+    )
+    weak = fly_mission(
+        MissionSetup(model='remus100', tracker=tracker, truth_constants=('M_uud*0.9',))
+    )
+    assert weak['planned_t_f'] == pytest.approx(63.595, abs=0.01)  # the planner does not know
+    assert (
+        not weak['surfaced'] and weak['status'] == 'timeout' and weak['max_depth_excursion'] > 1.0
+    )
     # the paper model with 10 % less pitch moment from drag (c3): late
-    late = fly_mission(MissionSetup(tracker=PAPER_TRACKER, truth_constants=("c3*0.9",)))
-    assert late["surfaced"] and late["surfacing_time"] > 1.2 * late["planned_t_f"]
+    late = fly_mission(MissionSetup(tracker=PAPER_TRACKER, truth_constants=('c3*0.9',)))
+    assert late['surfaced'] and late['surfacing_time'] > 1.2 * late['planned_t_f']
 
 
 def test_draws_come_from_the_seed_alone():
-    names = make_model("remus100").uncertain_constants()
-    config = CampaignConfig(model="remus100", runs=20, seed=7, uncertainty=0.1, current=0.05)
-    first, again = draw_runs(config, names), draw_runs(replace(config, guidance=("open_loop",)), names)
+    names = make_model('remus100').uncertain_constants()
+    config = CampaignConfig(model='remus100', runs=20, seed=7, uncertainty=0.1, current=0.05)
+    first, again = (
+        draw_runs(config, names),
+        draw_runs(replace(config, guidance=('open_loop',)), names),
+    )
     assert first == again
     assert draw_runs(replace(config, seed=8), names) != first
     factors = np.array([list(d.factors.values()) for d in first])
     assert factors.shape == (20, len(names)) and np.all((factors >= 0.9) & (factors <= 1.1))
-    assert all(abs(d.current_down) <= 0.05 for d in first) and len({d.noise_seed for d in first}) == 20
+    assert (
+        all(abs(d.current_down) <= 0.05 for d in first)
+        and len({d.noise_seed for d in first}) == 20
+    )
     # a draw replays as sim_node truth_constants: exactly the same vehicle
-    replayed = make_model("remus100").with_constants(first[3].truth_constants)
+    replayed = make_model('remus100').with_constants(first[3].truth_constants)
     for name, factor in first[3].factors.items():
-        assert replayed.constants()[name] == make_model("remus100").constants()[name] * factor
+        assert replayed.constants()[name] == make_model('remus100').constants()[name] * factor
 
 
 def test_summary_statistics():
-    rows = [dict(guidance="g", success=s, surfaced=f, t_f_star=t, pitch_error_deg=p, time_ratio=r)
-            for s, f, t, p, r in [(True, True, 20.0, 1.0, 1.01), (False, True, 21.0, -3.0, 1.02),
-                                  (False, False, 22.0, None, None), (False, True, None, 0.5, None)]]
-    summary = summarize(rows, ["g"])
-    assert summary["runs"] == 4 and summary["success_rate"] == 0.25 and summary["surfaced_rate"] == 0.75
-    assert summary["truth_feasible_rate"] == 0.75 and summary["success_rate_feasible"] == pytest.approx(1 / 3)
-    assert summary["pitch_error_deg"]["median"] == 1.0 and summary["pitch_error_deg"]["max"] == 3.0
-    assert summary["time_ratio"]["n"] == 2 and summary["time_ratio"]["max"] == 1.02
+    rows = [
+        {
+            'guidance': 'g',
+            'success': s,
+            'surfaced': f,
+            't_f_star': t,
+            'pitch_error_deg': p,
+            'time_ratio': r,
+        }
+        for s, f, t, p, r in [
+            (True, True, 20.0, 1.0, 1.01),
+            (False, True, 21.0, -3.0, 1.02),
+            (False, False, 22.0, None, None),
+            (False, True, None, 0.5, None),
+        ]
+    ]
+    summary = summarize(rows, ['g'])
+    assert (
+        summary['runs'] == 4
+        and summary['success_rate'] == 0.25
+        and summary['surfaced_rate'] == 0.75
+    )
+    assert summary['truth_feasible_rate'] == 0.75 and summary[
+        'success_rate_feasible'
+    ] == pytest.approx(1 / 3)
+    assert summary['pitch_error_deg']['median'] == 1.0 and summary['pitch_error_deg']['max'] == 3.0
+    assert summary['time_ratio']['n'] == 2 and summary['time_ratio']['max'] == 1.02
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def campaign_inputs():
-    config = CampaignConfig(model="paper", runs=3, seed=5, uncertainty=0.1, current=0.05, noise="default")
+    config = CampaignConfig(
+        model='paper', runs=3, seed=5, uncertainty=0.1, current=0.05, noise='default'
+    )
     return config, MissionSetup(tracker=PAPER_TRACKER)
 
 
 def _numbers(result):
-    return [(r["run"], r["success"], r["surfacing_time"], r["pitch_error_deg"], r["t_f_star"]) for r in result["rows"]]
+    return [
+        (r['run'], r['success'], r['surfacing_time'], r['pitch_error_deg'], r['t_f_star'])
+        for r in result['rows']
+    ]
 
 
 def test_pool_and_dask_cluster_give_the_same_campaign(campaign_inputs):
@@ -79,43 +118,81 @@ def test_pool_and_dask_cluster_give_the_same_campaign(campaign_inputs):
     config, base = campaign_inputs
     serial = run_campaign(config, workers=1, base=base)
     pooled = run_campaign(config, workers=2, base=base)
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
         distributed = run_campaign(config, scheduler=cluster.scheduler_address, base=base)
     assert _numbers(serial) == _numbers(pooled) == _numbers(distributed)
-    assert [r["run"] for r in serial["rows"]] == [0, 1, 2]
-    for row in serial["rows"]:
-        assert row["t_f_star"] is None or 15.0 < row["t_f_star"] < 35.0
-        assert row["success"] == (row["surfaced"] and row["t_f_star"] is not None
-                                  and abs(row["pitch_error_deg"]) <= 2.0 and row["time_ratio"] <= 1.05)
+    assert [r['run'] for r in serial['rows']] == [0, 1, 2]
+    for row in serial['rows']:
+        assert row['t_f_star'] is None or 15.0 < row['t_f_star'] < 35.0
+        assert row['success'] == (
+            row['surfaced']
+            and row['t_f_star'] is not None
+            and abs(row['pitch_error_deg']) <= 2.0
+            and row['time_ratio'] <= 1.05
+        )
 
 
 def test_montecarlo_command_json_and_outputs(tmp_path, capsys):
-    out = tmp_path / "mc"
-    assert cli_main(["montecarlo", "--runs", "2", "--workers", "1", "--seed", "1", "--json", "--quiet",
-                     "--out", str(out)]) == 0
+    out = tmp_path / 'mc'
+    assert (
+        cli_main(
+            [
+                'montecarlo',
+                '--runs',
+                '2',
+                '--workers',
+                '1',
+                '--seed',
+                '1',
+                '--json',
+                '--quiet',
+                '--out',
+                str(out),
+            ]
+        )
+        == 0
+    )
     result = json.loads(capsys.readouterr().out)
-    for key in ("runs", "success_rate", "surfaced_rate", "pitch_error_deg", "time_ratio", "rows"):
+    for key in ('runs', 'success_rate', 'surfaced_rate', 'pitch_error_deg', 'time_ratio', 'rows'):
         assert key in result
-    assert result["runs"] == 2 and set(result["pitch_error_deg"]) >= {"median", "p95", "max"}
-    row = result["rows"][0]
-    for key in ("truth_constants", "current_down", "noise_seed", "surfaced", "surfacing_time", "pitch_at_surface_deg",
-                "max_depth_excursion", "t_f_star", "factors"):
+    assert result['runs'] == 2 and set(result['pitch_error_deg']) >= {'median', 'p95', 'max'}
+    row = result['rows'][0]
+    for key in (
+        'truth_constants',
+        'current_down',
+        'noise_seed',
+        'surfaced',
+        'surfacing_time',
+        'pitch_at_surface_deg',
+        'max_depth_excursion',
+        't_f_star',
+        'factors',
+    ):
         assert key in row
-    assert len(row["truth_constants"]) == len(make_model("paper").uncertain_constants())
-    lines = (out / "runs.csv").read_text().splitlines()
-    assert len(lines) == 3 and lines[0].startswith("run,guidance,success")
-    for name in ("pitch_vs_time.png", "success_by_coefficient.png"):
+    assert len(row['truth_constants']) == len(make_model('paper').uncertain_constants())
+    lines = (out / 'runs.csv').read_text().splitlines()
+    assert len(lines) == 3 and lines[0].startswith('run,guidance,success')
+    for name in ('pitch_vs_time.png', 'success_by_coefficient.png'):
         assert (out / name).stat().st_size > 10_000
 
 
-@pytest.mark.parametrize("args, text", [(["--runs", "0"], "runs"), (["--uncertainty", "2"], "uncertainty"),
-                                        (["--current", "-0.1"], "current"), (["--workers", "0"], "workers")])
+@pytest.mark.parametrize(
+    'args, text',
+    [
+        (['--runs', '0'], 'runs'),
+        (['--uncertainty', '2'], 'uncertainty'),
+        (['--current', '-0.1'], 'current'),
+        (['--workers', '0'], 'workers'),
+    ],
+)
 def test_montecarlo_bad_input_exits_2_with_a_reason(args, text, capsys):
-    assert cli_main(["montecarlo", "--quiet", *args]) == 2
+    assert cli_main(['montecarlo', '--quiet', *args]) == 2
     assert text in capsys.readouterr().err
 
 
 def test_montecarlo_unknown_model_exits_2(capsys):
     with pytest.raises(SystemExit) as exit_info:
-        cli_main(["montecarlo", "--model", "submarine"])
-    assert exit_info.value.code == 2 and "submarine" in capsys.readouterr().err
+        cli_main(['montecarlo', '--model', 'submarine'])
+    assert exit_info.value.code == 2 and 'submarine' in capsys.readouterr().err

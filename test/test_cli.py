@@ -7,39 +7,52 @@ import sys
 
 import pytest
 
-CLI = [sys.executable, "-m", "auv_bangbang.cli"]
+
+CLI = [sys.executable, '-m', 'auv_bangbang.cli']
 
 
 def run(*args):
-    return subprocess.run(CLI + list(args), capture_output=True, text=True, timeout=300,
-                          env=dict(os.environ))
+    return subprocess.run(
+        CLI + list(args), capture_output=True, text=True, timeout=300, env=dict(os.environ)
+    )
 
 
 def test_solve_json_contract():
-    out = run("solve", "rayleigh", "--seed", "1", "--json")
+    out = run('solve', 'rayleigh', '--seed', '1', '--json')
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
-    for key in ("t_f", "arcs", "switch_times", "first_control", "terminal_error", "success",
-                "wall_time", "structures"):
+    for key in (
+        't_f',
+        'arcs',
+        'switch_times',
+        'first_control',
+        'terminal_error',
+        'success',
+        'wall_time',
+        'structures',
+    ):
         assert key in data
-    assert data["success"] and abs(data["t_f"] - 3.6681734) < 1e-4
-    assert data["first_control"] == 1 and len(data["arcs"]) == 3
+    assert data['success'] and abs(data['t_f'] - 3.6681734) < 1e-4
+    assert data['first_control'] == 1 and len(data['arcs']) == 3
 
 
 def test_solve_text_with_x0_and_plot(tmp_path):
-    png = tmp_path / "vdp.png"
-    out = run("solve", "vanderpol", "--x0", "1,1", "--plot", str(png))
+    png = tmp_path / 'vdp.png'
+    out = run('solve', 'vanderpol', '--x0', '1,1', '--plot', str(png))
     assert out.returncode == 0, out.stderr
-    assert "t_f (s): 3.0952" in out.stdout and "switch times" in out.stdout
-    assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
+    assert 't_f (s): 3.0952' in out.stdout and 'switch times' in out.stdout
+    assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b'\x89PNG'
 
 
-@pytest.mark.parametrize("args, words", [
-    (["solve", "pendulum"], "pendulum"),
-    (["solve", "f8", "--x0", "0.1,0"], "3 components"),
-    (["solve", "vanderpol", "--x0", "nan,1"], "finite"),
-    (["solve", "vanderpol", "--options", "/no/such/file.yaml"], "cannot read"),
-])
+@pytest.mark.parametrize(
+    'args, words',
+    [
+        (['solve', 'pendulum'], 'pendulum'),
+        (['solve', 'f8', '--x0', '0.1,0'], '3 components'),
+        (['solve', 'vanderpol', '--x0', 'nan,1'], 'finite'),
+        (['solve', 'vanderpol', '--options', '/no/such/file.yaml'], 'cannot read'),
+    ],
+)
 def test_invalid_input_exits_nonzero_with_one_line(args, words):
     out = run(*args)
     assert out.returncode != 0
@@ -48,32 +61,35 @@ def test_invalid_input_exits_nonzero_with_one_line(args, words):
 
 
 def test_plan_surfacing_json_paper_model():
-    out = run("plan-surfacing", "--model", "paper", "--depth", "50", "--json")
+    out = run('plan-surfacing', '--model', 'paper', '--depth', '50', '--json')
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
-    assert data["success"] and len(data["arcs"]) == 2 and data["first_control"] == -1
-    assert abs(data["t_f"] - 21.87) < 0.05 and data["structures"]
+    assert data['success'] and len(data['arcs']) == 2 and data['first_control'] == -1
+    assert abs(data['t_f'] - 21.87) < 0.05 and data['structures']
 
 
 def test_plan_surfacing_rejects_bad_depth():
-    out = run("plan-surfacing", "--depth", "-3")
-    assert out.returncode == 2 and "below the surface" in out.stderr
+    out = run('plan-surfacing', '--depth', '-3')
+    assert out.returncode == 2 and 'below the surface' in out.stderr
 
 
 def test_a_negative_vector_is_taken_in_the_natural_form():
-    spaced = run("solve", "vanderpol", "--x0", "-1,-0.5", "--json")
+    spaced = run('solve', 'vanderpol', '--x0', '-1,-0.5', '--json')
     assert spaced.returncode == 0, spaced.stderr
     data = json.loads(spaced.stdout)
-    assert data["success"] and data["problem"] == "vanderpol"
-    joined = run("solve", "vanderpol", "--x0=-1,-0.5", "--json")
-    assert json.loads(joined.stdout)["t_f"] == data["t_f"]
+    assert data['success'] and data['problem'] == 'vanderpol'
+    joined = run('solve', 'vanderpol', '--x0=-1,-0.5', '--json')
+    assert json.loads(joined.stdout)['t_f'] == data['t_f']
 
 
-@pytest.mark.parametrize("args, words", [
-    (["demo", "--truth-constants", "M_uud*0.9"], "unknown constant"),
-    (["demo", "--model", "remus100", "--current", "0,0.1,0"], "NORTH,DOWN"),
-    (["demo", "--latency", "-1"], "latency"),
-])
+@pytest.mark.parametrize(
+    'args, words',
+    [
+        (['demo', '--truth-constants', 'M_uud*0.9'], 'unknown constant'),
+        (['demo', '--model', 'remus100', '--current', '0,0.1,0'], 'NORTH,DOWN'),
+        (['demo', '--latency', '-1'], 'latency'),
+    ],
+)
 def test_demo_truth_options_are_checked_before_any_node_starts(args, words):
     out = run(*args)
     assert out.returncode == 2 and words in out.stderr, out.stderr

@@ -1,9 +1,8 @@
 """IPSO unit behaviour: Eq. 3 weights, bounds, reproducibility, stopping."""
 
+from auv_bangbang.ipso import inertia_weights, ipso_minimize
 import numpy as np
 import pytest
-
-from auv_bangbang.ipso import inertia_weights, ipso_minimize
 
 
 def sphere(x):
@@ -24,10 +23,14 @@ def test_weights_recorded_each_iteration_match_eq3():
     seen = []
 
     def check(it, state):
-        seen.append(np.allclose(state.weights, 1.0 / (1.0 + np.exp(-state.pbest_cost / state.gbest_cost))))
+        seen.append(
+            np.allclose(state.weights, 1.0 / (1.0 + np.exp(-state.pbest_cost / state.gbest_cost)))
+        )
         return False
 
-    ipso_minimize(sphere, [-1, -1], [1, 1], rng=0, max_iterations=20, stall_iterations=50, callback=check)
+    ipso_minimize(
+        sphere, [-1, -1], [1, 1], rng=0, max_iterations=20, stall_iterations=50, callback=check
+    )
     assert len(seen) == 20 and all(seen)
 
 
@@ -58,9 +61,9 @@ def test_same_seed_same_result_and_generator_accepted():
 
 def test_stall_rule_and_callback_stop():
     res = ipso_minimize(lambda x: np.ones(len(x)), [0, 0], [1, 1], rng=0, stall_iterations=10)
-    assert res.nit == 10 and "changed less" in res.message
+    assert res.nit == 10 and 'changed less' in res.message
     res = ipso_minimize(sphere, [0, 0], [1, 1], rng=0, callback=lambda it, s: it == 3)
-    assert res.nit == 3 and "callback" in res.message
+    assert res.nit == 3 and 'callback' in res.message
 
 
 def test_non_finite_costs_are_never_best():
@@ -73,8 +76,14 @@ def test_non_finite_costs_are_never_best():
     assert np.isfinite(res.fun) and res.x[0] <= 0.0
 
 
-@pytest.mark.parametrize("kwargs", [dict(lower=[0, 1], upper=[1, 0]), dict(lower=[0], upper=[1, 2]),
-                                    dict(lower=[0, 0], upper=[1, 1], n_particles=1)])
+@pytest.mark.parametrize(
+    'kwargs',
+    [
+        {'lower': [0, 1], 'upper': [1, 0]},
+        {'lower': [0], 'upper': [1, 2]},
+        {'lower': [0, 0], 'upper': [1, 1], 'n_particles': 1},
+    ],
+)
 def test_bad_arguments_raise(kwargs):
-    with pytest.raises(ValueError, match="ipso"):
+    with pytest.raises(ValueError, match='ipso'):
         ipso_minimize(sphere, **kwargs)

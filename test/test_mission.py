@@ -3,28 +3,26 @@
 import json
 import math
 
-import pytest
-from nav_msgs.msg import Odometry
-from nav_msgs.srv import GetPlan
-
 from auv_bangbang.cli import main as cli_main
 from auv_bangbang.launcher import NodeProcess
 from auv_bangbang.mission import Mission
 from auv_bangbang.ros_convert import pose_of, seconds
 from auv_bangbang.ros_probe import RosProbe
-
 from conftest import CONFIG
+from nav_msgs.msg import Odometry
+from nav_msgs.srv import GetPlan
+import pytest
 
 
 def check_surfaced(summary, planned_t_f=None):
     v = summary.values
-    assert v["surfaced"], v
-    assert v["pitch_at_surface_deg"] == pytest.approx(10.0, abs=2.0)
-    assert v["surfacing_time"] == pytest.approx(planned_t_f or v["planned_t_f"], rel=0.05)
+    assert v['surfaced'], v
+    assert v['pitch_at_surface_deg'] == pytest.approx(10.0, abs=2.0)
+    assert v['surfacing_time'] == pytest.approx(planned_t_f or v['planned_t_f'], rel=0.05)
 
 
 # the paper model's full mission is the demo test below
-@pytest.mark.parametrize("model, t_f", [("remus100", 63.595)])
+@pytest.mark.parametrize('model, t_f', [('remus100', 63.595)])
 def test_full_mission(tmp_path, model, t_f):
     with Mission(model, 50.0, rtf=10.0, log_dir=str(tmp_path)) as mission:
         mission.plan()
@@ -32,48 +30,54 @@ def test_full_mission(tmp_path, model, t_f):
         mission.go()
         assert mission.wait_surfaced(sim_timeout=1.5 * mission.planned_t_f + 10)
         summary = mission.summary()
-    assert summary.values["planned_t_f"] == pytest.approx(t_f, abs=0.01)
+    assert summary.values['planned_t_f'] == pytest.approx(t_f, abs=0.01)
     check_surfaced(summary)
-    assert summary.values["max_abs_pitch_error_deg"] < 2.0
+    assert summary.values['max_abs_pitch_error_deg'] < 2.0
     for node in mission.nodes.values():
         assert not node.running  # stopped cleanly
         assert node.returncode == 0, node.log()
 
 
 def test_replanning_mid_mission(tmp_path):
-    with Mission("paper", 50.0, rtf=2.0, log_dir=str(tmp_path)) as mission:
+    with Mission('paper', 50.0, rtf=2.0, log_dir=str(tmp_path)) as mission:
         first = mission.plan()
         mission.tune(seed=0)
         mission.go()
-        assert mission.probe.spin_until(lambda: mission.last_state()[0] - mission.plan_stamp > 6.0, 30.0)
+        assert mission.probe.spin_until(
+            lambda: mission.last_state()[0] - mission.plan_stamp > 6.0, 30.0
+        )
         second = mission.plan()  # from the live state, while the vehicle climbs
         assert seconds(second.header.stamp) > seconds(first.header.stamp) + 5.0
         assert second.poses[0].pose.position.z < 47.0  # it starts where the vehicle is now
         assert mission.wait_surfaced(sim_timeout=30.0)
         summary = mission.summary()
-        pid_log = mission.nodes["pid_node"].log()
-    assert "new:" in pid_log  # the PID switched to the second plan
+        pid_log = mission.nodes['pid_node'].log()
+    assert 'new:' in pid_log  # the PID switched to the second plan
     # judged against the first plan's schedule: the vehicle still surfaces on time and level
     planned_end = seconds(first.poses[-1].header.stamp)
-    surfacing = summary.values["surfacing_time"] + mission.plan_stamp
-    assert summary.values["surfaced"] and surfacing == pytest.approx(planned_end, abs=0.05 * 21.87)
-    assert summary.values["pitch_at_surface_deg"] == pytest.approx(10.0, abs=2.0)
+    surfacing = summary.values['surfacing_time'] + mission.plan_stamp
+    assert summary.values['surfaced'] and surfacing == pytest.approx(planned_end, abs=0.05 * 21.87)
+    assert summary.values['pitch_at_surface_deg'] == pytest.approx(10.0, abs=2.0)
 
 
 def test_planner_killed_and_restarted_mid_mission(tmp_path):
-    with Mission("paper", 50.0, rtf=2.0, log_dir=str(tmp_path)) as mission:
+    with Mission('paper', 50.0, rtf=2.0, log_dir=str(tmp_path)) as mission:
         mission.plan()
         mission.tune(seed=0)
         mission.go()
-        assert mission.probe.spin_until(lambda: mission.last_state()[0] - mission.plan_stamp > 4.0, 30.0)
-        mission.nodes["planner_node"].kill()
-        restarted = mission.start_node("planner_node")
+        assert mission.probe.spin_until(
+            lambda: mission.last_state()[0] - mission.plan_stamp > 4.0, 30.0
+        )
+        mission.nodes['planner_node'].kill()
+        restarted = mission.start_node('planner_node')
         assert mission.wait_surfaced(sim_timeout=40.0)  # the PID keeps tracking the latched plan
         summary = mission.summary()
         request = GetPlan.Request()
-        request.start.header.frame_id = "odom_ned"
+        request.start.header.frame_id = 'odom_ned'
         request.start.pose = pose_of(0.0, 50.0, 0.0)
-        answer = mission.probe.call(GetPlan, "/auv/plan_surfacing", request, timeout=60, wait_service=90)
+        answer = mission.probe.call(
+            GetPlan, '/auv/plan_surfacing', request, timeout=60, wait_service=90
+        )
         assert len(answer.plan.poses) > 100 and restarted.running  # and the new planner serves
     check_surfaced(summary)
 
@@ -83,15 +87,23 @@ def test_two_runs_on_separate_domains_do_not_see_each_other(tmp_path):
 
     with domain_id() as first, domain_id() as second:
         assert first != second
-        nodes = [NodeProcess("sim_node", d, [CONFIG], {"start_depth": depth, "start_paused": True},
-                             log_dir=str(tmp_path)).start() for d, depth in ((first, 30.0), (second, 70.0))]
+        nodes = [
+            NodeProcess(
+                'sim_node',
+                d,
+                [CONFIG],
+                {'start_depth': depth, 'start_paused': True},
+                log_dir=str(tmp_path),
+            ).start()
+            for d, depth in ((first, 30.0), (second, 70.0))
+        ]
         try:
             for d, depth in ((first, 30.0), (second, 70.0)):
                 with RosProbe(d) as probe:
-                    odom = probe.subscribe("/auv/odom", Odometry)
+                    odom = probe.subscribe('/auv/odom', Odometry)
                     assert probe.spin_until(lambda: len(odom) > 5, 30.0)
                     probe.spin_for(0.5)
-                    assert probe.node.count_publishers("/auv/odom") == 1
+                    assert probe.node.count_publishers('/auv/odom') == 1
                     assert {m.pose.pose.position.z for m in odom} == {depth}
         finally:
             for node in nodes:
@@ -99,81 +111,129 @@ def test_two_runs_on_separate_domains_do_not_see_each_other(tmp_path):
 
 
 def test_demo_command_writes_its_outputs(tmp_path, capsys):
-    out = tmp_path / "demo"
-    assert cli_main(["demo", "--out", str(out)]) == 0
+    out = tmp_path / 'demo'
+    assert cli_main(['demo', '--out', str(out)]) == 0
     printed = capsys.readouterr().out
-    assert "mission summary" in printed and "surfaced within tolerance    yes" in printed
-    summary = json.loads((out / "summary.json").read_text())
-    for key in ("surfaced", "planned_t_f", "surfacing_time", "pitch_at_surface_deg", "max_abs_pitch_error_deg",
-                "solve_time"):
+    assert 'mission summary' in printed and 'surfaced within tolerance    yes' in printed
+    summary = json.loads((out / 'summary.json').read_text())
+    for key in (
+        'surfaced',
+        'planned_t_f',
+        'surfacing_time',
+        'pitch_at_surface_deg',
+        'max_abs_pitch_error_deg',
+        'solve_time',
+    ):
         assert key in summary
-    assert summary["surfaced"] and math.isfinite(summary["solve_time"])
+    assert summary['surfaced'] and math.isfinite(summary['solve_time'])
     # the paper model's mission: surfaced within 2 deg of 10 deg and within 5 % of the planned t_f
-    assert summary["planned_t_f"] == pytest.approx(21.8674, abs=1e-3)
-    assert summary["pitch_at_surface_deg"] == pytest.approx(10.0, abs=2.0)
-    assert summary["surfacing_time"] == pytest.approx(summary["planned_t_f"], rel=0.05)
-    assert summary["within_tolerance"] and summary["max_abs_pitch_error_deg"] < 2.0
-    assert (out / "mission.png").stat().st_size > 10_000
-    rows = (out / "run.csv").read_text().splitlines()
-    assert rows[0].startswith("t_s,") and len(rows) > 100
+    assert summary['planned_t_f'] == pytest.approx(21.8674, abs=1e-3)
+    assert summary['pitch_at_surface_deg'] == pytest.approx(10.0, abs=2.0)
+    assert summary['surfacing_time'] == pytest.approx(summary['planned_t_f'], rel=0.05)
+    assert summary['within_tolerance'] and summary['max_abs_pitch_error_deg'] < 2.0
+    assert (out / 'mission.png').stat().st_size > 10_000
+    rows = (out / 'run.csv').read_text().splitlines()
+    assert rows[0].startswith('t_s,') and len(rows) > 100
     # the recording: every topic of the mission, decoded from the file's own schemas
     from test_recording import read_mcap
 
     by_topic = {}
-    for topic, schema, record, msg in read_mcap(out / "mission.mcap"):
+    for topic, schema, record, msg in read_mcap(out / 'mission.mcap'):
         by_topic.setdefault(topic, []).append((schema, record, msg))
-    for topic in ("/auv/odom", "/auv/fin_cmd", "/auv/plan/path", "/auv/plan/fin_schedule", "/diagnostics",
-                  "/auv/state", "/clock"):
+    for topic in (
+        '/auv/odom',
+        '/auv/fin_cmd',
+        '/auv/plan/path',
+        '/auv/plan/fin_schedule',
+        '/diagnostics',
+        '/auv/state',
+        '/clock',
+    ):
         assert by_topic.get(topic), topic
-    odom = [(r.publish_time, m) for s, r, m in by_topic["/auv/odom"]]
-    assert by_topic["/auv/odom"][0][0] == "nav_msgs/msg/Odometry"
+    odom = [(r.publish_time, m) for s, r, m in by_topic['/auv/odom']]
+    assert by_topic['/auv/odom'][0][0] == 'nav_msgs/msg/Odometry'
     assert all(t == m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for t, m in odom)
     assert odom[-1][1].pose.pose.position.z == pytest.approx(0.0, abs=0.5)  # at the surface
-    plan = by_topic["/auv/plan/path"][-1][2]
-    t_f = (plan.poses[-1].header.stamp.sec + plan.poses[-1].header.stamp.nanosec * 1e-9
-           - plan.header.stamp.sec - plan.header.stamp.nanosec * 1e-9)
-    assert t_f == pytest.approx(summary["planned_t_f"], abs=1e-6)
-    assert len(by_topic["/auv/fin_cmd"]) > 100
-    assert any("sim_node" in s.name for _, _, m in by_topic["/diagnostics"] for s in m.status)
-    assert cli_main(["demo", "--rtf", "0"]) == 2
+    plan = by_topic['/auv/plan/path'][-1][2]
+    t_f = (
+        plan.poses[-1].header.stamp.sec
+        + plan.poses[-1].header.stamp.nanosec * 1e-9
+        - plan.header.stamp.sec
+        - plan.header.stamp.nanosec * 1e-9
+    )
+    assert t_f == pytest.approx(summary['planned_t_f'], abs=1e-6)
+    assert len(by_topic['/auv/fin_cmd']) > 100
+    assert any('sim_node' in s.name for _, _, m in by_topic['/diagnostics'] for s in m.status)
+    assert cli_main(['demo', '--rtf', '0']) == 2
 
 
 # one ROS mission per campaign setting (uncertainty 0.1, current 0.05 m/s, default noise): the
 # offline loop of `auv-bangbang montecarlo` and the three nodes fly the same mission
 CAMPAIGN_TRACKERS = {
-    "paper": dict(mode="feedforward_pid", kp=-857.64, ki=-160.60, kd=-64.28, reference_rate=True),
-    "remus100": dict(mode="feedforward_pid", kp=-410.6, ki=-136.9, kd=0.0, reference_rate=False),
+    'paper': {
+        'mode': 'feedforward_pid',
+        'kp': -857.64,
+        'ki': -160.60,
+        'kd': -64.28,
+        'reference_rate': True,
+    },
+    'remus100': {
+        'mode': 'feedforward_pid',
+        'kp': -410.6,
+        'ki': -136.9,
+        'kd': 0.0,
+        'reference_rate': False,
+    },
 }
 
 
-@pytest.mark.parametrize("model", ["paper", "remus100"])
+@pytest.mark.parametrize('model', ['paper', 'remus100'])
 def test_ros_mission_agrees_with_the_offline_campaign_loop(tmp_path, model):
     from dataclasses import replace
 
     from auv_bangbang.auv_models import make_model
-    from auv_bangbang.campaign import NOISE_LEVELS, CampaignConfig, draw_runs
-    from auv_bangbang.closed_loop import MissionSetup, fly_mission
+    from auv_bangbang.campaign import CampaignConfig, draw_runs, NOISE_LEVELS
+    from auv_bangbang.closed_loop import fly_mission, MissionSetup
     from auv_bangbang.tracking import TrackerSettings
     from auv_bangbang.vehicle import SensorModel
 
-    config = CampaignConfig(model=model, runs=8, seed=0, uncertainty=0.1, current=0.05, noise="default")
+    config = CampaignConfig(
+        model=model, runs=8, seed=0, uncertainty=0.1, current=0.05, noise='default'
+    )
     base = MissionSetup(model=model, tracker=TrackerSettings(**CAMPAIGN_TRACKERS[model]))
-    for draw in draw_runs(config, make_model(model).uncertain_constants()):  # the first draw that surfaces
-        setup = replace(base, truth_constants=draw.truth_constants, current=(0.0, draw.current_down),
-                        sensor=SensorModel(noise=NOISE_LEVELS["default"], seed=draw.noise_seed))
+    for draw in draw_runs(
+        config, make_model(model).uncertain_constants()
+    ):  # the first draw that surfaces
+        setup = replace(
+            base,
+            truth_constants=draw.truth_constants,
+            current=(0.0, draw.current_down),
+            sensor=SensorModel(noise=NOISE_LEVELS['default'], seed=draw.noise_seed),
+        )
         offline = fly_mission(setup)
-        if offline["surfaced"]:
+        if offline['surfaced']:
             break
-    assert offline["surfaced"], "no draw of the first 8 surfaces open loop"
-    sim = dict(truth_constants=list(draw.truth_constants), current=[0.0, draw.current_down],
-               odom_noise=list(NOISE_LEVELS["default"]), noise_seed=draw.noise_seed)
-    with Mission(model, 50.0, rtf=10.0, mode="feedforward_pid", log_dir=str(tmp_path), sim_parameters=sim,
-                 pid_parameters=CAMPAIGN_TRACKERS[model]) as mission:
+    assert offline['surfaced'], 'no draw of the first 8 surfaces open loop'
+    sim = {
+        'truth_constants': list(draw.truth_constants),
+        'current': [0.0, draw.current_down],
+        'odom_noise': list(NOISE_LEVELS['default']),
+        'noise_seed': draw.noise_seed,
+    }
+    with Mission(
+        model,
+        50.0,
+        rtf=10.0,
+        mode='feedforward_pid',
+        log_dir=str(tmp_path),
+        sim_parameters=sim,
+        pid_parameters=CAMPAIGN_TRACKERS[model],
+    ) as mission:
         mission.plan()
         mission.go()
         assert mission.wait_surfaced(sim_timeout=2.0 * mission.planned_t_f + 10)
         summary = mission.summary()
     v = summary.values
-    assert v["planned_t_f"] == pytest.approx(offline["planned_t_f"], rel=1e-6)
-    assert v["surfacing_time"] == pytest.approx(offline["surfacing_time"], rel=0.01)
-    assert v["pitch_at_surface_deg"] == pytest.approx(offline["pitch_at_surface_deg"], abs=0.5)
+    assert v['planned_t_f'] == pytest.approx(offline['planned_t_f'], rel=1e-6)
+    assert v['surfacing_time'] == pytest.approx(offline['surfacing_time'], rel=0.01)
+    assert v['pitch_at_surface_deg'] == pytest.approx(offline['pitch_at_surface_deg'], abs=0.5)

@@ -3,14 +3,21 @@
 import json
 import math
 
+from auv_bangbang.auv_models import make_model, surfacing_problem, SURFACING_SEARCH
+from auv_bangbang.cli import main as cli_main
+from auv_bangbang.pid import (
+    PAPER_GAINS,
+    PitchPID,
+    Reference,
+    simulate_tracking,
+    tracking_cost,
+    tune_pid,
+)
+from auv_bangbang.solver import solve_bangbang, SolverOptions
 import numpy as np
 import pytest
 import yaml
 
-from auv_bangbang.auv_models import SURFACING_SEARCH, make_model, surfacing_problem
-from auv_bangbang.cli import main as cli_main
-from auv_bangbang.pid import PAPER_GAINS, PitchPID, Reference, simulate_tracking, tracking_cost, tune_pid
-from auv_bangbang.solver import SolverOptions, solve_bangbang
 
 DT = 0.05
 
@@ -43,14 +50,16 @@ def test_derivative_acts_on_the_measurement_and_can_be_filtered():
     assert first == pytest.approx(0.01 / DT * DT / (0.2 + DT))  # first-order low-pass
     second = filtered.update(0.0, 0.01, DT)  # measurement steady again: the kick decays
     assert 0 < second < first
-    with pytest.raises(ValueError, match="finite"):
+    with pytest.raises(ValueError, match='finite'):
         raw.update(math.nan, 0.0, DT)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def paper_plan():
-    model = make_model("paper")
-    result = solve_bangbang(surfacing_problem(model), options=SolverOptions(**SURFACING_SEARCH), seed=0)
+    model = make_model('paper')
+    result = solve_bangbang(
+        surfacing_problem(model), options=SolverOptions(**SURFACING_SEARCH), seed=0
+    )
     assert result.success
     return model, Reference.from_result(result), result
 
@@ -73,8 +82,10 @@ def test_tuning_beats_the_start_and_the_paper_gains_and_is_reproducible(paper_pl
 
 def test_tracking_runs_surface_near_the_plan(paper_plan):
     model, reference, result = paper_plan
-    for mode in ("pid", "feedforward", "feedforward_pid"):
-        run = simulate_tracking(model, reference, (-1000.0, 0.0, -54.37), mode=mode, extra_time=5.0)
+    for mode in ('pid', 'feedforward', 'feedforward_pid'):
+        run = simulate_tracking(
+            model, reference, (-1000.0, 0.0, -54.37), mode=mode, extra_time=5.0
+        )
         when, state = run.surfacing()
         assert when == pytest.approx(result.t_f, abs=0.2), mode
         assert math.degrees(state[3]) == pytest.approx(10.0, abs=0.5), mode
@@ -83,12 +94,14 @@ def test_tracking_runs_surface_near_the_plan(paper_plan):
 
 
 def test_tune_pid_command_line(tmp_path, capsys):
-    out = tmp_path / "pid.yaml"
-    assert cli_main(["tune-pid", "--json", "--seed", "1", "--write", str(out)]) == 0
+    out = tmp_path / 'pid.yaml'
+    assert cli_main(['tune-pid', '--json', '--seed', '1', '--write', str(out)]) == 0
     report = json.loads(capsys.readouterr().out)
-    for key in ("gains", "ise", "ise_paper_gains", "max_abs_error", "planned_t_f"):
+    for key in ('gains', 'ise', 'ise_paper_gains', 'max_abs_error', 'planned_t_f'):
         assert key in report
-    assert set(report["gains"]) == {"kp", "ki", "kd"} and report["ise"] <= report["ise_paper_gains"]
-    params = yaml.safe_load(out.read_text())["pid_node"]["ros__parameters"]
-    assert params["kp"] == report["gains"]["kp"] and params["mode"] == "pid"
-    assert cli_main(["tune-pid", "--depth", "nan"]) == 2
+    assert (
+        set(report['gains']) == {'kp', 'ki', 'kd'} and report['ise'] <= report['ise_paper_gains']
+    )
+    params = yaml.safe_load(out.read_text())['pid_node']['ros__parameters']
+    assert params['kp'] == report['gains']['kp'] and params['mode'] == 'pid'
+    assert cli_main(['tune-pid', '--depth', 'nan']) == 2

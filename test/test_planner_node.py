@@ -1,20 +1,20 @@
-"""planner_node over real topics: GetPlan requests from a client, latched plan topics, diagnostics."""
+"""planner_node over real topics: GetPlan requests, latched plan topics, diagnostics."""
 
 import math
 
-import numpy as np
-import pytest
+from auv_bangbang.auv_models import make_model, surfacing_problem, SURFACING_SEARCH
+from auv_bangbang.ros_convert import path_profile, pose_of, schedule_of, seconds
+from auv_bangbang.ros_probe import LATCHED
+from auv_bangbang.solver import solve_bangbang, SolverOptions
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry, Path
 from nav_msgs.srv import GetPlan
+import numpy as np
+import pytest
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 
-from auv_bangbang.auv_models import SURFACING_SEARCH, make_model, surfacing_problem
-from auv_bangbang.ros_convert import path_profile, pose_of, schedule_of, seconds
-from auv_bangbang.ros_probe import LATCHED
-from auv_bangbang.solver import SolverOptions, solve_bangbang
 
 STARTUP = 60.0
 SOLVE = 60.0
@@ -24,35 +24,37 @@ PLANNER_OPTIONS = SolverOptions(**SURFACING_SEARCH, time_budget=30.0)
 
 def pose_request(depth=50.0, pitch_deg=0.0, x=0.0, goal=None):
     request = GetPlan.Request()
-    request.start.header.frame_id = "odom_ned"
+    request.start.header.frame_id = 'odom_ned'
     request.start.pose = pose_of(x, depth, math.radians(pitch_deg))
     if goal is not None:
-        request.goal.header.frame_id = "odom_ned"
+        request.goal.header.frame_id = 'odom_ned'
         request.goal.pose = pose_of(0.0, goal[0], math.radians(goal[1]))
     return request
 
 
 def plan(probe, request):
-    return probe.call(GetPlan, "/auv/plan_surfacing", request, timeout=SOLVE, wait_service=STARTUP).plan
+    return probe.call(
+        GetPlan, '/auv/plan_surfacing', request, timeout=SOLVE, wait_service=STARTUP
+    ).plan
 
 
 def planner_status(diagnostics):
-    return [s for m in diagnostics for s in m.status if "planner_node" in s.name]
+    return [s for m in diagnostics for s in m.status if 'planner_node' in s.name]
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def core_answer():
-    problem = surfacing_problem(make_model("paper"), depth=50.0)
+    problem = surfacing_problem(make_model('paper'), depth=50.0)
     return solve_bangbang(problem, options=PLANNER_OPTIONS, seed=0)
 
 
 def test_default_plan_matches_the_core_library_and_is_latched(launch, probe, core_answer):
-    launch("planner_node")
-    diagnostics = probe.subscribe("/diagnostics", DiagnosticArray)
+    launch('planner_node')
+    diagnostics = probe.subscribe('/diagnostics', DiagnosticArray)
     path = plan(probe, pose_request())
     assert core_answer.success and core_answer.n_switches == 1
     times, pitch, depth = path_profile(path)
-    assert path.header.frame_id == "odom_ned"
+    assert path.header.frame_id == 'odom_ned'
     assert times[-1] == pytest.approx(core_answer.t_f, abs=1e-6)
     assert times[-1] == pytest.approx(21.87, abs=0.05)
     assert np.all(np.diff(times) > 0) and np.diff(times)[:-1] == pytest.approx(0.1, abs=1e-6)
@@ -61,13 +63,19 @@ def test_default_plan_matches_the_core_library_and_is_latched(launch, probe, cor
     assert probe.spin_until(lambda: planner_status(diagnostics), 5.0)
     status = planner_status(diagnostics)[-1]
     values = {kv.key: kv.value for kv in status.values}
-    assert status.level == status.OK and float(values["t_f"]) == pytest.approx(core_answer.t_f, abs=1e-4)
-    assert values["seed"] == "0" and float(values["solve_time"]) > 0 and int(values["structures_tried"]) >= 2
-    assert float(values["terminal_error"]) < 1e-6
+    assert status.level == status.OK and float(values['t_f']) == pytest.approx(
+        core_answer.t_f, abs=1e-4
+    )
+    assert (
+        values['seed'] == '0'
+        and float(values['solve_time']) > 0
+        and int(values['structures_tried']) >= 2
+    )
+    assert float(values['terminal_error']) < 1e-6
 
     # a late subscriber still receives the plan and the fin schedule
-    paths = probe.subscribe("/auv/plan/path", Path, LATCHED)
-    schedules = probe.subscribe("/auv/plan/fin_schedule", JointTrajectory, LATCHED)
+    paths = probe.subscribe('/auv/plan/path', Path, LATCHED)
+    schedules = probe.subscribe('/auv/plan/fin_schedule', JointTrajectory, LATCHED)
     assert probe.spin_until(lambda: paths and schedules, 10.0)
     assert len(paths[0].poses) == len(path.poses)
     switch_times, fins = schedule_of(schedules[0])
@@ -77,15 +85,15 @@ def test_default_plan_matches_the_core_library_and_is_latched(launch, probe, cor
 
 
 def test_plans_from_the_live_vehicle_state(launch, probe, core_answer):
-    launch("sim_node", real_time_factor=5.0)
-    launch("planner_node")
-    odom = probe.subscribe("/auv/odom", Odometry)
+    launch('sim_node', real_time_factor=5.0)
+    launch('planner_node')
+    odom = probe.subscribe('/auv/odom', Odometry)
     assert probe.spin_until(lambda: len(odom) > 0, STARTUP)
     # move the vehicle: a nose-up fin for a few simulated seconds, then freeze the clock
     for _ in range(20):
-        probe.publish("/auv/fin_cmd", Float64(data=math.radians(-4.0)))
+        probe.publish('/auv/fin_cmd', Float64(data=math.radians(-4.0)))
         probe.spin_for(0.1)
-    assert probe.call(SetBool, "/auv/sim/pause", SetBool.Request(data=True)).success
+    assert probe.call(SetBool, '/auv/sim/pause', SetBool.Request(data=True)).success
     probe.spin_for(0.3)
     live = odom[-1]
     path = plan(probe, GetPlan.Request())  # empty start: plan from auv/odom
@@ -100,18 +108,18 @@ def test_plans_from_the_live_vehicle_state(launch, probe, core_answer):
 
 
 def test_bad_requests_fail_with_a_reason_and_the_next_succeeds(launch, probe):
-    planner = launch("planner_node", odom_wait=0.5)
-    diagnostics = probe.subscribe("/diagnostics", DiagnosticArray)
+    planner = launch('planner_node', odom_wait=0.5)
+    diagnostics = probe.subscribe('/diagnostics', DiagnosticArray)
     bad = {
-        "non-finite": pose_request(depth=math.nan),
-        "at or above the surface": pose_request(depth=-1.0),
-        "no odometry": GetPlan.Request(),
-        "no switch structure reached the target": pose_request(goal=(0.0, 55.0)),
-        "target depth": pose_request(goal=(60.0, 10.0)),
+        'non-finite': pose_request(depth=math.nan),
+        'at or above the surface': pose_request(depth=-1.0),
+        'no odometry': GetPlan.Request(),
+        'no switch structure reached the target': pose_request(goal=(0.0, 55.0)),
+        'target depth': pose_request(goal=(60.0, 10.0)),
     }
     nan_tolerance = pose_request()
     nan_tolerance.tolerance = math.nan
-    bad["tolerance"] = nan_tolerance
+    bad['tolerance'] = nan_tolerance
     for reason, request in bad.items():
         before = len(planner_status(diagnostics))
         assert len(plan(probe, request).poses) == 0, reason
@@ -123,44 +131,44 @@ def test_bad_requests_fail_with_a_reason_and_the_next_succeeds(launch, probe):
 
 
 def test_a_diverging_model_is_refused(launch, probe):
-    launch("planner_node", model="paper_literal")
-    diagnostics = probe.subscribe("/diagnostics", DiagnosticArray)
+    launch('planner_node', model='paper_literal')
+    diagnostics = probe.subscribe('/diagnostics', DiagnosticArray)
     assert len(plan(probe, pose_request()).poses) == 0
     assert probe.spin_until(lambda: planner_status(diagnostics), 5.0)
-    assert "diverges" in planner_status(diagnostics)[-1].message
+    assert 'diverges' in planner_status(diagnostics)[-1].message
 
 
 def test_parameters_out_of_range_are_rejected(launch, probe):
-    bad = launch("planner_node", n_particles=0)
+    bad = launch('planner_node', n_particles=0)
     bad.process.wait(STARTUP)
-    assert bad.returncode == 1 and "n_particles" in bad.log()
-    launch("planner_node")
-    assert probe.spin_until(lambda: probe.node.count_subscribers("/auv/odom") > 0, STARTUP)
+    assert bad.returncode == 1 and 'n_particles' in bad.log()
+    launch('planner_node')
+    assert probe.spin_until(lambda: probe.node.count_subscribers('/auv/odom') > 0, STARTUP)
     probe.spin_for(0.5)
-    results = probe.set_parameters("planner_node", {"c1": 9.0})
-    assert not results[0].successful and "c1" in results[0].reason
-    results = probe.set_parameters("planner_node", {"initial_switches": 5})
-    assert not results[0].successful and "max_switches" in results[0].reason
-    results = probe.set_parameters("planner_node", {"n_particles": 20})
+    results = probe.set_parameters('planner_node', {'c1': 9.0})
+    assert not results[0].successful and 'c1' in results[0].reason
+    results = probe.set_parameters('planner_node', {'initial_switches': 5})
+    assert not results[0].successful and 'max_switches' in results[0].reason
+    results = probe.set_parameters('planner_node', {'n_particles': 20})
     assert results[0].successful
     # while a solve runs, the node still answers parameter requests
-    client = probe.node.create_client(GetPlan, "/auv/plan_surfacing")
+    client = probe.node.create_client(GetPlan, '/auv/plan_surfacing')
     assert probe.spin_until(client.service_is_ready, STARTUP)
     pending = client.call_async(pose_request())
     probe.spin_for(0.3)
-    assert probe.set_parameters("planner_node", {"seed": 3})[0].successful
+    assert probe.set_parameters('planner_node', {'seed': 3})[0].successful
     assert not pending.done()
     assert probe.spin_until(pending.done, SOLVE) and len(pending.result().plan.poses) > 100
 
 
 def test_a_live_plan_asked_for_before_odometry_waits_for_it(launch, probe):
-    launch("planner_node", odom_wait=90.0)
-    assert probe.wait_for_service(GetPlan, "/auv/plan_surfacing", 90.0)
-    client = probe.node.create_client(GetPlan, "/auv/plan_surfacing")
+    launch('planner_node', odom_wait=90.0)
+    assert probe.wait_for_service(GetPlan, '/auv/plan_surfacing', 90.0)
+    client = probe.node.create_client(GetPlan, '/auv/plan_surfacing')
     future = client.call_async(GetPlan.Request())  # live odometry: none yet
     probe.spin_for(1.0)
     assert not future.done()  # waiting, not failed at once
-    launch("sim_node", start_paused=True, start_depth=40.0)
+    launch('sim_node', start_paused=True, start_depth=40.0)
     assert probe.spin_until(future.done, 90.0)
     plan = future.result().plan
     assert len(plan.poses) > 100 and plan.poses[0].pose.position.z == pytest.approx(40.0)

@@ -2,14 +2,14 @@
 
 import math
 
-import numpy as np
-import pytest
+from auv_bangbang.auv_models import make_model, simulate_schedule
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
-from auv_bangbang.auv_models import make_model, simulate_schedule
 
 FIN7 = math.radians(7.0)
 STARTUP = 30.0  # s: process start, numba compile, discovery
@@ -19,47 +19,56 @@ def t_of(stamp):
     return stamp.sec + stamp.nanosec * 1e-9
 
 
-def sim_status(messages, name="sim_node"):
+def sim_status(messages, name='sim_node'):
     return [s for m in messages for s in m.status if name in s.name]
 
 
 def offline(start, fin, duration):
-    return simulate_schedule(make_model("paper"), [duration], [fin], start=start).final_state
+    return simulate_schedule(make_model('paper'), [duration], [fin], start=start).final_state
 
 
 def test_odometry_rate_frames_and_start_state(launch, probe):
-    launch("sim_node", odom_rate=20.0, real_time_factor=4.0)
-    odom = probe.subscribe("/auv/odom", Odometry)
+    launch('sim_node', odom_rate=20.0, real_time_factor=4.0)
+    odom = probe.subscribe('/auv/odom', Odometry)
     assert probe.spin_until(lambda: len(odom) > 0, STARTUP)
     first = len(odom)
     probe.spin_for(3.0)
-    arrivals = probe.arrivals["/auv/odom"][first:]
+    arrivals = probe.arrivals['/auv/odom'][first:]
     wall_rate = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0])
     assert wall_rate == pytest.approx(20.0 * 4.0, rel=0.2)
     stamps = np.array([t_of(m.header.stamp) for m in odom])
     assert np.allclose(np.diff(stamps), 0.05, atol=1e-6)
     msg = odom[0]
-    assert msg.header.frame_id == "odom_ned" and msg.child_frame_id == "base_link_frd"
-    # the vehicle started at the configured state with a neutral fin: compare with the model offline
+    assert msg.header.frame_id == 'odom_ned' and msg.child_frame_id == 'base_link_frd'
+    # the vehicle started at the configured state with a neutral fin: compare with the model
+    #
+    # offline
     expected = offline([6.901, 0, 0, 0, 0, 50.0], 0.0, t_of(msg.header.stamp))
     pose, twist = msg.pose.pose, msg.twist.twist
     theta = 2 * math.atan2(pose.orientation.y, pose.orientation.w)
-    got = [twist.linear.x, twist.linear.z, twist.angular.y, theta, pose.position.x, pose.position.z]
+    got = [
+        twist.linear.x,
+        twist.linear.z,
+        twist.angular.y,
+        theta,
+        pose.position.x,
+        pose.position.z,
+    ]
     assert np.allclose(got, expected, atol=1e-5)
     assert pose.position.y == 0 and pose.orientation.x == 0 and pose.orientation.z == 0
 
 
 def test_constant_fin_matches_the_offline_model(launch, probe):
-    launch("sim_node", real_time_factor=5.0)
-    states = probe.subscribe("/auv/state", Float64MultiArray)
+    launch('sim_node', real_time_factor=5.0)
+    states = probe.subscribe('/auv/state', Float64MultiArray)
     assert probe.spin_until(lambda: len(states) > 0, STARTUP)
-    assert states[0].layout.dim[0].label == "t,u,w,q,theta,x,z,fin"
+    assert states[0].layout.dim[0].label == 't,u,w,q,theta,x,z,fin'
 
     def applied():
         return [m for m in states if m.data[7] == pytest.approx(-FIN7)]
 
     for _ in range(100):
-        probe.publish("/auv/fin_cmd", Float64(data=-FIN7))
+        probe.publish('/auv/fin_cmd', Float64(data=-FIN7))
         if probe.spin_until(lambda: len(applied()) > 0, 0.1):
             break
     assert probe.spin_until(lambda: applied()[-1].data[0] - applied()[0].data[0] > 6.0, 10.0)
@@ -72,120 +81,136 @@ def test_constant_fin_matches_the_offline_model(launch, probe):
 
 
 def test_paper_schedule_surfaces(launch, probe):
-    launch("sim_node", odom_rate=50.0, real_time_factor=5.0)
-    states = probe.subscribe("/auv/state", Float64MultiArray)
-    diagnostics = probe.subscribe("/diagnostics", DiagnosticArray)
+    launch('sim_node', odom_rate=50.0, real_time_factor=5.0)
+    states = probe.subscribe('/auv/state', Float64MultiArray)
+    diagnostics = probe.subscribe('/diagnostics', DiagnosticArray)
     assert probe.spin_until(lambda: len(states) > 0, STARTUP)
-    assert probe.call(Trigger, "/auv/sim/reset", Trigger.Request()).success
+    assert probe.call(Trigger, '/auv/sim/reset', Trigger.Request()).success
     mark = len(states)
-    probe.publish("/auv/fin_cmd", Float64(data=-FIN7))
+    probe.publish('/auv/fin_cmd', Float64(data=-FIN7))
     assert probe.spin_until(lambda: any(m.data[7] < 0 for m in states[mark:]), 5.0)
-    started = next(m for m in states[mark:] if m.data[7] < 0).data[0] - 0.02  # the -7 deg tick began here
+    started = (
+        next(m for m in states[mark:] if m.data[7] < 0).data[0] - 0.02
+    )  # the -7 deg tick began here
     switched = False
 
     def surfaced():
         nonlocal switched
         if not switched and states[-1].data[0] >= started + 13.8698 - 0.01:
-            probe.publish("/auv/fin_cmd", Float64(data=FIN7))
+            probe.publish('/auv/fin_cmd', Float64(data=FIN7))
             switched = True
-        return any(s.values and s.message.startswith("surfaced") for s in sim_status(diagnostics))
+        return any(s.values and s.message.startswith('surfaced') for s in sim_status(diagnostics))
 
     assert probe.spin_until(surfaced, 30.0)
-    status = next(s for s in sim_status(diagnostics) if s.message.startswith("surfaced"))
+    status = next(s for s in sim_status(diagnostics) if s.message.startswith('surfaced'))
     values = {kv.key: kv.value for kv in status.values}
-    assert float(values["depth"]) == 0.0
-    assert float(values["pitch_deg"]) == pytest.approx(10.0, abs=1.0)
-    assert float(values["event_time"]) - started == pytest.approx(21.87, abs=0.3)
+    assert float(values['depth']) == 0.0
+    assert float(values['pitch_deg']) == pytest.approx(10.0, abs=1.0)
+    assert float(values['event_time']) - started == pytest.approx(21.87, abs=0.3)
     # the state is held at the surface afterwards
     probe.spin_for(0.5)
     assert states[-1].data[6] == 0.0
 
 
 def test_bad_commands_saturation_and_reset(launch, probe):
-    sim = launch("sim_node", real_time_factor=4.0)
-    states = probe.subscribe("/auv/state", Float64MultiArray)
+    sim = launch('sim_node', real_time_factor=4.0)
+    states = probe.subscribe('/auv/state', Float64MultiArray)
     assert probe.spin_until(lambda: len(states) > 0, STARTUP)
-    probe.publish("/auv/fin_cmd", Float64(data=1.0))  # 57 deg: saturates at 7 deg
+    probe.publish('/auv/fin_cmd', Float64(data=1.0))  # 57 deg: saturates at 7 deg
     assert probe.spin_until(lambda: states[-1].data[7] == pytest.approx(FIN7), 5.0)
     mark = len(states)
     for bad in (math.nan, math.inf, -math.inf):
-        probe.publish("/auv/fin_cmd", Float64(data=bad))
+        probe.publish('/auv/fin_cmd', Float64(data=bad))
     probe.spin_for(1.0)
     assert len(states) > mark + 10 and all(m.data[7] == pytest.approx(FIN7) for m in states[mark:])
     assert sim.running
-    response = probe.call(Trigger, "/auv/sim/reset", Trigger.Request())
-    assert response.success and "reset" in response.message
+    response = probe.call(Trigger, '/auv/sim/reset', Trigger.Request())
+    assert response.success and 'reset' in response.message
     mark = len(states)
     assert probe.spin_until(lambda: len(states) > mark, 5.0)
     after = states[mark].data
     assert after[7] == 0.0  # fin back to neutral
     assert after[6] == pytest.approx(50.0, abs=0.01) and 0 < after[5] < 6.901 * 0.06
-    assert "non-finite fin command" in sim.log()
+    assert 'non-finite fin command' in sim.log()
 
 
 def test_literal_table_diverges_and_the_node_keeps_serving(launch, probe):
-    sim = launch("sim_node", model="paper_literal", real_time_factor=4.0)
-    diagnostics = probe.subscribe("/diagnostics", DiagnosticArray)
-    odom = probe.subscribe("/auv/odom", Odometry)
+    sim = launch('sim_node', model='paper_literal', real_time_factor=4.0)
+    diagnostics = probe.subscribe('/diagnostics', DiagnosticArray)
+    odom = probe.subscribe('/auv/odom', Odometry)
 
     def diverged_count():
-        return sum(1 for s in sim_status(diagnostics) if s.level == s.ERROR and "diverged" in s.message)
+        return sum(
+            1 for s in sim_status(diagnostics) if s.level == s.ERROR and 'diverged' in s.message
+        )
 
     assert probe.spin_until(lambda: diverged_count() > 0, STARTUP)
     assert sim.running
-    assert probe.call(Trigger, "/auv/sim/reset", Trigger.Request()).success
+    assert probe.call(Trigger, '/auv/sim/reset', Trigger.Request()).success
     before = diverged_count()
     assert probe.spin_until(lambda: diverged_count() > before, 10.0)  # and it diverges again
     probe.spin_for(0.5)
     last = odom[-1]
     assert math.isfinite(last.pose.pose.position.z) and math.isfinite(last.twist.twist.linear.x)
-    assert sim.running and "diverged" in sim.log()
+    assert sim.running and 'diverged' in sim.log()
 
 
 def test_invalid_parameters_are_rejected_with_a_reason(launch, probe):
-    bad = launch("sim_node", fin_limit_deg=90.0)
+    bad = launch('sim_node', fin_limit_deg=90.0)
     bad.process.wait(STARTUP)
-    assert bad.returncode == 1 and "fin_limit_deg" in bad.log() and "out of range" in bad.log()
-    bad_constant = launch("sim_node", model_constants=["thrust=abc"])
+    assert bad.returncode == 1 and 'fin_limit_deg' in bad.log() and 'out of range' in bad.log()
+    bad_constant = launch('sim_node', model_constants=['thrust=abc'])
     bad_constant.process.wait(STARTUP)
     assert bad_constant.returncode == 1 and "is not 'name=value'" in bad_constant.log()
-    for name, value, text in (("truth_constants", ["M_uud*0.9"], "unknown constant"),
-                              ("odom_noise", [0.1] * 5, "6 standard deviations"),
-                              ("current", [0.0, 0.1, 0.0], "[north, down]")):
-        refused = launch("sim_node", **{name: value})
+    for name, value, text in (
+        ('truth_constants', ['M_uud*0.9'], 'unknown constant'),
+        ('odom_noise', [0.1] * 5, '6 standard deviations'),
+        ('current', [0.0, 0.1, 0.0], '[north, down]'),
+    ):
+        refused = launch('sim_node', **{name: value})
         refused.process.wait(STARTUP)
         assert refused.returncode == 1 and text in refused.log(), refused.log()
 
-    sim = launch("sim_node", real_time_factor=2.0)
-    odom = probe.subscribe("/auv/odom", Odometry)
+    sim = launch('sim_node', real_time_factor=2.0)
+    odom = probe.subscribe('/auv/odom', Odometry)
     assert probe.spin_until(lambda: len(odom) > 0, STARTUP)
-    results = probe.set_parameters("sim_node", {"odom_rate": -5.0})
-    assert not results[0].successful and "odom_rate out of range" in results[0].reason
-    results = probe.set_parameters("sim_node", {"model": "remus100"})
-    assert not results[0].successful and "read-only" in results[0].reason
-    results = probe.set_parameters("sim_node", {"real_time_factor": 8.0})
+    results = probe.set_parameters('sim_node', {'odom_rate': -5.0})
+    assert not results[0].successful and 'odom_rate out of range' in results[0].reason
+    results = probe.set_parameters('sim_node', {'model': 'remus100'})
+    assert not results[0].successful and 'read-only' in results[0].reason
+    results = probe.set_parameters('sim_node', {'real_time_factor': 8.0})
     assert results[0].successful
     assert sim.running
 
 
 def test_truth_model_current_noise_and_latency(launch, probe):
     """The simulated vehicle is the truth (auv/state); odometry is its measurement."""
+    from auv_bangbang.ros_convert import odometry_state
+    from auv_bangbang.vehicle import DEFAULT_NOISE, SensorModel, TruthSimulator
     from std_srvs.srv import SetBool
 
-    from auv_bangbang.vehicle import DEFAULT_NOISE, SensorModel, TruthSimulator
-
     latency, seed = 0.2, 11
-    launch("sim_node", real_time_factor=4.0, start_paused=True, truth_constants=["thrust*0.95", "c7=-0.01"],
-           current=[0.02, 0.05], odom_noise=list(DEFAULT_NOISE), noise_seed=seed, odom_latency=latency)
-    states = probe.subscribe("/auv/state", Float64MultiArray)
-    odom = probe.subscribe("/auv/odom", Odometry)
+    launch(
+        'sim_node',
+        real_time_factor=4.0,
+        start_paused=True,
+        truth_constants=['thrust*0.95', 'c7=-0.01'],
+        current=[0.02, 0.05],
+        odom_noise=list(DEFAULT_NOISE),
+        noise_seed=seed,
+        odom_latency=latency,
+    )
+    states = probe.subscribe('/auv/state', Float64MultiArray)
+    odom = probe.subscribe('/auv/odom', Odometry)
     assert probe.spin_until(lambda: len(states) > 0, STARTUP)
-    probe.publish("/auv/fin_cmd", Float64(data=-FIN7))
+    probe.publish('/auv/fin_cmd', Float64(data=-FIN7))
     probe.spin_for(0.3)
-    assert probe.call(SetBool, "/auv/sim/pause", SetBool.Request(data=False)).success
+    assert probe.call(SetBool, '/auv/sim/pause', SetBool.Request(data=False)).success
     assert probe.spin_until(lambda: states[-1].data[0] > 3.0, 20.0)
     # the truth: the shared model with the truth constants, in the current, same integrator
-    truth = make_model("paper").with_constants(["thrust*0.95", "c7=-0.01"]).with_current(0.02, 0.05)
+    truth = (
+        make_model('paper').with_constants(['thrust*0.95', 'c7=-0.01']).with_current(0.02, 0.05)
+    )
     offline_sim = TruthSimulator(truth)
     offline_sim.set_fin(-FIN7)
     by_time = {}
@@ -204,14 +229,20 @@ def test_truth_model_current_noise_and_latency(launch, probe):
         stamp = round(t_of(msg.header.stamp), 6)
         if stamp not in true or stamp <= 0:
             continue
-        pose, twist = msg.pose.pose, msg.twist.twist
-        theta = 2 * math.atan2(pose.orientation.y, pose.orientation.w)
-        got = np.array([twist.linear.x, twist.linear.z, twist.angular.y, theta, pose.position.x, pose.position.z])
-        np.testing.assert_allclose(got, true[stamp] + sensor.noise_at(t_of(msg.header.stamp)), atol=1e-9)
+        np.testing.assert_allclose(
+            odometry_state(msg), true[stamp] + sensor.noise_at(t_of(msg.header.stamp)), atol=1e-9
+        )
         compared += 1
     assert compared > 40
     newest_state, newest_odom = states[-1].data[0], max(t_of(m.header.stamp) for m in odom)
     assert newest_state - newest_odom == pytest.approx(latency, abs=0.051)
-    noise = np.array([m.pose.pose.position.z for m in odom if round(t_of(m.header.stamp), 6) in true]) - \
-        np.array([true[round(t_of(m.header.stamp), 6)][5] for m in odom if round(t_of(m.header.stamp), 6) in true])
+    noise = np.array(
+        [m.pose.pose.position.z for m in odom if round(t_of(m.header.stamp), 6) in true]
+    ) - np.array(
+        [
+            true[round(t_of(m.header.stamp), 6)][5]
+            for m in odom
+            if round(t_of(m.header.stamp), 6) in true
+        ]
+    )
     assert 0.02 < np.std(noise) < 0.1  # 0.05 m depth noise

@@ -1,33 +1,32 @@
 """Solver core against the verified optima of NOTES.md, plus its building blocks."""
 
-import numpy as np
-import pytest
-
 from auv_bangbang.benchmarks import KNOWN_OPTIMA, make_problem
 from auv_bangbang.integrate import propagate_batch, simulate_arcs
 from auv_bangbang.problem import BangBangProblem
-from auv_bangbang.solver import SolverOptions, collapse_arcs, solve_bangbang
+from auv_bangbang.solver import collapse_arcs, solve_bangbang, SolverOptions
+import numpy as np
+import pytest
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-@pytest.mark.parametrize("name", ["vanderpol", "rayleigh", "f8"])
+@pytest.mark.parametrize('seed', [0, 1, 2])
+@pytest.mark.parametrize('name', ['vanderpol', 'rayleigh', 'f8'])
 def test_benchmark_reaches_true_optimum(name, seed):
     known = KNOWN_OPTIMA[name]
     result = solve_bangbang(make_problem(name), seed=seed)
     assert result.success, result.message
-    assert abs(result.t_f - known["t_f"]) < 1e-4
+    assert abs(result.t_f - known['t_f']) < 1e-4
     assert result.terminal_error <= 1e-8
-    assert result.n_switches == len(known["arcs"]) - 1
-    assert result.first_control == known["first_sign"]
-    np.testing.assert_allclose(result.arcs, known["arcs"], atol=1e-4)
-    np.testing.assert_allclose(result.switch_times, np.cumsum(known["arcs"])[:-1], atol=1e-4)
+    assert result.n_switches == len(known['arcs']) - 1
+    assert result.first_control == known['first_sign']
+    np.testing.assert_allclose(result.arcs, known['arcs'], atol=1e-4)
+    np.testing.assert_allclose(result.switch_times, np.cumsum(known['arcs'])[:-1], atol=1e-4)
     # the structure search started at 4 switches and explored both signs
-    tried = {(s["n_switches"], s["first_control"]) for s in result.structures}
+    tried = {(s['n_switches'], s['first_control']) for s in result.structures}
     assert (4, 1) in tried and (4, -1) in tried
 
 
 def test_result_trajectory_and_dict():
-    result = solve_bangbang(make_problem("vanderpol"), seed=3)
+    result = solve_bangbang(make_problem('vanderpol'), seed=3)
     p = result.problem
     states = result.sample([0.0, result.t_f])
     np.testing.assert_allclose(states[0], p.x0)
@@ -35,16 +34,25 @@ def test_result_trajectory_and_dict():
     assert result.control_at([0.0])[0] == result.controls[0]
     assert result.control_at([result.t_f])[0] == result.controls[-1]
     d = result.to_dict()
-    for key in ("t_f", "arcs", "switch_times", "first_control", "terminal_error", "success",
-                "wall_time", "structures", "nfev"):
+    for key in (
+        't_f',
+        'arcs',
+        'switch_times',
+        'first_control',
+        'terminal_error',
+        'success',
+        'wall_time',
+        'structures',
+        'nfev',
+    ):
         assert key in d
-    assert d["structures"] and all("t_f" in s and "n_switches" in s for s in d["structures"])
+    assert d['structures'] and all('t_f' in s and 'n_switches' in s for s in d['structures'])
 
 
 def test_penalty_mode_is_biased_and_exact_mode_removes_it():
-    problem = make_problem("vanderpol")
-    exact = solve_bangbang(problem, seed=0, sqp_mode="exact")
-    penalty = solve_bangbang(problem, seed=0, sqp_mode="penalty")
+    problem = make_problem('vanderpol')
+    exact = solve_bangbang(problem, seed=0, sqp_mode='exact')
+    penalty = solve_bangbang(problem, seed=0, sqp_mode='penalty')
     assert exact.terminal_error <= 1e-8
     assert penalty.terminal_error > 1e-5
     assert penalty.terminal_error > 100 * exact.terminal_error
@@ -60,17 +68,18 @@ def test_zero_length_arcs_are_collapsed():
     np.testing.assert_allclose(arcs, [1.0, 2.0])
     np.testing.assert_array_equal(controls, [-1, 1])
     # Van der Pol from a one-sign search of 4 switches collapses to the 1-switch answer
-    result = solve_bangbang(make_problem("vanderpol"), seed=0, first_signs=(1,), max_switches=4,
-                            initial_switches=4)
+    result = solve_bangbang(
+        make_problem('vanderpol'), seed=0, first_signs=(1,), max_switches=4, initial_switches=4
+    )
     assert result.n_switches == 1 and result.first_control == -1
 
 
 def test_batched_rk4_matches_adaptive_integrator():
     for name, known in KNOWN_OPTIMA.items():
         p = make_problem(name)
-        controls = p.controls(len(known["arcs"]) - 1, known["first_sign"])
-        x_rk4, _, _ = propagate_batch(p, np.array([known["arcs"]]), controls, p.accurate_step)
-        x_ref = simulate_arcs(p, known["arcs"], controls).final_state
+        controls = p.controls(len(known['arcs']) - 1, known['first_sign'])
+        x_rk4, _, _ = propagate_batch(p, np.array([known['arcs']]), controls, p.accurate_step)
+        x_ref = simulate_arcs(p, known['arcs'], controls).final_state
         np.testing.assert_allclose(x_rk4[0], x_ref, atol=1e-9)
         # the known arcs really reach the target (to the 7 printed digits)
         assert p.terminal_error(x_ref) < 1e-5
@@ -80,8 +89,10 @@ def test_plain_numpy_dynamics_work_without_compilation():
     def vdp(x, u):
         return np.stack([x[:, 1], -x[:, 0] - (x[:, 0] ** 2 - 1.0) * x[:, 1] + u], axis=1)
 
-    plain = BangBangProblem(name="vdp-numpy", dynamics=vdp, x0=(1.0, 1.0), target=(0.0, 0.0), u_max=1.0)
-    compiled = make_problem("vanderpol")
+    plain = BangBangProblem(
+        name='vdp-numpy', dynamics=vdp, x0=(1.0, 1.0), target=(0.0, 0.0), u_max=1.0
+    )
+    compiled = make_problem('vanderpol')
     arcs = np.array([[0.7, 2.3], [0.5, 1.0]])
     controls = compiled.controls(1, -1)
     a = propagate_batch(plain, arcs, controls, 0.01)
@@ -90,37 +101,56 @@ def test_plain_numpy_dynamics_work_without_compilation():
 
 
 def test_path_bounds_are_penalised():
-    p = make_problem("vanderpol")
-    bounded = BangBangProblem(name="vdp-bounded", dynamics=p.dynamics, x0=p.x0, target=p.target,
-                              u_max=1.0, path_lower={1: 0.5})
-    _, violation, _ = propagate_batch(bounded, np.array([[0.7, 2.3]]), bounded.controls(1, -1), 0.01)
+    p = make_problem('vanderpol')
+    bounded = BangBangProblem(
+        name='vdp-bounded',
+        dynamics=p.dynamics,
+        x0=p.x0,
+        target=p.target,
+        u_max=1.0,
+        path_lower={1: 0.5},
+    )
+    _, violation, _ = propagate_batch(
+        bounded, np.array([[0.7, 2.3]]), bounded.controls(1, -1), 0.01
+    )
     assert violation[0] > 0.0
     _, free, _ = propagate_batch(p, np.array([[0.7, 2.3]]), p.controls(1, -1), 0.01)
     assert free[0] == 0.0
 
 
 def test_same_seed_same_answer_and_start_override():
-    a = solve_bangbang(make_problem("rayleigh"), seed=7)
-    b = solve_bangbang(make_problem("rayleigh"), seed=7)
+    a = solve_bangbang(make_problem('rayleigh'), seed=7)
+    b = solve_bangbang(make_problem('rayleigh'), seed=7)
     np.testing.assert_array_equal(a.arcs, b.arcs)
     assert a.nfev == b.nfev
-    moved = solve_bangbang(make_problem("vanderpol", x0=[0.5, 0.5]), seed=0)
+    moved = solve_bangbang(make_problem('vanderpol', x0=[0.5, 0.5]), seed=0)
     assert moved.success and moved.terminal_error <= 1e-8
     assert abs(moved.t_f - 3.0952) > 0.05
 
 
-@pytest.mark.parametrize("call, words", [
-    (lambda: make_problem("nosuch"), "nosuch"),
-    (lambda: make_problem("f8", x0=[0.1, 0.2]), "f8"),
-    (lambda: make_problem("vanderpol", x0=[np.nan, 1.0]), "vanderpol"),
-    (lambda: BangBangProblem(name="bad", dynamics=None, x0=(0, 0), target=(0, 0), u_max=1,
-                             arc_bounds=(5.0, 1.0)), "bad"),
-    (lambda: BangBangProblem(name="levels", dynamics=None, x0=(0,), target=(0,), u_max=1, u_min=1),
-     "levels"),
-    (lambda: make_problem("rayleigh").controls(-1, 1), "rayleigh"),
-    (lambda: SolverOptions(sqp_mode="newton"), "sqp_mode"),
-    (lambda: SolverOptions(initial_switches=9, max_switches=8), "initial_switches"),
-])
+@pytest.mark.parametrize(
+    'call, words',
+    [
+        (lambda: make_problem('nosuch'), 'nosuch'),
+        (lambda: make_problem('f8', x0=[0.1, 0.2]), 'f8'),
+        (lambda: make_problem('vanderpol', x0=[np.nan, 1.0]), 'vanderpol'),
+        (
+            lambda: BangBangProblem(
+                name='bad', dynamics=None, x0=(0, 0), target=(0, 0), u_max=1, arc_bounds=(5.0, 1.0)
+            ),
+            'bad',
+        ),
+        (
+            lambda: BangBangProblem(
+                name='levels', dynamics=None, x0=(0,), target=(0,), u_max=1, u_min=1
+            ),
+            'levels',
+        ),
+        (lambda: make_problem('rayleigh').controls(-1, 1), 'rayleigh'),
+        (lambda: SolverOptions(sqp_mode='newton'), 'sqp_mode'),
+        (lambda: SolverOptions(initial_switches=9, max_switches=8), 'initial_switches'),
+    ],
+)
 def test_bad_input_raises_value_error_naming_it(call, words):
     with pytest.raises(ValueError, match=words):
         call()

@@ -16,9 +16,8 @@ Guidance ``open_loop`` is the paper's scheme: plan once, track the planned pitch
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 import math
-from typing import Optional
 
 import numpy as np
 
@@ -178,12 +177,3 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
         data = np.array(rows)
         out.update(times=data[:, 0], states=data[:, 1:7], measured=data[:, 7:13], fins=data[:, 13])
     return out
-
-
-def setup_dict(setup: MissionSetup) -> dict:
-    """JSON-ready form of a setup."""
-    return asdict(setup)
-
-
-def optional(value: Optional[float]) -> Optional[float]:
-    return None if value is None or not math.isfinite(value) else float(value)

@@ -23,7 +23,14 @@ from .ipso import as_generator, ipso_minimize
 from .sqp import penalty_fitness, PENALTY_FORMS, refine_arcs, SQP_MODES
 
 
-__all__ = ['SolverOptions', 'BangBangResult', 'solve_bangbang', 'solve_structure', 'collapse_arcs']
+__all__ = [
+    'SolverOptions',
+    'BangBangResult',
+    'solve_bangbang',
+    'solve_structure',
+    'collapse_arcs',
+    'verify_arcs',
+]
 
 
 @dataclass(frozen=True)
@@ -369,7 +376,7 @@ def _structure_pass(problem, n_switches, first_sign, options, rng, t_max):
     }
 
 
-def _verify(problem, arcs, controls):
+def verify_arcs(problem, arcs, controls):
     """Adaptive-integrator check: (trajectory, terminal error, path ok)."""
     traj = simulate_arcs(problem, arcs, controls)
     err = problem.terminal_error(traj.final_state)
@@ -480,7 +487,7 @@ def solve_bangbang(
         if _feasible(problem, polished) and polished.t_f <= winner['t_f'] + 1e-9:
             arcs = polished.x
     try:
-        traj, err, path_ok = _verify(problem, arcs, controls)
+        traj, err, path_ok = verify_arcs(problem, arcs, controls)
     except DivergenceError as exc:
         return _failure(problem, str(exc), structures, nfev, started, seed)
     success = (

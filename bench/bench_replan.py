@@ -1,0 +1,61 @@
+"""
+Warm-started replanning: time per replan along the nominal surfacing plan.
+
+    .venv/bin/python bench/bench_replan.py [--model paper] [--points 10] [--drift-deg 0.3]
+
+At evenly spaced instants of the nominal plan the vehicle's state (on the plan, and drifted by
+``--drift-deg`` of pitch and 5 cm of depth) is replanned with the shifted schedule as the warm
+start; prints the outcome of each and the median wall time.
+"""
+
+import argparse
+import math
+
+from auv_bangbang.auv_models import make_model, surfacing_problem
+from auv_bangbang.planning import PLANNER_SEARCH
+from auv_bangbang.replanning import replan_surfacing
+from auv_bangbang.solver import solve_bangbang, SolverOptions
+import numpy as np
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--model', default='paper', choices=['paper', 'remus100'])
+    parser.add_argument('--points', type=int, default=10)
+    parser.add_argument('--drift-deg', type=float, default=0.3)
+    args = parser.parse_args()
+    model = make_model(args.model)
+    plan = solve_bangbang(
+        surfacing_problem(model), options=SolverOptions(**PLANNER_SEARCH), seed=0
+    )
+    replan_surfacing(model, plan.sample([1.0])[0], plan.arcs, plan.controls, 1.0)  # compile
+    print(
+        f'{args.model}: nominal plan t_f {plan.t_f:.4f} s, switches {plan.switch_times.round(3)}'
+    )
+    times = {'on plan': [], 'drifted': []}
+    for elapsed in np.linspace(0.5, plan.t_f - 1.0, args.points):
+        on_plan = plan.sample([elapsed])[0]
+        drifted = on_plan.copy()
+        drifted[3] += math.radians(args.drift_deg)
+        drifted[5] += 0.05
+        row = [f'{elapsed:6.2f} s']
+        for label, state in (('on plan', on_plan), ('drifted', drifted)):
+            r = replan_surfacing(model, state, plan.arcs, plan.controls, elapsed)
+            if r.success:
+                times[label].append(r.wall_time)
+            moved = r.t_f + elapsed - plan.t_f
+            row.append(
+                f'{label}: {r.method:<5} t_f moved {moved:+9.2e} s in {1e3 * r.wall_time:7.1f} ms'
+            )
+        print('  '.join(row))
+    for label, values in times.items():
+        print(
+            f'{label}: {len(values)}/{args.points} replanned warm, median '
+            f'{1e3 * np.median(values):.1f} ms'
+            if values
+            else f'{label}: none replanned'
+        )
+
+
+if __name__ == '__main__':
+    main()

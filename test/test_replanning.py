@@ -1,0 +1,74 @@
+"""Warm-started replanning of a surfacing plan from the live state (no ROS)."""
+
+import math
+
+from auv_bangbang.auv_models import make_model, surfacing_problem
+from auv_bangbang.planning import PLANNER_SEARCH
+from auv_bangbang.replanning import replan_surfacing, shift_schedule
+from auv_bangbang.solver import solve_bangbang, SolverOptions
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope='module')
+def paper_plan():
+    model = make_model('paper')
+    plan = solve_bangbang(
+        surfacing_problem(model), options=SolverOptions(**PLANNER_SEARCH), seed=0
+    )
+    assert plan.success and plan.t_f == pytest.approx(21.8674, abs=1e-3)
+    return model, plan
+
+
+def test_shift_schedule_drops_flown_arcs_and_shortens_the_current_one():
+    arcs, fins = shift_schedule([2.0, 3.0, 1.0], [-1.0, 1.0, -1.0], 2.5)
+    np.testing.assert_allclose(arcs, [2.5, 1.0])
+    np.testing.assert_array_equal(fins, [1.0, -1.0])
+    arcs, fins = shift_schedule([2.0, 3.0], [-1.0, 1.0], 0.0)
+    np.testing.assert_allclose(arcs, [2.0, 3.0])
+    assert shift_schedule([2.0, 3.0], [-1.0, 1.0], 7.0)[0].size == 0
+    with pytest.raises(ValueError, match='elapsed'):
+        shift_schedule([1.0], [1.0], math.nan)
+
+
+@pytest.mark.parametrize('elapsed', [2.0, 10.0, 17.0])
+def test_replanning_on_the_plan_gives_the_rest_of_the_plan(paper_plan, elapsed):
+    model, plan = paper_plan
+    state = plan.sample([elapsed])[0]
+    replan = replan_surfacing(model, state, plan.arcs, plan.controls, elapsed)
+    assert replan.success and replan.method == 'warm', replan.message
+    assert replan.t_f == pytest.approx(plan.t_f - elapsed, abs=1e-6)
+    n_left = len(replan.arcs)
+    ends = np.cumsum(plan.arcs)[-n_left:]  # the plan's remaining arc ends
+    np.testing.assert_allclose(np.cumsum(replan.arcs) + elapsed, ends, atol=1e-6)
+    assert replan.terminal_error <= 1e-6
+
+
+def test_a_drifted_vehicle_gets_a_new_time_optimal_schedule(paper_plan):
+    model, plan = paper_plan
+    state = plan.sample([5.0])[0]
+    state[3] += math.radians(0.3)  # 0.3 deg more nose-up, 5 cm deeper
+    state[5] += 0.05
+    replan = replan_surfacing(model, state, plan.arcs, plan.controls, 5.0)
+    assert replan.success and replan.method == 'warm'
+    assert list(replan.controls) == list(plan.controls)  # same structure, new switch
+    # the same schedule from this state, flown to its end, reaches the nest: that is what it means
+    problem = surfacing_problem(model, start=state)
+    traj = replan.trajectory
+    assert problem.terminal_error(traj.final_state) <= 1e-6
+    assert abs(replan.t_f - (plan.t_f - 5.0)) < 0.2  # a small change for a small drift
+
+
+def test_an_unreachable_nest_fails_with_a_reason_or_falls_back(paper_plan):
+    model, plan = paper_plan
+    state = plan.sample([18.0])[0]  # on the last arc, fin already at its nose-down limit
+    state[3] += math.radians(0.3)
+    replan = replan_surfacing(model, state, plan.arcs, plan.controls, 18.0)
+    assert not replan.success and replan.method == 'none' and 'no replan' in replan.message
+    assert not np.isfinite(replan.t_f)
+    searched = replan_surfacing(
+        model, state, plan.arcs, plan.controls, 18.0, fallback_options=PLANNER_SEARCH
+    )
+    assert searched.method in ('global', 'none')
+    assert searched.success == (searched.method == 'global')
+    assert 'global search' in searched.message

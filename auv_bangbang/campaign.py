@@ -246,6 +246,8 @@ def run_draw(base: MissionSetup, config: CampaignConfig, draw: Draw) -> list:
                 'truth_optimum_message': '' if optimum['success'] else optimum['message'],
                 'max_depth_excursion': flown['max_depth_excursion'],
                 'max_depth': flown['max_depth'],
+                'replans': flown['replans'],
+                'replan_failures': flown['replan_failures'],
                 'current_down': draw.current_down,
                 'noise_seed': draw.noise_seed,
                 'truth_constants': list(draw.truth_constants),

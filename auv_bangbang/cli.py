@@ -617,7 +617,7 @@ def build_parser() -> argparse.ArgumentParser:
         '--guidance',
         nargs='+',
         default=['open_loop'],
-        choices=['open_loop'],
+        choices=['open_loop', 'replan'],
         help='guidance schemes, each flown on the same draws (default open_loop)',
     )
     mc.add_argument('--workers', type=int, help='local process pool size (default: all cores)')

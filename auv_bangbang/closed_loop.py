@@ -12,6 +12,10 @@ integrates the next period with that fin.  The plan is asked for from the first 
 live state, as measured), stamped with its instant.
 
 Guidance ``open_loop`` is the paper's scheme: plan once, track the planned pitch with the PID.
+Guidance ``replan`` replans every ``replan_period`` s from the measured state on the planner's
+model (:func:`~auv_bangbang.replanning.replan_surfacing`, warm-started from the plan in force,
+the planner's global search as fallback), not in the last ``replan_freeze`` s of the plan; a
+replan that fails keeps the plan in force.
 """
 
 from __future__ import annotations
@@ -23,13 +27,14 @@ import numpy as np
 
 from .auv_models import make_model
 from .planning import PLANNER_SEARCH, solve_surfacing, SurfacingRequest
+from .replanning import replan_surfacing
 from .tracking import PitchTracker, TrackerSettings
 from .vehicle import SensorModel, TruthSimulator
 
 
 __all__ = ['GUIDANCE', 'MissionSetup', 'fly_mission', 'truth_model', 'planner_request']
 
-GUIDANCE = ('open_loop',)
+GUIDANCE = ('open_loop', 'replan')
 
 
 @dataclass(frozen=True)
@@ -61,6 +66,8 @@ class MissionSetup:
     planner_seed: int = 0
     path_spacing: float = 0.1
     max_time_factor: float = 2.0
+    replan_period: float = 2.0
+    replan_freeze: float = 3.0
 
     def __post_init__(self):
         if self.guidance not in GUIDANCE:
@@ -113,9 +120,10 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
     """
     Fly one mission offline.
 
-    Fly one mission; returns plain data (SI, degrees where the key says so):
-
-    ``planned`` (a plan was found), ``plan_message``, ``planned_t_f`` (s), ``surfaced``,
+    Returns plain data (SI, degrees where the key says so): ``planned`` (a first plan was
+    found), ``plan_message``, ``planned_t_f`` (s, the first plan), ``final_planned_t_f`` (s from
+    the first plan's stamp to the end of the last plan in force), ``replans`` and
+    ``replan_failures`` (guidance ``replan``), ``surfaced``,
     ``status`` (surfaced, diverged, timeout, no plan), ``surfacing_time`` (s from the plan's
     stamp), ``pitch_at_surface_deg``, ``max_depth_excursion`` (m: the largest |depth - planned
     depth| before surfacing, the plan held at its end depth after t_f), ``max_depth`` (m), and
@@ -137,10 +145,14 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
         'pitch_at_surface_deg': None,
         'max_depth_excursion': None,
         'max_depth': float(sim.state[5]),
+        'final_planned_t_f': None,
+        'replans': 0,
+        'replan_failures': 0,
     }
     if not plan['success']:
         return out
-    stamp = first.stamp
+    first_stamp = stamp = first.stamp
+    arcs, controls, plan_t_f = np.asarray(plan['arcs']), np.asarray(plan['controls']), plan['t_f']
     plan_times = np.asarray(plan['times'])
     plan_depth = np.asarray(plan['states'])[:, 5]
     tracker.set_schedule(stamp, [0.0, *plan['switch_times']], plan['controls'])
@@ -148,9 +160,38 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
     period = 1.0 / setup.odom_rate
     n_max = int(math.ceil((setup.max_time_factor * plan['t_f'] + 10.0) / period))
     excursion, deepest = 0.0, float(sim.state[5])
+    planner_model = _nominal(setup) if setup.guidance == 'replan' else None
+    last_replan, replans, failures = stamp, 0, 0
     rows = []
     for k in range(n_max + 1):
         y = sim.measure()
+        elapsed = y.stamp - stamp
+        if (
+            planner_model is not None
+            and y.stamp - last_replan >= setup.replan_period - 1e-9
+            and plan_t_f - elapsed > setup.replan_freeze
+            and y.state[5] > 0
+        ):
+            last_replan, replans = y.stamp, replans + 1
+            new = replan_surfacing(
+                planner_model,
+                y.state,
+                arcs,
+                controls,
+                elapsed,
+                pitch_deg=setup.target_pitch_deg,
+                fallback_options=setup.planner_options,
+                seed=setup.planner_seed,
+            )
+            if new.success:
+                stamp, arcs, controls, plan_t_f = y.stamp, new.arcs, new.controls, new.t_f
+                plan_times = np.append(np.arange(0.0, plan_t_f, setup.path_spacing), plan_t_f)
+                states = new.trajectory.sample(plan_times)
+                plan_depth = states[:, 5]
+                tracker.set_schedule(stamp, [0.0, *new.switch_times], controls)
+                tracker.set_plan(stamp, plan_times, states[:, 3])
+            else:
+                failures += 1
         tracker.measured(y.stamp, y.state[3], y.state[5])
         if tracker.wants_command():
             sim.set_fin(tracker.control(y.stamp))
@@ -168,10 +209,14 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
         surfaced=sim.status == 'surfaced',
         max_depth_excursion=excursion,
         max_depth=deepest,
+        final_planned_t_f=stamp + plan_t_f - first_stamp,
+        replans=replans,
+        replan_failures=failures,
     )
     if sim.status == 'surfaced':
         out.update(
-            surfacing_time=sim.event_time - stamp, pitch_at_surface_deg=math.degrees(sim.state[3])
+            surfacing_time=sim.event_time - first_stamp,
+            pitch_at_surface_deg=math.degrees(sim.state[3]),
         )
     if record:
         data = np.array(rows)

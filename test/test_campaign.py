@@ -196,3 +196,27 @@ def test_montecarlo_unknown_model_exits_2(capsys):
     with pytest.raises(SystemExit) as exit_info:
         cli_main(['montecarlo', '--model', 'submarine'])
     assert exit_info.value.code == 2 and 'submarine' in capsys.readouterr().err
+
+
+def test_replanning_guidance_surfaces_a_vehicle_open_loop_loses():
+    # REMUS with 10 % less fin moment: plan once and it never surfaces; replanning every 2 s
+    # from the measured state on the nominal model brings it up within 2 deg of 10 deg
+    tracker = TrackerSettings(
+        mode='feedforward_pid', kp=-410.6, ki=-136.9, kd=0.0, reference_rate=False
+    )
+    setup = MissionSetup(model='remus100', tracker=tracker, truth_constants=('M_uud*0.9',))
+    replanned = fly_mission(replace(setup, guidance='replan'))
+    assert replanned['surfaced'] and replanned['replans'] > 20
+    assert replanned['pitch_at_surface_deg'] == pytest.approx(10.0, abs=2.0)
+    assert replanned['surfacing_time'] == pytest.approx(replanned['final_planned_t_f'], rel=0.05)
+
+
+def test_replanning_on_the_nominal_paper_vehicle_flies_the_open_loop_mission():
+    nominal = MissionSetup(tracker=PAPER_TRACKER)
+    open_loop = fly_mission(nominal)
+    replanned = fly_mission(replace(nominal, guidance='replan'))
+    assert replanned['replans'] > 5 and replanned['replan_failures'] == 0
+    assert replanned['surfacing_time'] == pytest.approx(open_loop['surfacing_time'], rel=0.005)
+    assert replanned['pitch_at_surface_deg'] == pytest.approx(
+        open_loop['pitch_at_surface_deg'], abs=0.1
+    )

@@ -191,7 +191,21 @@ def _cmd_demo(args) -> int:
         seed=args.seed,
         print_fn=lambda line: print(line, flush=True),
         sim_parameters=_demo_truth(args),
+        planner_parameters=_demo_guidance(args),
     )
+
+
+def _demo_guidance(args) -> dict:
+    """Return planner_node parameters of the demo's guidance."""
+    if args.guidance == 'open_loop':
+        return {}
+    for name in ('replan_period', 'replan_freeze'):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and value >= 0):
+            raise CliError(f'--{name.replace("_", "-")} must be >= 0 s, got {value}')
+    if args.replan_period <= 0:
+        raise CliError('--guidance replan needs --replan-period > 0')
+    return {'replan_period': args.replan_period, 'replan_freeze': args.replan_freeze}
 
 
 def _demo_truth(args) -> dict:
@@ -552,6 +566,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument('--noise-seed', type=int, default=0, help='seed of the odometry noise')
     demo.add_argument('--latency', type=float, default=0.0, help='odometry latency (s, default 0)')
+    demo.add_argument(
+        '--guidance',
+        default='open_loop',
+        choices=['open_loop', 'replan'],
+        help='open_loop: plan once, track (the paper, default); replan: planner_node replans '
+        'from the live state every --replan-period s',
+    )
+    demo.add_argument(
+        '--replan-period', type=float, default=2.0, help='s of mission time (default 2)'
+    )
+    demo.add_argument(
+        '--replan-freeze',
+        type=float,
+        default=3.0,
+        help='no replans in the last s before the planned surfacing (default 3)',
+    )
     demo.set_defaults(func=_cmd_demo)
     tune = sub.add_parser(
         'tune-pid', help='tune the pitch PID gains on the surfacing plan (IPSO-SQP, ISE)'

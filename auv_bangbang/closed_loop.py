@@ -22,12 +22,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 import math
+from typing import Optional
 
 import numpy as np
 
 from .auv_models import make_model
-from .planning import PLANNER_SEARCH, solve_surfacing, SurfacingRequest
-from .replanning import replan_surfacing
+from .planning import (
+    PLANNER_SEARCH,
+    ReplanRequest,
+    solve_replan,
+    solve_surfacing,
+    SurfacingRequest,
+)
+from .replanning import final_arc_margin_deg, RecedingHorizon
 from .tracking import PitchTracker, TrackerSettings
 from .vehicle import SensorModel, TruthSimulator
 
@@ -46,8 +53,11 @@ class MissionSetup:
     of the nodes' shared block); ``truth_constants`` and ``current`` (north, down m/s) to the
     vehicle only (``sim_node``); ``sensor`` is the odometry (``odom_noise``, ``noise_seed``,
     ``odom_latency``); ``tracker`` the ``pid_node`` parameters; ``planner_options`` the
-    planner's solver options; ``max_time_factor``: the mission ends unsurfaced after that many
-    planned durations (plus 10 s).
+    planner's solver options; ``plan_fin_margin_deg`` the fin authority the planner leaves to
+    the PID (it plans with ``fin_limit_deg`` less the margin); ``final_arc_margin_deg`` the
+    same on the last arc only, in replans (guidance ``replan``; None: the model's default,
+    :data:`~auv_bangbang.replanning.FINAL_ARC_MARGIN_DEG`); ``max_time_factor``: the mission
+    ends unsurfaced after that many planned durations (plus 10 s).
     """
 
     model: str = 'paper'
@@ -68,12 +78,24 @@ class MissionSetup:
     max_time_factor: float = 2.0
     replan_period: float = 2.0
     replan_freeze: float = 3.0
+    plan_fin_margin_deg: float = 0.0
+    final_arc_margin_deg: Optional[float] = None  # None: the model's default
 
     def __post_init__(self):
         if self.guidance not in GUIDANCE:
             raise ValueError(f'guidance must be one of {GUIDANCE}, got {self.guidance!r}')
         if not (math.isfinite(self.depth) and self.depth > 0):
             raise ValueError(f'depth must be a positive number of metres, got {self.depth}')
+        if not (0.0 <= self.plan_fin_margin_deg < self.fin_limit_deg):
+            raise ValueError(
+                'plan_fin_margin_deg must be in [0, fin_limit_deg), '
+                f'got {self.plan_fin_margin_deg}'
+            )
+        if not (final_arc_margin_deg(self.model, self.final_arc_margin_deg) < self.fin_limit_deg):
+            raise ValueError(
+                'final_arc_margin_deg must be in [0, fin_limit_deg), '
+                f'got {self.final_arc_margin_deg}'
+            )
         if not (math.isfinite(self.odom_rate) and self.odom_rate > 0):
             raise ValueError(f'odom_rate must be > 0 Hz, got {self.odom_rate}')
 
@@ -96,16 +118,17 @@ def planner_request(setup: MissionSetup, start, truth: bool = False) -> Surfacin
     """
     Build the planner's request from a start state.
 
-    Return the planner's request from ``start`` ([u, w, q, theta, x, z]); with ``truth`` the
-    request
-    plans on the vehicle's own model (its constants and the current): the truth optimum, checked
+    ``start`` is [u, w, q, theta, x, z].  With ``truth`` the request plans on the vehicle's
+    own model (its constants and the current): the truth optimum, checked
     to 1e-4 (m, rad; a drawn vehicle's optimum need not verify to the planner's 1e-6).
     """
     constants = tuple(setup.model_constants) + (tuple(setup.truth_constants) if truth else ())
     return SurfacingRequest(
         model=setup.model,
         constants=constants,
-        fin_limit=math.radians(setup.fin_limit_deg),
+        fin_limit=math.radians(
+            setup.fin_limit_deg - (0.0 if truth else setup.plan_fin_margin_deg)
+        ),
         start=tuple(float(v) for v in start),
         pitch_deg=setup.target_pitch_deg,
         options=dict(setup.planner_options),
@@ -152,7 +175,7 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
     if not plan['success']:
         return out
     first_stamp = stamp = first.stamp
-    arcs, controls, plan_t_f = np.asarray(plan['arcs']), np.asarray(plan['controls']), plan['t_f']
+    plan_t_f = plan['t_f']
     plan_times = np.asarray(plan['times'])
     plan_depth = np.asarray(plan['states'])[:, 5]
     tracker.set_schedule(stamp, [0.0, *plan['switch_times']], plan['controls'])
@@ -160,35 +183,34 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
     period = 1.0 / setup.odom_rate
     n_max = int(math.ceil((setup.max_time_factor * plan['t_f'] + 10.0) / period))
     excursion, deepest = 0.0, float(sim.state[5])
-    planner_model = _nominal(setup) if setup.guidance == 'replan' else None
-    last_replan, replans, failures = stamp, 0, 0
+    horizon = RecedingHorizon(
+        setup.replan_period if setup.guidance == 'replan' else 0.0, setup.replan_freeze
+    )
+    horizon.adopt(stamp, plan['arcs'], plan['controls'], plan['t_f'])
+    replans = failures = 0
     rows = []
     for k in range(n_max + 1):
         y = sim.measure()
-        elapsed = y.stamp - stamp
-        if (
-            planner_model is not None
-            and y.stamp - last_replan >= setup.replan_period - 1e-9
-            and plan_t_f - elapsed > setup.replan_freeze
-            and y.state[5] > 0
-        ):
-            last_replan, replans = y.stamp, replans + 1
-            new = replan_surfacing(
-                planner_model,
-                y.state,
-                arcs,
-                controls,
-                elapsed,
-                pitch_deg=setup.target_pitch_deg,
-                fallback_options=setup.planner_options,
-                seed=setup.planner_seed,
+        if horizon.due(y.stamp, y.state[5]):
+            horizon.attempted(y.stamp)
+            replans += 1
+            _, arcs, controls, _ = horizon.plan
+            new = solve_replan(
+                ReplanRequest(
+                    planner_request(setup, y.state),
+                    tuple(arcs),
+                    tuple(controls),
+                    horizon.elapsed(y.stamp),
+                    math.radians(final_arc_margin_deg(setup.model, setup.final_arc_margin_deg)),
+                )
             )
-            if new.success:
-                stamp, arcs, controls, plan_t_f = y.stamp, new.arcs, new.controls, new.t_f
-                plan_times = np.append(np.arange(0.0, plan_t_f, setup.path_spacing), plan_t_f)
-                states = new.trajectory.sample(plan_times)
+            if new['success']:
+                stamp, plan_t_f = y.stamp, new['t_f']
+                horizon.adopt(stamp, new['arcs'], new['controls'], plan_t_f)
+                plan_times = np.asarray(new['times'])
+                states = np.asarray(new['states'])
                 plan_depth = states[:, 5]
-                tracker.set_schedule(stamp, [0.0, *new.switch_times], controls)
+                tracker.set_schedule(stamp, [0.0, *new['switch_times']], new['controls'])
                 tracker.set_plan(stamp, plan_times, states[:, 3])
             else:
                 failures += 1

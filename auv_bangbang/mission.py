@@ -30,7 +30,7 @@ def launch_file_path():
     return share_dir() / 'launch' / 'surfacing.launch.xml'
 
 
-__all__ = ['Mission', 'MissionSummary', 'run_demo']
+__all__ = ['Mission', 'MissionSummary', 'plan_in_force', 'run_demo']
 
 STAGE_TIMEOUT = 90.0  # s of wall time for start-up and for a plan
 
@@ -46,11 +46,10 @@ class Mission:
     ``model``, ``depth`` (m) and ``rtf`` (real-time factor) configure the run; ``mode`` is the
     pid_node mode (``auto``: chosen by :meth:`tune`); ``log_dir`` receives each node's log;
 
-    ``progress`` (a callable taking one
-    line) reports stages.  ``sim_parameters`` and ``pid_parameters`` add to (and override) the
-
-    nodes' parameters, e.g. ``truth_constants`` and ``odom_noise`` for sim_node, gains for
-    pid_node.
+    ``progress`` (a callable taking one line) reports stages.  ``sim_parameters``,
+    ``planner_parameters`` and ``pid_parameters`` add to (and override) the nodes' parameters,
+    e.g. ``truth_constants`` and ``odom_noise`` for sim_node, ``replan_period`` for
+    planner_node, gains for pid_node.
     ``record``: an MCAP file to which every topic the mission sees is written (:mod:`.recording`).
     """
 
@@ -66,6 +65,7 @@ class Mission:
         sim_parameters: Optional[dict] = None,
         pid_parameters: Optional[dict] = None,
         record: Optional[str] = None,
+        planner_parameters: Optional[dict] = None,
     ):
         if not (math.isfinite(depth) and depth > 0):
             raise ValueError(f'depth must be a positive number of metres, got {depth}')
@@ -80,7 +80,7 @@ class Mission:
         self.extra = {
             'sim_node': dict(sim_parameters or {}),
             'pid_node': dict(pid_parameters or {}),
-            'planner_node': {},
+            'planner_node': dict(planner_parameters or {}),
         }
         # the nodes are those of the launch file a user runs with `ros2 launch`
         self.launch_nodes = {
@@ -287,7 +287,12 @@ class Mission:
         return []
 
     def _planner_status(self, since: int):
-        return [s for m in self.diagnostics[since:] for s in m.status if 'planner_node' in s.name]
+        return [
+            s
+            for m in self.diagnostics[since:]
+            for s in m.status
+            if s.name == 'auv_bangbang: planner_node'
+        ]
 
     def tune(self, seed: int = 0):
         """Tune the PID on the current plan (IPSO-SQP, ISE) and set the gains on pid_node."""
@@ -404,6 +409,27 @@ class Mission:
         return MissionSummary.from_mission(self, target_pitch_deg)
 
 
+def plan_in_force(paths, t0: float):
+    """
+    Return the plan in force along a mission, as one profile.
+
+    ``paths`` are the published plans (nav_msgs/Path, in order); each is in force from its
+    stamp to the next one's.  Returns (times s from ``t0``, pitch rad, depth m, x m).
+    """
+    from .ros_convert import path_profile, seconds
+
+    pieces = []
+    for i, path in enumerate(paths):
+        start = seconds(path.header.stamp) - t0
+        end = seconds(paths[i + 1].header.stamp) - t0 if i + 1 < len(paths) else math.inf
+        times, pitch, depth = path_profile(path)
+        xs = np.array([p.pose.position.x for p in path.poses])
+        keep = times + start < end - 1e-9 if i + 1 < len(paths) else np.ones(times.size, bool)
+        pieces.append(np.column_stack([times + start, pitch, depth, xs])[keep])
+    profile = np.concatenate(pieces)
+    return profile[:, 0], profile[:, 1], profile[:, 2], profile[:, 3]
+
+
 class MissionSummary:
     """The mission's figures and data (SI; degrees where the key says so)."""
 
@@ -412,12 +438,13 @@ class MissionSummary:
 
     @classmethod
     def from_mission(cls, mission: Mission, target_pitch_deg: float) -> 'MissionSummary':
-        from .ros_convert import path_profile
+        from .ros_convert import path_profile, seconds
 
-        times, pitch, depth = path_profile(mission.plan_path)
-        xs = np.array([p.pose.position.x for p in mission.plan_path.poses])
         t0 = mission.plan_stamp
-        t_f = float(times[-1])
+        plans = [p for p in mission.paths if seconds(p.header.stamp) >= t0 - 1e-9]
+        times, pitch, depth, xs = plan_in_force(plans or [mission.plan_path], t0)
+        first_t_f = float(path_profile(mission.plan_path)[0][-1])
+        t_f = float(times[-1])  # the end of the last plan in force, from the first plan's start
         data = np.array([m.data for m in mission.states])
         data = data[data[:, 0] >= t0 - 1e-9]
         rel = data[:, 0] - t0
@@ -438,6 +465,8 @@ class MissionSummary:
             'pid_mode': mission.mode,
             'surfaced': bool(surfaced),
             'planned_t_f': t_f,
+            'first_planned_t_f': first_t_f,
+            'plans_in_force': max(len(plans), 1),
             'planned_switch_times': mission.planned_switch_times(),
             'surfacing_time': t_surf,
             'surfacing_time_error': None if t_surf is None else t_surf - t_f,
@@ -468,7 +497,16 @@ class MissionSummary:
             return '-' if x is None else format(x, fmt)
 
         rows = [
-            ('planned t_f (s)', num(v['planned_t_f'], '.3f')),
+            (
+                'planned t_f (s)',
+                num(v['planned_t_f'], '.3f')
+                + (
+                    f' (last plan in force; first plan {v["first_planned_t_f"]:.3f}, '
+                    f'{v["plans_in_force"] - 1} replans)'
+                    if v.get('plans_in_force', 1) > 1
+                    else ''
+                ),
+            ),
             (
                 'planned switch times (s)',
                 ', '.join(f'{t:.3f}' for t in v['planned_switch_times']) or '-',
@@ -530,12 +568,14 @@ def run_demo(
     seed: int = 0,
     print_fn=print,
     sim_parameters: Optional[dict] = None,
+    planner_parameters: Optional[dict] = None,
 ) -> int:
     """
     Run the ``auv-bangbang demo`` command.
 
     Run the ``auv-bangbang demo`` command; return the exit status (0: surfaced within tolerance).
-    ``sim_parameters``: the simulated vehicle's differences (truth_constants, current, noise).
+    ``sim_parameters``: the simulated vehicle's differences (truth_constants, current, noise);
+    ``planner_parameters``: e.g. ``replan_period`` (guidance ``replan``).
     """
     out_dir = FilePath(out)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -548,6 +588,7 @@ def run_demo(
             log_dir=str(out_dir / 'logs'),
             progress=print_fn,
             sim_parameters=sim_parameters,
+            planner_parameters=planner_parameters,
             record=str(out_dir / 'mission.mcap'),
         ) as mission:
             mission.plan()

@@ -16,6 +16,20 @@
   switch).  A failed request leaves the last good plan in place.
 * ``/diagnostics`` after every request: outcome or reason, t_f, switch times, terminal error,
   structures tried, solve wall time, seed.
+* receding horizon (``replan_period`` > 0; 0, the default, is the paper's plan-once scheme): a
+  plan asked for from the live state becomes the plan in force.  Every ``replan_period`` s of
+  mission time (odometry stamps) it is replanned from the latest odometry, warm-started from the
+  plan in force with the request's target (:func:`~auv_bangbang.replanning.replan_surfacing`,
+  the configured search as fallback), until ``replan_freeze`` s before the planned surfacing or
+  the surface.  A new plan is published on the latched topics, stamped with its odometry's
+  time; a failed replan keeps the plan in force and says why.  Each replan is reported on
+  ``/diagnostics`` (status ``planner_node receding horizon``: method, solve time, t_f, how far
+  the planned surfacing moved).  A plan from a given pose is a what-if: it ends replanning.
+  Service requests and replans are served one at a time, so plan stamps never go back.
+  A restarted planner has no plan in force until it is asked for one again.
+  Replans plan the last arc ``final_arc_margin_deg`` inside the fin limit (the arrival pitch is
+  decided there, and a saturated fin leaves the PID nothing to correct with);
+  ``plan_fin_margin_deg`` plans every arc of every plan that far inside it.
 
 The solve runs in a worker process (:mod:`auv_bangbang.planning`), waited for in its own
 callback group under a multi-threaded executor, so odometry, parameter requests and diagnostics
@@ -26,6 +40,7 @@ A solve that exceeds ``time_budget`` + 30 s is abandoned (the worker is restarte
 
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 import threading
 import time
@@ -35,12 +50,14 @@ from nav_msgs.msg import Odometry, Path
 from nav_msgs.srv import GetPlan
 import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory
 
 from .auv_models import surfacing_problem
-from .planning import PLANNER_SEARCH, PlanWorker, SurfacingRequest
+from .planning import PLANNER_SEARCH, PlanWorker, ReplanRequest, SurfacingRequest
+from .replanning import final_arc_margin_deg, RecedingHorizon
 from .ros_common import (
     diagnostic_array,
     ERROR,
@@ -50,6 +67,7 @@ from .ros_common import (
     Param,
     ParameterSet,
     run_node,
+    WARN,
 )
 from .ros_convert import (
     LATCHED,
@@ -74,6 +92,36 @@ PLANNER_PARAMS = MODEL_PARAMS + (
         'for it (s of wall time), then fails with the reason.',
         0.0,
         600.0,
+    ),
+    Param(
+        'replan_period',
+        0.0,
+        'Receding horizon: replan the plan in force from the latest odometry every this many '
+        's of mission time (warm-started, the search as fallback); 0 = plan once (the paper).',
+        0.0,
+        600.0,
+    ),
+    Param(
+        'replan_freeze',
+        3.0,
+        'No replans in the last this many s before the planned surfacing.',
+        0.0,
+        600.0,
+    ),
+    Param(
+        'final_arc_margin_deg',
+        -1.0,
+        'Replans plan the last arc this far inside the fin limit (deg), so the PID keeps '
+        'authority in the final approach; -1 = model default (paper 0, remus100 1).',
+        -1.0,
+        10.0,
+    ),
+    Param(
+        'plan_fin_margin_deg',
+        0.0,
+        'Every plan uses the fin limit less this (deg); the PID still has the whole limit.',
+        0.0,
+        10.0,
     ),
     Param('n_particles', PLANNER_SEARCH['n_particles'], 'IPSO swarm size.', 2, 1000),
     Param('c1', PLANNER_SEARCH['c1'], 'IPSO cognitive coefficient.', 0.0, 4.0),
@@ -153,6 +201,11 @@ PLANNER_PARAMS = MODEL_PARAMS + (
 )
 
 
+#: the /diagnostics status names: service requests, and receding-horizon replans
+PLAN_STATUS = 'auv_bangbang: planner_node'
+REPLAN_STATUS = 'auv_bangbang: planner_node receding horizon'
+
+
 class PlanRequestError(ValueError):
     """A request that cannot be planned; the message is the reason."""
 
@@ -169,7 +222,12 @@ class PlannerNode(Node):
         self.odom_lock = threading.Lock()
         self.odom_seen = threading.Event()
         self.requests = 0
+        self.replans = 0
+        # the plan in force (a plan from the live state) and its request: what replans refine
+        self.horizon = RecedingHorizon(self.params['replan_period'], self.params['replan_freeze'])
+        self.plan_job = None
         io_group = MutuallyExclusiveCallbackGroup()
+        plan_group = MutuallyExclusiveCallbackGroup()  # requests and replans: one at a time
         self.path_pub = self.create_publisher(Path, 'auv/plan/path', LATCHED)
         self.schedule_pub = self.create_publisher(
             JointTrajectory, 'auv/plan/fin_schedule', LATCHED
@@ -181,7 +239,11 @@ class PlannerNode(Node):
             GetPlan,
             'auv/plan_surfacing',
             self._on_request,
-            callback_group=MutuallyExclusiveCallbackGroup(),
+            callback_group=plan_group,
+        )
+        # replans are checked on wall time, due on mission time (odometry stamps)
+        self.create_timer(
+            0.02, self._on_replan_timer, plan_group, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
         self.get_logger().info(
             f'planning for model {self.model.name} ({self.model.description}); '
@@ -195,6 +257,10 @@ class PlannerNode(Node):
             raise ValueError('arc_upper must be 0 (model default) or above arc_lower')
         if values['initial_switches'] > values['max_switches']:
             raise ValueError('initial_switches must not exceed max_switches')
+        limit = values['fin_limit_deg']
+        for name in ('plan_fin_margin_deg', 'final_arc_margin_deg'):
+            if final_arc_margin_deg(values['model'], values[name]) >= limit:
+                raise ValueError(f'{name} must be below fin_limit_deg ({limit:g})')
         signs = values['first_signs']
         if not signs or any(v not in (-1.0, 1.0) for v in signs) or len(set(signs)) != len(signs):
             raise ValueError(f'first_signs must list -1 and/or 1 once each, got {signs}')
@@ -246,7 +312,7 @@ class PlannerNode(Node):
         return SurfacingRequest(
             model=self.model.name,
             constants=self.constants,
-            fin_limit=self.model.fin_limit,
+            fin_limit=self.model.fin_limit - math.radians(p['plan_fin_margin_deg']),
             start=tuple(float(v) for v in x0),
             pitch_deg=float(pitch_deg),
             target_depth=float(depth),
@@ -350,13 +416,13 @@ class PlannerNode(Node):
             self._diagnose(ERROR, f'internal error: {exc!r}', values)
             response.plan = Path()
             return response
-        frame = self.params['world_frame']
-        path = path_message(t0, result['times'], result['states'], frame)
-        schedule = schedule_message(t0, result['switch_times'], result['controls'], frame)
-        self.schedule_pub.publish(
-            schedule
-        )  # the schedule first: controllers pair it with the path
-        self.path_pub.publish(path)
+        path = self._publish_plan(t0, result)
+        if origin == 'live odometry':  # the vehicle's plan: the receding horizon refines it
+            self.horizon.adopt(t0, result['arcs'], result['controls'], result['t_f'])
+            self.plan_job = job
+        else:  # a what-if from a given pose is not the vehicle's plan
+            self.horizon.drop()
+            self.plan_job = None
         values.update(
             t_f=result['t_f'],
             switch_times=result['switch_times'],
@@ -376,11 +442,97 @@ class PlannerNode(Node):
         response.plan = path
         return response
 
-    def _diagnose(self, level, message, values):
+    def _publish_plan(self, t0: float, result: dict) -> Path:
+        frame = self.params['world_frame']
+        path = path_message(t0, result['times'], result['states'], frame)
+        schedule = schedule_message(t0, result['switch_times'], result['controls'], frame)
+        self.schedule_pub.publish(
+            schedule
+        )  # the schedule first: controllers pair it with the path
+        self.path_pub.publish(path)
+        return path
+
+    # ---- receding horizon -----------------------------------------------------------------
+    def _on_replan_timer(self):
+        horizon = self.horizon
+        horizon.period = self.params['replan_period']
+        horizon.freeze = self.params['replan_freeze']
+        if horizon.plan is None or horizon.period <= 0:
+            return
+        with self.odom_lock:
+            odom = self.odom
+        if odom is None:
+            return
+        x0, stamp = odometry_state(odom), seconds(odom.header.stamp)
+        if not np.all(np.isfinite(x0)) or stamp <= horizon.plan[0]:
+            return
+        if horizon.due(stamp, x0[5]):
+            horizon.attempted(stamp)
+            try:
+                self._replan(x0, stamp)
+            except Exception as exc:  # noqa: BLE001 - the node must survive any replan
+                self.get_logger().error(f'replan {self.replans} failed unexpectedly: {exc!r}')
+                self._diagnose(
+                    ERROR, f'internal error: {exc!r}', {'replan': self.replans}, REPLAN_STATUS
+                )
+
+    def _replan(self, x0, stamp: float):
+        """Replan the plan in force from odometry ``x0`` stamped ``stamp``; publish or keep."""
+        self.replans += 1
+        started = time.perf_counter()
+        old_stamp, arcs, controls, old_t_f = self.horizon.plan
+        elapsed = self.horizon.elapsed(stamp)
+        job = ReplanRequest(
+            replace(self.plan_job, start=tuple(float(v) for v in x0)),
+            tuple(arcs),
+            tuple(controls),
+            elapsed,
+            math.radians(
+                final_arc_margin_deg(self.model.name, self.params['final_arc_margin_deg'])
+            ),
+        )
+        values = {
+            'replan': self.replans,
+            'plan_stamp': stamp,
+            'elapsed': elapsed,
+            'start_state': x0,
+            'model': self.model.name,
+        }
+        try:
+            result = self.worker.solve(job, timeout=self.params['time_budget'] + 30.0)
+            reason = None if result['success'] else result['message']
+        except RuntimeError as exc:
+            result, reason = {}, str(exc)
+        values['solve_time'] = time.perf_counter() - started
+        if reason is not None:
+            message = f'replan {self.replans} failed, the plan in force stays: {reason}'
+            self.get_logger().warn(message)
+            self._diagnose(WARN, message, values, REPLAN_STATUS)
+            return
+        self._publish_plan(stamp, result)
+        self.horizon.adopt(stamp, result['arcs'], result['controls'], result['t_f'])
+        shift = stamp + result['t_f'] - (old_stamp + old_t_f)
+        values.update(
+            method=result['method'],
+            t_f=result['t_f'],
+            t_f_shift=shift,
+            switch_times=result['switch_times'],
+            fins_deg=np.degrees(result['controls']),
+            terminal_error=result['terminal_error'],
+            solver_wall_time=result['wall_time'],
+        )
+        message = (
+            f'replan {self.replans} ({result["method"]}) at t = {stamp:.2f} s: '
+            f'{result["t_f"]:.3f} s to go, surfacing moved {shift:+.3f} s'
+        )
+        self.get_logger().info(f'{message} ({values["solve_time"] * 1e3:.0f} ms)')
+        self._diagnose(OK, message, values, REPLAN_STATUS)
+
+    def _diagnose(self, level, message, values, name=PLAN_STATUS):
         self.diag_pub.publish(
             diagnostic_array(
                 self.get_clock().now().to_msg(),
-                'auv_bangbang: planner_node',
+                name,
                 level,
                 message,
                 values,

@@ -21,7 +21,14 @@ import numpy as np
 from .node_main import blocked_interrupts
 
 
-__all__ = ['PLANNER_SEARCH', 'SurfacingRequest', 'solve_surfacing', 'PlanWorker']
+__all__ = [
+    'PLANNER_SEARCH',
+    'SurfacingRequest',
+    'ReplanRequest',
+    'solve_surfacing',
+    'solve_replan',
+    'PlanWorker',
+]
 
 
 def _planner_search() -> dict:
@@ -61,6 +68,24 @@ class SurfacingRequest:
     current: tuple = (0.0, 0.0)  # water current [north, down] m/s the plan assumes
     seed: int = 0
     spacing: float = 0.1  # s between returned samples
+
+
+@dataclass(frozen=True)
+class ReplanRequest:
+    """
+    A replan of the plan in force (plain data, picklable).
+
+    ``base`` is the request with the new start (the measured state), the target and the
+    fallback search; ``arcs`` (s) and ``controls`` (rad) the plan in force, begun ``elapsed`` s
+    before the measurement; ``final_arc_margin`` as in
+    :func:`~auv_bangbang.replanning.replan_surfacing`.
+    """
+
+    base: SurfacingRequest
+    arcs: tuple
+    controls: tuple
+    elapsed: float
+    final_arc_margin: float = 0.0  # rad inside the fin limit on the last arc
 
 
 _MODELS: dict = {}
@@ -124,16 +149,60 @@ def solve_surfacing(request: SurfacingRequest) -> dict:
         wall_time=time.perf_counter() - started,
     )
     if result.success:
-        times = np.append(np.arange(0.0, result.t_f, request.spacing), result.t_f)
-        out.update(
-            t_f=float(result.t_f),
-            arcs=result.arcs.tolist(),
-            controls=result.controls.tolist(),
-            switch_times=result.switch_times.tolist(),
-            terminal_error=float(result.terminal_error),
-            times=times.tolist(),
-            states=result.sample(times).tolist(),
-        )
+        out.update(_plan_data(result, request.spacing))
+    return out
+
+
+def _plan_data(result, spacing: float) -> dict:
+    """Return the schedule of a solved plan and its samples every ``spacing`` s plus t_f."""
+    times = np.append(np.arange(0.0, result.t_f, spacing), result.t_f)
+    return {
+        't_f': float(result.t_f),
+        'arcs': np.asarray(result.arcs).tolist(),
+        'controls': np.asarray(result.controls).tolist(),
+        'switch_times': np.asarray(result.switch_times).tolist(),
+        'terminal_error': float(result.terminal_error),
+        'times': times.tolist(),
+        'states': result.trajectory.sample(times).tolist(),
+    }
+
+
+def solve_replan(request: ReplanRequest) -> dict:
+    """
+    Replan the plan in force from the measured state.
+
+    Calls :func:`~auv_bangbang.replanning.replan_surfacing` (warm start, the request's search as
+    fallback) on the request's model; returns the plain data of :func:`solve_surfacing` plus
+    ``method`` (warm, global, none) and ``warm_message``.
+    """
+    from .replanning import replan_surfacing
+
+    base = request.base
+    result = replan_surfacing(
+        _model(base),
+        np.asarray(base.start, dtype=float),
+        np.asarray(request.arcs, dtype=float),
+        np.asarray(request.controls, dtype=float),
+        float(request.elapsed),
+        pitch_deg=base.pitch_deg,
+        target_depth=base.target_depth,
+        tolerance=base.tolerance,
+        fallback_options=base.options,
+        seed=base.seed,
+        final_arc_margin=request.final_arc_margin,
+    )
+    out = {
+        'success': bool(result.success),
+        'message': result.message,
+        'method': result.method,
+        'warm_message': result.warm_message,
+        'structures': 0,
+        'nfev': int(result.nfev),
+        't_f': float('inf'),
+        'wall_time': result.wall_time,
+    }
+    if result.success:
+        out.update(_plan_data(result, base.spacing))
     return out
 
 
@@ -178,10 +247,15 @@ class PlanWorker:
         # born with SIGINT blocked (the mask is inherited through exec), so it cannot die in its
         # own start-up; the node's handlers are untouched, a SIGINT meanwhile is only delayed
         with blocked_interrupts():
-            return self._pool.submit(solve_surfacing, request)
+            job = solve_replan if isinstance(request, ReplanRequest) else solve_surfacing
+            return self._pool.submit(job, request)
 
-    def solve(self, request: SurfacingRequest, timeout: float) -> dict:
-        """Solve in the worker; on a timeout or a dead worker, a fresh worker and RuntimeError."""
+    def solve(self, request, timeout: float) -> dict:
+        """
+        Solve a SurfacingRequest or a ReplanRequest in the worker.
+
+        On a timeout or a dead worker: a fresh worker and RuntimeError.
+        """
         self._busy = True
         future = self._submit(request)
         try:

@@ -11,6 +11,8 @@ same function.  Units: SI, radians.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+import math
 import time
 from typing import Optional
 
@@ -23,7 +25,27 @@ from .solver import collapse_arcs, solve_bangbang, SolverOptions, verify_arcs
 from .sqp import refine_arcs
 
 
-__all__ = ['shift_schedule', 'replan_surfacing', 'ReplanResult']
+__all__ = [
+    'shift_schedule',
+    'replan_surfacing',
+    'ReplanResult',
+    'RecedingHorizon',
+    'FINAL_ARC_MARGIN_DEG',
+    'final_arc_margin_deg',
+]
+
+#: the final-arc margin each model replans with by default (deg).  Measured on nominal missions
+#: with replanning every 1-2 s: REMUS arrives 1.9 deg too steep with none (its last arc is
+#: 4 s of full fin) and within 0.1 deg with 1 deg, for 0.1 % in time; the paper's last arc is
+#: 15 s long, so the same margin costs it 3.5 % in time, and it arrives within 0.1 deg without.
+FINAL_ARC_MARGIN_DEG = {'paper': 0.0, 'remus100': 1.0}
+
+
+def final_arc_margin_deg(model_name: str, value: Optional[float] = None) -> float:
+    """Return ``value``, or the model's default final-arc margin (deg) when None or < 0."""
+    if value is None or value < 0:
+        return FINAL_ARC_MARGIN_DEG.get(model_name, 0.0)
+    return float(value)
 
 
 class ReplanResult(OptimizeResult):
@@ -84,6 +106,7 @@ def replan_surfacing(
     tolerance: Optional[float] = None,
     fallback_options: Optional[dict] = None,
     seed: int = 0,
+    final_arc_margin: float = 0.0,
 ) -> ReplanResult:
     """
     Replan from ``start`` ([u, w, q, theta, x, z]) the schedule that began ``elapsed`` s ago.
@@ -92,14 +115,23 @@ def replan_surfacing(
     depth and pitch exact, depth >= 0 on the way) and verified by the accurate integrator.  If
     that fails, ``fallback_options`` (SolverOptions fields; None: no fallback) run the global
     IPSO-SQP search from the same start.
+
+    ``final_arc_margin`` (rad): the last arc is planned that much inside the fin limit, so the
+    tracking controller keeps authority in the final approach, where the arrival pitch is most
+    sensitive (a REMUS pitches down about 12 deg/s there: 0.1 s early is 1.2 deg too high).
     """
     started = time.perf_counter()
+    if not (math.isfinite(final_arc_margin) and 0 <= final_arc_margin < model.fin_limit):
+        raise ValueError(f'final_arc_margin must be in [0, fin limit), got {final_arc_margin}')
     problem = surfacing_problem(
         model, start=start, pitch_deg=pitch_deg, target_depth=target_depth, tolerance=tolerance
     )
     nfev = 0
     warm_message = 'no schedule left to refine'
     remaining, levels = shift_schedule(arcs, controls, elapsed, problem.arc_bounds[0])
+    if levels.size and final_arc_margin > 0:
+        levels = levels.copy()
+        levels[-1] = np.sign(levels[-1]) * min(abs(levels[-1]), model.fin_limit - final_arc_margin)
     for candidate, candidate_levels in _warm_starts(remaining, levels, len(problem.constrained)):
         refined = refine_arcs(problem, candidate_levels, candidate, mode='exact')
         nfev += refined.nfev
@@ -168,3 +200,57 @@ def replan_surfacing(
         warm_message=warm_message,
         trajectory=None,
     )
+
+
+@dataclass
+class RecedingHorizon:
+    """
+    When to replan, and the plan in force (the rule ``planner_node`` and the offline loop share).
+
+    A replan is due every ``period`` s (of the mission clock) from the stamp of the last plan
+    or replan attempt, while a plan is in force, the vehicle is below the surface and more than
+    ``freeze`` s of the plan are left.  ``period`` 0 never replans.  The plan in force is
+    ``(stamp s, arcs s, controls rad, t_f s)``.
+    """
+
+    period: float = 0.0
+    freeze: float = 3.0
+
+    def __post_init__(self):
+        for name in ('period', 'freeze'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f'replan {name} must be a finite number of seconds >= 0')
+        self.plan = None
+        self.last_attempt = None
+
+    def adopt(self, stamp: float, arcs, controls, t_f: float) -> None:
+        """Take the plan in force: its schedule starts at ``stamp`` (s) and lasts ``t_f`` s."""
+        self.plan = (
+            float(stamp),
+            np.asarray(arcs, dtype=float),
+            np.asarray(controls, dtype=float),
+            float(t_f),
+        )
+        self.last_attempt = float(stamp)
+
+    def drop(self) -> None:
+        """Stop replanning (no plan in force)."""
+        self.plan = self.last_attempt = None
+
+    def elapsed(self, stamp: float) -> float:
+        """Seconds of the plan in force flown at ``stamp``."""
+        return float(stamp) - self.plan[0]
+
+    def due(self, stamp: float, depth: float) -> bool:
+        """Return whether a replan from a measurement at ``stamp`` (s), ``depth`` (m) is due."""
+        if self.period <= 0 or self.plan is None or not depth > 0:
+            return False
+        return (
+            stamp - self.last_attempt >= self.period - 1e-9
+            and self.plan[3] - self.elapsed(stamp) > self.freeze
+        )
+
+    def attempted(self, stamp: float) -> None:
+        """Record a replan attempt at ``stamp`` (a failed one keeps the plan in force)."""
+        self.last_attempt = float(stamp)

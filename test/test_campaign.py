@@ -200,15 +200,17 @@ def test_montecarlo_unknown_model_exits_2(capsys):
 
 def test_replanning_guidance_surfaces_a_vehicle_open_loop_loses():
     # REMUS with 10 % less fin moment: plan once and it never surfaces; replanning every 2 s
-    # from the measured state on the nominal model brings it up within 2 deg of 10 deg
+    # from the measured state on the nominal model (the last arc 1 deg inside the fin limit)
+    # brings it up at 10.3 deg, on the changed vehicle's own optimum time (65.59 s)
     tracker = TrackerSettings(
         mode='feedforward_pid', kp=-410.6, ki=-136.9, kd=0.0, reference_rate=False
     )
     setup = MissionSetup(model='remus100', tracker=tracker, truth_constants=('M_uud*0.9',))
     replanned = fly_mission(replace(setup, guidance='replan'))
     assert replanned['surfaced'] and replanned['replans'] > 20
-    assert replanned['pitch_at_surface_deg'] == pytest.approx(10.0, abs=2.0)
-    assert replanned['surfacing_time'] == pytest.approx(replanned['final_planned_t_f'], rel=0.05)
+    assert replanned['pitch_at_surface_deg'] == pytest.approx(10.0, abs=0.5)
+    assert replanned['surfacing_time'] == pytest.approx(65.59, rel=0.005)
+    assert replanned['surfacing_time'] == pytest.approx(replanned['final_planned_t_f'], rel=0.005)
 
 
 def test_replanning_on_the_nominal_paper_vehicle_flies_the_open_loop_mission():

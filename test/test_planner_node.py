@@ -48,7 +48,7 @@ def repeats_of_last(messages):
 
 
 def planner_status(diagnostics):
-    return [s for m in diagnostics for s in m.status if 'planner_node' in s.name]
+    return [s for m in diagnostics for s in m.status if s.name == 'auv_bangbang: planner_node']
 
 
 @pytest.fixture(scope='module')

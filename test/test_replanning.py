@@ -3,8 +3,8 @@
 import math
 
 from auv_bangbang.auv_models import make_model, surfacing_problem
-from auv_bangbang.planning import PLANNER_SEARCH
-from auv_bangbang.replanning import replan_surfacing, shift_schedule
+from auv_bangbang.planning import PLANNER_SEARCH, PlanWorker, ReplanRequest, SurfacingRequest
+from auv_bangbang.replanning import RecedingHorizon, replan_surfacing, shift_schedule
 from auv_bangbang.solver import solve_bangbang, SolverOptions
 import numpy as np
 import pytest
@@ -72,3 +72,65 @@ def test_an_unreachable_nest_fails_with_a_reason_or_falls_back(paper_plan):
     assert searched.method in ('global', 'none')
     assert searched.success == (searched.method == 'global')
     assert 'global search' in searched.message
+
+
+def test_receding_horizon_replans_on_period_until_the_freeze():
+    horizon = RecedingHorizon(period=2.0, freeze=3.0)
+    assert not horizon.due(5.0, 30.0)  # no plan in force
+    horizon.adopt(10.0, [4.0, 6.0], [-0.1, 0.1], 10.0)
+    assert not horizon.due(11.9, 30.0)  # too soon
+    assert horizon.due(12.0, 30.0) and horizon.elapsed(12.0) == pytest.approx(2.0)
+    assert not horizon.due(12.0, 0.0)  # at the surface
+    horizon.attempted(12.0)  # a failed attempt: the plan stays, the next one waits a period
+    assert horizon.plan[0] == 10.0 and not horizon.due(13.0, 30.0) and horizon.due(14.0, 30.0)
+    assert not horizon.due(17.5, 30.0)  # 2.5 s of the plan left: frozen
+    horizon.period = 0.0
+    assert not horizon.due(14.0, 30.0)  # off
+    horizon.period = 2.0
+    horizon.drop()
+    assert not horizon.due(14.0, 30.0)
+    with pytest.raises(ValueError, match='period'):
+        RecedingHorizon(period=math.nan)
+
+
+def test_the_worker_process_replans_like_the_core(paper_plan):
+    model, plan = paper_plan
+    state = plan.sample([5.0])[0]
+    state[3] += math.radians(0.3)
+    direct = replan_surfacing(model, state, plan.arcs, plan.controls, 5.0)
+    base = SurfacingRequest(
+        model='paper',
+        constants=(),
+        fin_limit=model.fin_limit,
+        start=tuple(state),
+        pitch_deg=10.0,
+        options=dict(PLANNER_SEARCH),
+    )
+    worker = PlanWorker()
+    try:
+        answer = worker.solve(
+            ReplanRequest(base, tuple(plan.arcs), tuple(plan.controls), 5.0), timeout=120.0
+        )
+    finally:
+        worker.shutdown()
+    assert answer['success'] and answer['method'] == 'warm'
+    assert answer['t_f'] == pytest.approx(direct.t_f, abs=1e-9)
+    assert answer['times'][-1] == pytest.approx(direct.t_f) and len(answer['states']) > 100
+    np.testing.assert_allclose(answer['states'][-1][5], 0.0, atol=1e-5)
+
+
+def test_a_final_arc_margin_leaves_fin_authority_on_the_last_arc(paper_plan):
+    model, plan = paper_plan
+    state = plan.sample([10.0])[0]
+    margin = math.radians(0.5)
+    full = replan_surfacing(model, state, plan.arcs, plan.controls, 10.0)
+    inside = replan_surfacing(
+        model, state, plan.arcs, plan.controls, 10.0, final_arc_margin=margin
+    )
+    assert inside.success and inside.method == 'warm'
+    assert abs(inside.controls[-1]) == pytest.approx(model.fin_limit - margin)
+    assert np.all(np.abs(inside.controls[:-1]) == pytest.approx(model.fin_limit))
+    assert inside.terminal_error <= 1e-6
+    assert inside.t_f > full.t_f  # authority kept costs time
+    with pytest.raises(ValueError, match='final_arc_margin'):
+        replan_surfacing(model, state, plan.arcs, plan.controls, 10.0, final_arc_margin=1.0)

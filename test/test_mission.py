@@ -9,8 +9,10 @@ from auv_bangbang.mission import Mission
 from auv_bangbang.ros_convert import pose_of, seconds
 from auv_bangbang.ros_probe import RosProbe
 from conftest import CONFIG
+from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import Odometry
 from nav_msgs.srv import GetPlan
+import numpy as np
 import pytest
 
 
@@ -237,3 +239,120 @@ def test_ros_mission_agrees_with_the_offline_campaign_loop(tmp_path, model):
     assert v['planned_t_f'] == pytest.approx(offline['planned_t_f'], rel=1e-6)
     assert v['surfacing_time'] == pytest.approx(offline['surfacing_time'], rel=0.01)
     assert v['pitch_at_surface_deg'] == pytest.approx(offline['pitch_at_surface_deg'], abs=0.5)
+
+
+def replan_statuses(mission, since: int = 0):
+    return [
+        {'message': s.message, 'level': s.level, **{kv.key: kv.value for kv in s.values}}
+        for m in mission.diagnostics[since:]
+        for s in m.status
+        if s.name == 'auv_bangbang: planner_node receding horizon'
+    ]
+
+
+def path_stamps(mission):
+    return [seconds(p.header.stamp) for p in mission.paths]
+
+
+def test_receding_horizon_brings_up_a_vehicle_the_plan_does_not_fit(tmp_path):
+    # REMUS with 10 % less fin moment: flown on the one nominal plan it never surfaces
+    with Mission(
+        'remus100',
+        50.0,
+        rtf=5.0,
+        mode='feedforward_pid',
+        log_dir=str(tmp_path),
+        sim_parameters={'truth_constants': ['M_uud=-5.535']},
+        planner_parameters={'replan_period': 2.0},
+        pid_parameters=CAMPAIGN_TRACKERS['remus100'],
+    ) as mission:
+        mission.plan()
+        mission.go()
+        assert mission.wait_surfaced(sim_timeout=2.0 * mission.planned_t_f + 10)
+        summary = mission.summary()
+    replans = replan_statuses(mission)
+    done = [r for r in replans if r['level'] == DiagnosticStatus.OK]
+    assert len(done) >= 10, [r['message'] for r in replans]
+    assert all(float(r['solve_time']) > 0 and 't_f_shift' in r for r in done)
+    stamps = path_stamps(mission)
+    assert len(stamps) == summary.values['plans_in_force'] and np.all(np.diff(stamps) > 0)
+    check_surfaced(summary)  # against the last plan in force
+    assert summary.values['planned_t_f'] > summary.values['first_planned_t_f'] + 1.0
+    assert summary.values['surfacing_time'] == pytest.approx(65.59, rel=0.02)  # its optimum
+
+
+def test_planner_killed_while_replanning_and_asked_again_resumes(tmp_path):
+    with Mission(
+        'paper',
+        50.0,
+        rtf=1.5,
+        log_dir=str(tmp_path),
+        planner_parameters={'replan_period': 1.0, 'replan_freeze': 2.0},
+    ) as mission:
+        mission.plan()
+        mission.tune(seed=0)
+        mission.go()
+        assert mission.probe.spin_until(lambda: len(replan_statuses(mission)) >= 2, 30.0)
+        mission.nodes['planner_node'].kill()
+        killed_at, killed_depth = mission.last_state()[0], mission.last_state()[6]
+        plans_before = len(mission.paths)
+        restarted = mission.start_node('planner_node')
+        # meanwhile the PID keeps tracking the last plan it has
+        assert (
+            mission.probe.spin_until(lambda: mission.last_state()[0] > killed_at + 3.0, 30.0)
+            and mission.last_state()[6] < killed_depth - 1.0
+        )
+        # (the dead planner's service may linger in the graph: wait for the new one's)
+        assert mission.probe.spin_until(lambda: 'plan_surfacing ready' in restarted.log(), 60.0)
+        since = len(mission.diagnostics)
+        mission.probe.call(
+            GetPlan, '/auv/plan_surfacing', GetPlan.Request(), timeout=60, wait_service=90
+        )  # the mission asks the new planner, which plans from the live state and replans
+        assert mission.probe.spin_until(lambda: replan_statuses(mission, since), 30.0)
+        assert mission.wait_surfaced(sim_timeout=40.0)
+        summary = mission.summary()
+        assert restarted.running
+    assert len(mission.paths) >= plans_before + 2 and np.all(np.diff(path_stamps(mission)) > 0)
+    assert summary.values['surfaced']
+    assert summary.values['pitch_at_surface_deg'] == pytest.approx(10.0, abs=2.0)
+
+
+def test_a_request_storm_during_replanning_keeps_plans_in_order(tmp_path):
+    import threading
+
+    with Mission(
+        'paper',
+        50.0,
+        rtf=1.0,
+        log_dir=str(tmp_path),
+        mode='feedforward_pid',
+        pid_parameters=CAMPAIGN_TRACKERS['paper'],
+        planner_parameters={'replan_period': 0.5, 'replan_freeze': 1.0},
+    ) as mission:
+        mission.plan()
+        mission.go()
+        answers, errors = [], []
+
+        def storm():  # a second client in its own context, calling back to back
+            try:
+                with RosProbe(mission.domain, name='storm') as client:
+                    for _ in range(6):
+                        answers.append(
+                            client.call(
+                                GetPlan, '/auv/plan_surfacing', GetPlan.Request(), timeout=60
+                            )
+                        )
+            except Exception as exc:  # noqa: BLE001 - reported below
+                errors.append(exc)
+
+        caller = threading.Thread(target=storm)
+        caller.start()
+        while caller.is_alive():
+            mission.probe.spin_for(0.1)
+        assert not errors, errors
+        assert mission.wait_surfaced(sim_timeout=40.0)
+        assert mission.nodes['planner_node'].running
+    assert len(answers) == 6 and all(len(a.plan.poses) > 10 for a in answers)
+    assert replan_statuses(mission)
+    stamps = path_stamps(mission)
+    assert len(stamps) >= 8 and np.all(np.diff(stamps) > 0), stamps

@@ -125,11 +125,18 @@ def _cmd_solve(args) -> int:
     return _solve_and_report(make_problem(args.problem, x0=x0), args)
 
 
-def _solve_and_report(problem, args) -> int:
-    """Solve, print text or JSON, optionally plot; exit status 0 only on success."""
+def _solve_and_report(problem, args, samples=None) -> int:
+    """
+    Solve, print text or JSON, optionally plot; exit status 0 only on success.
+
+    ``samples`` (result -> dict) adds a ``samples`` entry to the JSON of a solved problem.
+    """
     result = solve_bangbang(problem, options=_load_options(args.options), seed=args.seed)
     if args.json:
-        print(json.dumps(result.to_dict()))
+        data = result.to_dict()
+        if samples is not None and result.success:
+            data['samples'] = samples(result)
+        print(json.dumps(data))
     else:
         print(_format_result(result))
     if args.plot and result.success:
@@ -148,7 +155,17 @@ def _cmd_plan_surfacing(args) -> int:
         if not math.isfinite(value):
             raise CliError(f'{label} must be finite, got {value}')
     problem = surfacing_problem(make_model(args.model), depth=args.depth, pitch_deg=args.pitch)
-    return _solve_and_report(problem, args)
+    return _solve_and_report(problem, args, samples=_surfacing_samples)
+
+
+def _surfacing_samples(result) -> dict:
+    """Return the plan's samples for JSON: t (s), state [u, w, q, theta, x, z], fin_deg."""
+    times = result.sample_times(0.01)
+    return {
+        't': times.tolist(),
+        'state': result.sample(times).tolist(),
+        'fin_deg': np.degrees(result.control_at(times)).tolist(),
+    }
 
 
 def _cmd_benchmarks(args) -> int:

@@ -129,7 +129,8 @@ class BangBangResult(OptimizeResult):
     ``terminal_error`` (Euclidean, constrained components, by the adaptive
     DOP853 integrator), ``structures`` (list of dicts, one per structure tried),
     ``nfev`` (trajectory integrations), ``wall_time`` (s), ``seed``, ``problem``.
-    ``sample(t)`` gives states at times ``t``; ``control_at(t)`` the control.
+    ``sample(t)`` gives states at times ``t``; ``control_at(t)`` the control (the one held
+    from ``t`` on at a switch); ``sample_times()`` a grid with every switch instant on it.
     """
 
     def sample(self, t) -> np.ndarray:
@@ -140,6 +141,13 @@ class BangBangResult(OptimizeResult):
 
     def time_grid(self, n: int = 400) -> np.ndarray:
         return np.linspace(0.0, self.t_f, n)
+
+    def sample_times(self, max_step: float = 0.01) -> np.ndarray:
+        """Return times over [0, t_f] at most ``max_step`` s apart, every switch among them."""
+        if not max_step > 0:
+            raise ValueError(f'max_step must be > 0 s, got {max_step}')
+        grid = np.linspace(0.0, self.t_f, int(np.ceil(self.t_f / max_step)) + 1)
+        return np.unique(np.concatenate([grid, self.switch_times]))
 
     def to_dict(self) -> dict:
         """JSON-ready summary (plain floats and lists)."""

@@ -1,10 +1,12 @@
 """The auv-bangbang command line, run as a user would."""
 
 import json
+import math
 import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 
@@ -66,6 +68,16 @@ def test_plan_surfacing_json_paper_model():
     data = json.loads(out.stdout)
     assert data['success'] and len(data['arcs']) == 2 and data['first_control'] == -1
     assert abs(data['t_f'] - 21.87) < 0.05 and data['structures']
+    samples = data['samples']
+    t, state, fin = np.array(samples['t']), np.array(samples['state']), samples['fin_deg']
+    assert (
+        t[0] == 0.0 and t[-1] == pytest.approx(data['t_f']) and np.all(np.diff(t) <= 0.01 + 1e-12)
+    )
+    assert data['switch_times'][0] in samples['t']  # the switch instant itself is a sample
+    k = samples['t'].index(data['switch_times'][0])
+    assert fin[k - 1] == pytest.approx(-7.0) and fin[k] == pytest.approx(7.0)  # held from t on
+    assert state.shape == (t.size, 6) and state[0][5] == pytest.approx(50.0)
+    assert abs(state[-1][5]) < 1e-5 and math.degrees(state[-1][3]) == pytest.approx(10.0, abs=1e-3)
 
 
 def test_plan_surfacing_rejects_bad_depth():

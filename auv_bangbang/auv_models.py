@@ -92,10 +92,10 @@ ABSURD_RATE = 10.0
 
 # Constants arrays of the compiled right-hand sides (one compiled function per model family:
 # vehicles that differ only in their constants or the water current share the compiled code).
-# paper: the 33 table entries row by row, thrust, current north, current down.
+# paper: the 33 table entries row by row, thrust, current north, current down, the three
+# disturbance accelerations (u', w', q').
 # remus100: M^-1 row by row (9), W, B, zg, m, the 15 force/moment coefficients, current north,
-#
-# down.
+# current down, the three disturbance accelerations.
 _REMUS_FORCES = (
     'X_uu',
     'X_wq',
@@ -135,6 +135,7 @@ def _paper_pointwise(x, fin, out, p):
             + p[b + 8] * t8
             + p[b + 9] * t9
             + p[b + 10] * thrust
+            + p[36 + row]
         )
     out[3] = q
     out[4] = u * c + w * s + p[34]
@@ -169,7 +170,7 @@ def _remus_pointwise(x, fin, out, p):
         + M_uud * u * u * fin
     )
     for row in range(3):
-        out[row] = p[3 * row] * fx + p[3 * row + 1] * fz + p[3 * row + 2] * fm
+        out[row] = p[3 * row] * fx + p[3 * row + 1] * fz + p[3 * row + 2] * fm + p[29 + row]
     out[3] = q
     out[4] = u * c + w * s + p[27]
     out[5] = -u * s + w * c + p[28]
@@ -179,17 +180,18 @@ _PAPER_RHS = CompiledDynamics(_paper_pointwise)
 _REMUS_RHS = CompiledDynamics(_remus_pointwise)
 
 
-def _paper_constants(params: dict, current) -> np.ndarray:
+def _paper_constants(params: dict, current, disturbance) -> np.ndarray:
     return np.concatenate(
         [
             np.asarray(params['table'], dtype=float).ravel(),
             [float(params['thrust'])],
             np.asarray(current, dtype=float),
+            np.asarray(disturbance, dtype=float),
         ]
     )
 
 
-def _remus_constants(p: dict, current) -> np.ndarray:
+def _remus_constants(p: dict, current, disturbance) -> np.ndarray:
     m = p['W'] / 9.81
     zg, Iyy = p['zg'], p['Iyy']
     mass = np.array(
@@ -205,6 +207,7 @@ def _remus_constants(p: dict, current) -> np.ndarray:
             [p['W'], p['B'], zg, m],
             [p[name] for name in _REMUS_FORCES],
             np.asarray(current, dtype=float),
+            np.asarray(disturbance, dtype=float),
         ]
     )
 
@@ -256,8 +259,9 @@ class AUVModel:
     ``params``: the model's constants (``table`` and ``thrust`` for the paper models, the
     Prestero coefficients for REMUS); ``fin_limit`` (rad); ``start`` the default initial
     state [u, w, q, theta, x, z]; ``current`` the constant water current [north, down] (m/s)
-    added to the kinematics (u, w and q are relative to the water).  ``dynamics`` is batched
-    ``f(X, fin)``.
+    added to the kinematics (u, w and q are relative to the water); ``disturbance`` constant
+    accelerations [u' m/s^2, w' m/s^2, q' rad/s^2] added to the dynamics (what a disturbance
+    observer estimates the model misses).  ``dynamics`` is batched ``f(X, fin)``.
     """
 
     name: str
@@ -266,6 +270,7 @@ class AUVModel:
     start: np.ndarray
     description: str = ''
     current: tuple = (0.0, 0.0)
+    disturbance: tuple = (0.0, 0.0, 0.0)
     dynamics: CompiledDynamics = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
@@ -281,11 +286,17 @@ class AUVModel:
         if len(current) != 2 or not all(np.isfinite(current)):
             raise ValueError(f'{self.name}: current must be two finite numbers [north, down] m/s')
         object.__setattr__(self, 'current', current)
+        disturbance = tuple(float(v) for v in self.disturbance)
+        if len(disturbance) != 3 or not all(np.isfinite(disturbance)):
+            raise ValueError(f"{self.name}: disturbance must be three finite numbers [u', w', q']")
+        object.__setattr__(self, 'disturbance', disturbance)
         if self.dynamics is None:
             if self.name.startswith('paper'):
-                dynamics = _PAPER_RHS.with_params(_paper_constants(self.params, current))
+                constants = _paper_constants(self.params, current, disturbance)
+                dynamics = _PAPER_RHS.with_params(constants)
             else:
-                dynamics = _REMUS_RHS.with_params(_remus_constants(self.params, current))
+                constants = _remus_constants(self.params, current, disturbance)
+                dynamics = _REMUS_RHS.with_params(constants)
             object.__setattr__(self, 'dynamics', dynamics)
 
     @property
@@ -379,6 +390,10 @@ class AUVModel:
     def with_current(self, north: float = 0.0, down: float = 0.0) -> 'AUVModel':
         """Return a copy in a constant water current (m/s, north and down)."""
         return replace(self, current=(north, down), dynamics=None)
+
+    def with_disturbance(self, du: float = 0.0, dw: float = 0.0, dq: float = 0.0) -> 'AUVModel':
+        """Return a copy with constant disturbance accelerations (m/s^2, m/s^2, rad/s^2)."""
+        return replace(self, disturbance=(du, dw, dq), dynamics=None)
 
     def cruise_speed(self) -> float:
         """Level-flight surge speed (m/s) with w = q = theta = fin = 0."""

@@ -664,8 +664,10 @@ def build_parser() -> argparse.ArgumentParser:
         '--guidance',
         nargs='+',
         default=['open_loop'],
-        choices=['open_loop', 'replan'],
-        help='guidance schemes, each flown on the same draws (default open_loop)',
+        choices=['open_loop', 'replan', 'replan_observer'],  # closed_loop.GUIDANCE
+        help='guidance schemes, each flown on the same draws (default open_loop): open_loop '
+        '(plan once, track), replan (replan every 2 s from the measured state), '
+        'replan_observer (replan on the model plus the observed disturbance)',
     )
     mc.add_argument('--workers', type=int, help='local process pool size (default: all cores)')
     mc.add_argument(

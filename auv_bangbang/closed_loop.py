@@ -15,7 +15,10 @@ Guidance ``open_loop`` is the paper's scheme: plan once, track the planned pitch
 Guidance ``replan`` replans every ``replan_period`` s from the measured state on the planner's
 model (:func:`~auv_bangbang.replanning.replan_surfacing`, warm-started from the plan in force,
 the planner's global search as fallback), not in the last ``replan_freeze`` s of the plan; a
-replan that fails keeps the plan in force.
+replan that fails keeps the plan in force.  Guidance ``replan_observer`` replans the same way on
+the planner's model plus the disturbance accelerations a
+:class:`~auv_bangbang.estimation.DisturbanceEstimator` sees in the last ``observer_window`` s
+of odometry and fins.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from typing import Optional
 import numpy as np
 
 from .auv_models import make_model
+from .estimation import DisturbanceEstimator
 from .planning import (
     PLANNER_SEARCH,
     ReplanRequest,
@@ -41,7 +45,7 @@ from .vehicle import SensorModel, TruthSimulator
 
 __all__ = ['GUIDANCE', 'MissionSetup', 'fly_mission', 'truth_model', 'planner_request']
 
-GUIDANCE = ('open_loop', 'replan')
+GUIDANCE = ('open_loop', 'replan', 'replan_observer')
 
 
 @dataclass(frozen=True)
@@ -80,6 +84,7 @@ class MissionSetup:
     replan_freeze: float = 3.0
     plan_fin_margin_deg: float = 0.0
     final_arc_margin_deg: Optional[float] = None  # None: the model's default
+    observer_window: float = 3.0
 
     def __post_init__(self):
         if self.guidance not in GUIDANCE:
@@ -183,8 +188,12 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
     period = 1.0 / setup.odom_rate
     n_max = int(math.ceil((setup.max_time_factor * plan['t_f'] + 10.0) / period))
     excursion, deepest = 0.0, float(sim.state[5])
-    horizon = RecedingHorizon(
-        setup.replan_period if setup.guidance == 'replan' else 0.0, setup.replan_freeze
+    replanning = setup.guidance.startswith('replan')
+    horizon = RecedingHorizon(setup.replan_period if replanning else 0.0, setup.replan_freeze)
+    observer = (
+        DisturbanceEstimator(_nominal(setup), setup.observer_window)
+        if setup.guidance == 'replan_observer'
+        else None
     )
     horizon.adopt(stamp, plan['arcs'], plan['controls'], plan['t_f'])
     replans = failures = 0
@@ -195,9 +204,13 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
             horizon.attempted(y.stamp)
             replans += 1
             _, arcs, controls, _ = horizon.plan
+            request = planner_request(setup, y.state)
+            estimate = None if observer is None else observer.estimate()
+            if estimate is not None:
+                request = replace(request, disturbance=tuple(float(v) for v in estimate))
             new = solve_replan(
                 ReplanRequest(
-                    planner_request(setup, y.state),
+                    request,
                     tuple(arcs),
                     tuple(controls),
                     horizon.elapsed(y.stamp),
@@ -217,6 +230,8 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
         tracker.measured(y.stamp, y.state[3], y.state[5])
         if tracker.wants_command():
             sim.set_fin(tracker.control(y.stamp))
+        if observer is not None:
+            observer.add(y.stamp, y.state, sim.fin)
         if record:
             rows.append((sim.t, *sim.state, *y.state, sim.fin))
         if sim.status != 'running' or k == n_max:

@@ -10,7 +10,7 @@ compiled once per process, so the node keeps serving at full speed and the solve
 from __future__ import annotations
 
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 import multiprocessing
 import signal
 import time
@@ -66,6 +66,7 @@ class SurfacingRequest:
     tolerance: Optional[float] = None
     options: dict = field(default_factory=dict)  # SolverOptions fields
     current: tuple = (0.0, 0.0)  # water current [north, down] m/s the plan assumes
+    disturbance: tuple = (0.0, 0.0, 0.0)  # accelerations [u', w', q'] the plan assumes (SI)
     seed: int = 0
     spacing: float = 0.1  # s between returned samples
 
@@ -94,12 +95,24 @@ _MODELS: dict = {}
 def _model(request: SurfacingRequest):
     from .auv_models import make_model
 
-    key = (request.model, tuple(request.constants), request.fin_limit, tuple(request.current))
+    key = (
+        request.model,
+        tuple(request.constants),
+        request.fin_limit,
+        tuple(request.current),
+        tuple(request.disturbance),
+    )
     if key not in _MODELS:
         model = make_model(request.model, fin_limit=request.fin_limit).with_constants(
             request.constants
         )
-        _MODELS[key] = model.with_current(*request.current) if any(request.current) else model
+        if any(request.current) or any(request.disturbance):
+            model = replace(
+                model, current=request.current, disturbance=request.disturbance, dynamics=None
+            )
+        while len(_MODELS) >= 16:  # replans on estimated models: keep the latest few
+            _MODELS.pop(next(iter(_MODELS)))
+        _MODELS[key] = model
     return _MODELS[key]
 
 

@@ -6,7 +6,8 @@ import json
 from auv_bangbang.auv_models import make_model
 from auv_bangbang.campaign import CampaignConfig, draw_runs, run_campaign, summarize
 from auv_bangbang.cli import main as cli_main
-from auv_bangbang.closed_loop import fly_mission, MissionSetup
+from auv_bangbang.closed_loop import fly_mission, MissionSetup, planner_request, truth_model
+from auv_bangbang.planning import solve_surfacing
 from auv_bangbang.tracking import TrackerSettings
 import numpy as np
 import pytest
@@ -222,3 +223,29 @@ def test_replanning_on_the_nominal_paper_vehicle_flies_the_open_loop_mission():
     assert replanned['pitch_at_surface_deg'] == pytest.approx(
         open_loop['pitch_at_surface_deg'], abs=0.1
     )
+
+
+def test_replanning_on_the_observed_disturbance_reaches_the_truth_optimum():
+    # 5 % more drag-induced pitch moment (c3): flown on the nominal model, open loop or
+    # replanned, the vehicle cannot pitch down in time (17-18 deg at the surface); replanned on
+    # the model plus the disturbance the observer sees, it arrives at 10 deg near its optimum
+    setup = MissionSetup(tracker=PAPER_TRACKER, truth_constants=('c3*1.05',))
+    t_f_star = solve_surfacing(planner_request(setup, truth_model(setup).start, truth=True))
+    assert t_f_star['t_f'] == pytest.approx(22.243, abs=0.01)
+    replanned = fly_mission(replace(setup, guidance='replan'))
+    observed = fly_mission(replace(setup, guidance='replan_observer'))
+    assert replanned['pitch_at_surface_deg'] > 15.0
+    assert observed['surfaced'] and observed['pitch_at_surface_deg'] == pytest.approx(
+        10.0, abs=1.0
+    )
+    assert observed['surfacing_time'] == pytest.approx(t_f_star['t_f'], rel=0.02)
+
+
+def test_the_command_offers_every_guidance_the_loop_flies():
+    from auv_bangbang.cli import build_parser
+    from auv_bangbang.closed_loop import GUIDANCE
+
+    parser = build_parser()
+    for guidance in GUIDANCE:
+        args = parser.parse_args(['montecarlo', '--guidance', 'open_loop', guidance])
+        assert args.guidance == ['open_loop', guidance]

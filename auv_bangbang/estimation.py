@@ -1,0 +1,92 @@
+"""
+A disturbance observer: the accelerations a vehicle shows that its model does not.
+
+Over a sliding window of odometry and applied fins, :class:`DisturbanceEstimator` compares each
+measured velocity (u, w, q) with the velocity the model predicts by integrating its
+accelerations along the measured states, and reports the rate at which they drift apart (the
+least-squares slope of the difference): a constant disturbance acceleration
+[u' m/s^2, w' m/s^2, q' rad/s^2].  Replanning on ``model.with_disturbance(*estimate)`` aims
+the next plan with what the vehicle really does (drag, buoyancy, thrust or pitch-moment errors)
+instead of what the model says.  Integrating, not differentiating, keeps the sensor noise
+down.  No ROS here: the planner node and the offline loop feed the same object.  Units: SI,
+radians.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+import math
+from typing import Optional
+
+import numpy as np
+
+
+__all__ = ['DisturbanceEstimator']
+
+
+class DisturbanceEstimator:
+    """
+    Estimate constant disturbance accelerations from measured states and applied fins.
+
+    ``window`` (s): the samples used (the latest ones); ``limit``: each component is clipped
+    to +-limit (m/s^2, m/s^2, rad/s^2), a guard against a glitch steering the plan.  Samples
+    come in time order; a sample earlier than the last one (a reset simulator) starts again.
+    """
+
+    def __init__(
+        self,
+        model,
+        window: float = 3.0,
+        limit=(0.5, 0.5, 0.5),
+    ):
+        if not (math.isfinite(window) and window > 0):
+            raise ValueError(f'the window must be > 0 s, got {window}')
+        self.model = model.with_disturbance(0.0, 0.0, 0.0)
+        self.window = float(window)
+        self.limit = np.asarray(limit, dtype=float)
+        self.samples: deque = deque()
+
+    def reset(self) -> None:
+        """Forget every sample."""
+        self.samples.clear()
+
+    def add(self, stamp: float, state, fin: float) -> None:
+        """Add the measured ``state`` [u, w, q, theta, x, z] at ``stamp`` (s) and the fin then."""
+        state = np.asarray(state, dtype=float)
+        if state.shape != (6,) or not (np.all(np.isfinite(state)) and math.isfinite(fin)):
+            return  # a bad measurement is not evidence
+        if self.samples and stamp <= self.samples[-1][0]:
+            if stamp < self.samples[-1][0]:
+                self.reset()  # time went back (a reset simulator): start again
+            else:
+                return
+        # the model's accelerations here with the fin held since the last sample (the end of
+        # that interval) and with the fin applied from now on (the start of the next)
+        held = self.samples[-1][4] if self.samples else float(fin)
+        ending, starting = self._rates(state, held), self._rates(state, float(fin))
+        self.samples.append((float(stamp), state[:3].copy(), ending, starting, float(fin)))
+        while self.samples and stamp - self.samples[0][0] > self.window + 1e-9:
+            self.samples.popleft()
+
+    def _rates(self, state, fin: float) -> np.ndarray:
+        rate = np.empty(6)
+        self.model.dynamics.pointwise(state, fin, rate, self.model.dynamics.params)
+        return rate[:3].copy()
+
+    def estimate(self) -> Optional[np.ndarray]:
+        """Return [u', w', q'] (SI), or None until a window's worth of samples has arrived."""
+        if len(self.samples) < 3 or self.samples[-1][0] - self.samples[0][0] < self.window - 1e-6:
+            return None
+        t = np.array([s[0] for s in self.samples])
+        v = np.array([s[1] for s in self.samples])
+        ending = np.array([s[2] for s in self.samples])
+        starting = np.array([s[3] for s in self.samples])
+        # the velocity the model predicts along the measured states (trapezoid of its rates
+        # over each interval, the fin held over it)
+        steps = 0.5 * (starting[:-1] + ending[1:]) * np.diff(t)[:, None]
+        predicted = np.vstack([np.zeros((1, 3)), np.cumsum(steps, axis=0)])
+        # what it misses grows at the disturbance's rate: the least-squares slope
+        residual = v - predicted
+        tc = t - t.mean()
+        bias = tc @ (residual - residual.mean(axis=0)) / (tc @ tc)
+        return np.clip(bias, -self.limit, self.limit)

@@ -228,10 +228,10 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
             else:
                 failures += 1
         tracker.measured(y.stamp, y.state[3], y.state[5])
+        if observer is not None:  # the fin held since the last odometry, as a node sees it
+            observer.add(y.stamp, y.state, sim.fin)
         if tracker.wants_command():
             sim.set_fin(tracker.control(y.stamp))
-        if observer is not None:
-            observer.add(y.stamp, y.state, sim.fin)
         if record:
             rows.append((sim.t, *sim.state, *y.state, sim.fin))
         if sim.status != 'running' or k == n_max:

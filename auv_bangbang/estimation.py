@@ -51,7 +51,12 @@ class DisturbanceEstimator:
         self.samples.clear()
 
     def add(self, stamp: float, state, fin: float) -> None:
-        """Add the measured ``state`` [u, w, q, theta, x, z] at ``stamp`` (s) and the fin then."""
+        """
+        Add the measured ``state`` [u, w, q, theta, x, z] at ``stamp`` (s).
+
+        ``fin`` (rad) is the fin held since the previous sample: on a node, the latest fin
+        command when the odometry arrives.
+        """
         state = np.asarray(state, dtype=float)
         if state.shape != (6,) or not (np.all(np.isfinite(state)) and math.isfinite(fin)):
             return  # a bad measurement is not evidence
@@ -60,18 +65,19 @@ class DisturbanceEstimator:
                 self.reset()  # time went back (a reset simulator): start again
             else:
                 return
-        # the model's accelerations here with the fin held since the last sample (the end of
-        # that interval) and with the fin applied from now on (the start of the next)
-        held = self.samples[-1][4] if self.samples else float(fin)
-        ending, starting = self._rates(state, held), self._rates(state, float(fin))
-        self.samples.append((float(stamp), state[:3].copy(), ending, starting, float(fin)))
+        increment = np.zeros(3)  # the model's velocity change over the interval just ended
+        if self.samples:
+            previous_stamp, _, _, previous_state = self.samples[-1]
+            rates = self._rates(previous_state, fin) + self._rates(state, fin)
+            increment = 0.5 * rates * (stamp - previous_stamp)
+        self.samples.append((float(stamp), state[:3].copy(), increment, state.copy()))
         while self.samples and stamp - self.samples[0][0] > self.window + 1e-9:
             self.samples.popleft()
 
     def _rates(self, state, fin: float) -> np.ndarray:
         rate = np.empty(6)
-        self.model.dynamics.pointwise(state, fin, rate, self.model.dynamics.params)
-        return rate[:3].copy()
+        self.model.dynamics.pointwise(state, float(fin), rate, self.model.dynamics.params)
+        return rate[:3]
 
     def estimate(self) -> Optional[np.ndarray]:
         """Return [u', w', q'] (SI), or None until a window's worth of samples has arrived."""
@@ -79,12 +85,11 @@ class DisturbanceEstimator:
             return None
         t = np.array([s[0] for s in self.samples])
         v = np.array([s[1] for s in self.samples])
-        ending = np.array([s[2] for s in self.samples])
-        starting = np.array([s[3] for s in self.samples])
+        steps = np.array([s[2] for s in self.samples])
+        steps[0] = 0.0  # the oldest interval has left the window
         # the velocity the model predicts along the measured states (trapezoid of its rates
         # over each interval, the fin held over it)
-        steps = 0.5 * (starting[:-1] + ending[1:]) * np.diff(t)[:, None]
-        predicted = np.vstack([np.zeros((1, 3)), np.cumsum(steps, axis=0)])
+        predicted = np.cumsum(steps, axis=0)
         # what it misses grows at the disturbance's rate: the least-squares slope
         residual = v - predicted
         tc = t - t.mean()

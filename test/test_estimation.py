@@ -16,10 +16,9 @@ def fly(truth, model, seconds=4.0, sensor=None, window=3.0):
     estimates = []
     for k in range(int(seconds * 20) + 1):
         y = sim.measure()
-        fin = math.radians(-5.0 + 4.0 * math.sin(0.8 * y.stamp))
-        sim.set_fin(fin)
-        observer.add(y.stamp, y.state, sim.fin)
+        observer.add(y.stamp, y.state, sim.fin)  # the fin held up to now
         estimates.append(observer.estimate())
+        sim.set_fin(math.radians(-5.0 + 4.0 * math.sin(0.8 * y.stamp)))
         sim.advance((k + 1) / 20.0)
     return estimates
 

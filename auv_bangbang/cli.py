@@ -221,8 +221,12 @@ def _demo_guidance(args) -> dict:
         if not (math.isfinite(value) and value >= 0):
             raise CliError(f'--{name.replace("_", "-")} must be >= 0 s, got {value}')
     if args.replan_period <= 0:
-        raise CliError('--guidance replan needs --replan-period > 0')
-    return {'replan_period': args.replan_period, 'replan_freeze': args.replan_freeze}
+        raise CliError(f'--guidance {args.guidance} needs --replan-period > 0')
+    return {
+        'replan_period': args.replan_period,
+        'replan_freeze': args.replan_freeze,
+        'disturbance_observer': args.guidance == 'replan_observer',
+    }
 
 
 def _demo_truth(args) -> dict:
@@ -586,9 +590,10 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument(
         '--guidance',
         default='open_loop',
-        choices=['open_loop', 'replan'],
+        choices=['open_loop', 'replan', 'replan_observer'],
         help='open_loop: plan once, track (the paper, default); replan: planner_node replans '
-        'from the live state every --replan-period s',
+        'from the live state every --replan-period s; replan_observer: on the model plus the '
+        'disturbance it observes',
     )
     demo.add_argument(
         '--replan-period', type=float, default=2.0, help='s of mission time (default 2)'

@@ -30,6 +30,10 @@
   Replans plan the last arc ``final_arc_margin_deg`` inside the fin limit (the arrival pitch is
   decided there, and a saturated fin leaves the PID nothing to correct with);
   ``plan_fin_margin_deg`` plans every arc of every plan that far inside it.
+  With ``disturbance_observer`` replans plan on the model plus the disturbance accelerations
+  [u', w', q'] a :class:`~auv_bangbang.estimation.DisturbanceEstimator` sees in the last
+  ``observer_window`` s of odometry and fin commands (``auv/fin_cmd``, the fin held up to each
+  odometry); the estimate is in each replan's diagnostics.
 
 The solve runs in a worker process (:mod:`auv_bangbang.planning`), waited for in its own
 callback group under a multi-threaded executor, so odometry, parameter requests and diagnostics
@@ -53,9 +57,11 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
+from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
 from .auv_models import surfacing_problem
+from .estimation import DisturbanceEstimator
 from .planning import PLANNER_SEARCH, PlanWorker, ReplanRequest, SurfacingRequest
 from .replanning import final_arc_margin_deg, RecedingHorizon
 from .ros_common import (
@@ -107,6 +113,20 @@ PLANNER_PARAMS = MODEL_PARAMS + (
         'No replans in the last this many s before the planned surfacing.',
         0.0,
         600.0,
+    ),
+    Param(
+        'disturbance_observer',
+        False,
+        'Replans plan on the model plus the disturbance accelerations observed in the last '
+        'observer_window s of odometry and fin commands (auv/fin_cmd).',
+    ),
+    Param(
+        'observer_window',
+        3.0,
+        'Odometry the disturbance observer uses (s of mission time).',
+        0.2,
+        60.0,
+        read_only=True,
     ),
     Param(
         'final_arc_margin_deg',
@@ -234,6 +254,10 @@ class PlannerNode(Node):
         )
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(Odometry, 'auv/odom', self._on_odom, 10, callback_group=io_group)
+        # the disturbance observer: odometry and the fin held up to it (the latest command)
+        self.observer = DisturbanceEstimator(self.model, self.params['observer_window'])
+        self.fin = None
+        self.create_subscription(Float64, 'auv/fin_cmd', self._on_fin, 10, callback_group=io_group)
         self._warm_up()
         self.create_service(
             GetPlan,
@@ -291,7 +315,13 @@ class PlannerNode(Node):
     def _on_odom(self, msg: Odometry):
         with self.odom_lock:
             self.odom = msg
+            if self.fin is not None and self.params['disturbance_observer']:
+                self.observer.add(seconds(msg.header.stamp), odometry_state(msg), self.fin)
         self.odom_seen.set()
+
+    def _on_fin(self, msg: Float64):
+        if math.isfinite(msg.data):
+            self.fin = float(np.clip(msg.data, -self.model.fin_limit, self.model.fin_limit))
 
     def _request(self, x0, pitch_deg, depth, tolerance) -> SurfacingRequest:
         p = self.params.values
@@ -482,8 +512,14 @@ class PlannerNode(Node):
         started = time.perf_counter()
         old_stamp, arcs, controls, old_t_f = self.horizon.plan
         elapsed = self.horizon.elapsed(stamp)
+        base = replace(self.plan_job, start=tuple(float(v) for v in x0))
+        if self.params['disturbance_observer']:
+            with self.odom_lock:
+                estimate = self.observer.estimate()
+            if estimate is not None:
+                base = replace(base, disturbance=tuple(float(v) for v in estimate))
         job = ReplanRequest(
-            replace(self.plan_job, start=tuple(float(v) for v in x0)),
+            base,
             tuple(arcs),
             tuple(controls),
             elapsed,
@@ -497,6 +533,7 @@ class PlannerNode(Node):
             'elapsed': elapsed,
             'start_state': x0,
             'model': self.model.name,
+            'disturbance': list(base.disturbance),
         }
         try:
             result = self.worker.solve(job, timeout=self.params['time_budget'] + 30.0)

@@ -356,3 +356,31 @@ def test_a_request_storm_during_replanning_keeps_plans_in_order(tmp_path):
     assert replan_statuses(mission)
     stamps = path_stamps(mission)
     assert len(stamps) >= 8 and np.all(np.diff(stamps) > 0), stamps
+
+
+def test_replanning_on_the_observed_disturbance_over_topics(tmp_path):
+    # paper with 5 % more drag-induced pitch moment: the offline loop surfaces at 10.5 deg
+    # within 1.1 % of the vehicle's optimum (22.24 s) with the observer, at 17 deg without
+    with Mission(
+        'paper',
+        50.0,
+        rtf=5.0,
+        mode='feedforward_pid',
+        log_dir=str(tmp_path),
+        sim_parameters={'truth_constants': ['c3*1.05']},
+        planner_parameters={'replan_period': 2.0, 'disturbance_observer': True},
+        pid_parameters=CAMPAIGN_TRACKERS['paper'],
+    ) as mission:
+        mission.plan()
+        mission.go()
+        assert mission.wait_surfaced(sim_timeout=60.0)
+        summary = mission.summary()
+    done = [r for r in replan_statuses(mission) if r['level'] == DiagnosticStatus.OK]
+    assert len(done) >= 5
+    observed = [json.loads(r['disturbance']) for r in done]
+    assert any(abs(d[2]) > 1e-3 for d in observed)  # a pitch disturbance was seen
+    v = summary.values
+    assert v['surfaced'] and v['pitch_at_surface_deg'] == pytest.approx(10.0, abs=1.0)
+    # success as the campaigns count it: within 5 % of the vehicle's own optimum (over topics
+    # a replan lands a solve time after its stamp: 22.9-23.1 s measured, offline 22.49 s)
+    assert v['surfacing_time'] == pytest.approx(22.24, rel=0.05)

@@ -57,7 +57,8 @@ class CampaignConfig:
     A campaign's settings.  ``uncertainty`` u: every uncertain constant times an independent
     factor uniform in [1 - u, 1 + u]; ``current`` c: a vertical current uniform in [-c, c] m/s;
     ``noise``: ``none`` or ``default`` (:data:`~auv_bangbang.vehicle.DEFAULT_NOISE`);
-    ``latency`` (s) of the odometry; ``guidance``: the schemes flown on every draw.
+    ``latency`` (s) of the odometry; ``guidance``: the schemes flown on every draw;
+    ``tracker`` (mode, kp, ki, kd, reference_rate) flies those gains instead of tuning them.
     """
 
     model: str = 'paper'
@@ -70,6 +71,7 @@ class CampaignConfig:
     latency: float = 0.0
     guidance: tuple = ('open_loop',)
     target_pitch_deg: float = 10.0
+    tracker: Optional[tuple] = None  # (mode, kp, ki, kd, reference_rate): fixed gains, no tuning
 
     def __post_init__(self):
         from .auv_models import MODELS
@@ -110,6 +112,11 @@ class CampaignConfig:
             (
                 len(self.guidance) >= 1 and all(g in GUIDANCE for g in self.guidance),
                 f'guidance must be among {GUIDANCE}, got {list(self.guidance)}',
+            ),
+            (
+                self.tracker is None
+                or (len(self.tracker) == 5 and all(math.isfinite(v) for v in self.tracker[1:4])),
+                f'tracker must be (mode, kp, ki, kd, reference_rate), got {self.tracker}',
             ),
         ]
         for ok, message in checks:
@@ -160,7 +167,8 @@ def prepare_setup(config: CampaignConfig, seed: int = 0) -> tuple:
     Build the base mission setup and tune its controller once.
 
     (the base :class:`MissionSetup`, the tuning report): the controller is chosen and tuned once,
-    on the nominal plan from the nominal start, as the demo does (``--mode auto``).
+    on the nominal plan from the nominal start, as the demo does (``--mode auto``), unless the
+    config fixes the ``tracker``.
     """
     from .pid import choose_controller, Reference
 
@@ -180,6 +188,24 @@ def prepare_setup(config: CampaignConfig, seed: int = 0) -> tuple:
         switch_times=np.asarray([0.0, *plan['switch_times']]),
         fins=np.asarray(plan['controls']),
     )
+    if config.tracker is not None:
+        mode, kp, ki, kd, rate = config.tracker
+        tracker = TrackerSettings(
+            mode=mode,
+            kp=kp,
+            ki=ki,
+            kd=kd,
+            reference_rate=bool(rate),
+            control_rate=base.odom_rate,
+        )
+        report = {
+            'nominal_t_f': plan['t_f'],
+            'mode': mode,
+            'gains': {'kp': kp, 'ki': ki, 'kd': kd},
+            'reference_rate': bool(rate),
+            'ise': None,
+        }
+        return replace(base, tracker=tracker), report
     tuned = choose_controller(
         nominal, reference, start=nominal.start, seed=seed, control_period=1.0 / base.odom_rate
     )

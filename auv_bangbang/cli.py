@@ -40,7 +40,7 @@ class CliError(ValueError):
 
 
 #: Options whose value is a comma-separated vector (it may start with a minus sign).
-VECTOR_OPTIONS = ('--x0', '--current')
+VECTOR_OPTIONS = ('--x0', '--current', '--gains')
 
 
 def _parse_vector(text: str, option: str = '--x0') -> np.ndarray:
@@ -392,6 +392,16 @@ def _cmd_tune_pid(args) -> int:
     return 0 if tuned.success and tuned.ise <= runs['paper'].ise else 1
 
 
+def _campaign_tracker(args):
+    """Return the campaign's fixed controller (mode, kp, ki, kd, rate), or None: tune it."""
+    if args.gains is None:
+        return None
+    gains = _parse_vector(args.gains, '--gains')
+    if gains.size != 3:
+        raise CliError(f'--gains takes KP,KI,KD, got {args.gains!r}')
+    return (args.pid_mode, *(float(g) for g in gains), args.reference_rate == 'on')
+
+
 def _cmd_montecarlo(args) -> int:
     from .campaign import CampaignConfig, PITCH_TOLERANCE_DEG, run_campaign, TIME_TOLERANCE
 
@@ -409,6 +419,7 @@ def _cmd_montecarlo(args) -> int:
         noise=args.noise,
         latency=args.latency,
         guidance=tuple(args.guidance),
+        tracker=_campaign_tracker(args),
     )
     bar = None
     if not args.quiet:
@@ -673,6 +684,23 @@ def build_parser() -> argparse.ArgumentParser:
         help='guidance schemes, each flown on the same draws (default open_loop): open_loop '
         '(plan once, track), replan (replan every 2 s from the measured state), '
         'replan_observer (replan on the model plus the observed disturbance)',
+    )
+    mc.add_argument(
+        '--gains',
+        metavar='KP,KI,KD',
+        help='fly these PID gains instead of tuning them on the nominal plan',
+    )
+    mc.add_argument(
+        '--pid-mode',
+        default='feedforward_pid',
+        choices=['pid', 'feedforward', 'feedforward_pid'],
+        help='controller of --gains (default feedforward_pid)',
+    )
+    mc.add_argument(
+        '--reference-rate',
+        default='on',
+        choices=['on', 'off'],
+        help="with --gains: the derivative includes the plan's pitch rate (default on)",
     )
     mc.add_argument('--workers', type=int, help='local process pool size (default: all cores)')
     mc.add_argument(

@@ -2,9 +2,16 @@
 
 from dataclasses import replace
 import json
+import math
 
 from auv_bangbang.auv_models import make_model
-from auv_bangbang.campaign import CampaignConfig, draw_runs, run_campaign, summarize
+from auv_bangbang.campaign import (
+    CampaignConfig,
+    draw_runs,
+    prepare_setup,
+    run_campaign,
+    summarize,
+)
 from auv_bangbang.cli import main as cli_main
 from auv_bangbang.closed_loop import fly_mission, MissionSetup, planner_request, truth_model
 from auv_bangbang.planning import solve_surfacing
@@ -249,3 +256,21 @@ def test_the_command_offers_every_guidance_the_loop_flies():
     for guidance in GUIDANCE:
         args = parser.parse_args(['montecarlo', '--guidance', 'open_loop', guidance])
         assert args.guidance == ['open_loop', guidance]
+
+
+def test_a_campaign_can_fly_given_gains_instead_of_tuning(capsys):
+    config = CampaignConfig(
+        model='paper', runs=1, tracker=('feedforward_pid', -3.0, 0.0, 0.0, True)
+    )
+    base, report = prepare_setup(config)
+    assert (base.tracker.mode, base.tracker.kp, base.tracker.ki, base.tracker.kd) == (
+        'feedforward_pid',
+        -3.0,
+        0.0,
+        0.0,
+    )
+    assert report['gains'] == {'kp': -3.0, 'ki': 0.0, 'kd': 0.0} and report['ise'] is None
+    with pytest.raises(ValueError, match='tracker'):
+        CampaignConfig(tracker=('pid', math.nan, 0.0, 0.0, True))
+    assert cli_main(['montecarlo', '--gains', '-3,0', '--runs', '1']) == 2
+    assert '--gains takes KP,KI,KD' in capsys.readouterr().err

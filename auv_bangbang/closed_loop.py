@@ -38,7 +38,7 @@ from .planning import (
     solve_surfacing,
     SurfacingRequest,
 )
-from .replanning import final_arc_margin_deg, RecedingHorizon
+from .replanning import fallback_options, final_arc_margin_deg, RecedingHorizon
 from .tracking import PitchTracker, TrackerSettings
 from .vehicle import SensorModel, TruthSimulator
 
@@ -205,6 +205,9 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
             replans += 1
             _, arcs, controls, _ = horizon.plan
             request = planner_request(setup, y.state)
+            request = replace(
+                request, options=fallback_options(request.options, setup.replan_period)
+            )
             estimate = None if observer is None else observer.estimate()
             if estimate is not None:
                 request = replace(request, disturbance=tuple(float(v) for v in estimate))

@@ -45,6 +45,9 @@ class DisturbanceEstimator:
         self.window = float(window)
         self.limit = np.asarray(limit, dtype=float)
         self.samples: deque = deque()
+        # compile the model's pointwise form for calls from Python now (about 0.6 s), not on
+        # the first odometry of a mission
+        self._rates(self.model.start, 0.0)
 
     def reset(self) -> None:
         """Forget every sample."""
@@ -80,8 +83,9 @@ class DisturbanceEstimator:
         return rate[:3]
 
     def estimate(self) -> Optional[np.ndarray]:
-        """Return [u', w', q'] (SI), or None until a window's worth of samples has arrived."""
-        if len(self.samples) < 3 or self.samples[-1][0] - self.samples[0][0] < self.window - 1e-6:
+        """Return [u', w', q'] (SI), or None until samples span 3/4 of the window."""
+        span = self.samples[-1][0] - self.samples[0][0] if self.samples else 0.0
+        if len(self.samples) < 3 or span < 0.75 * self.window:  # (a lost sample leaves a gap)
             return None
         t = np.array([s[0] for s in self.samples])
         v = np.array([s[1] for s in self.samples])

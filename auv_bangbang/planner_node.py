@@ -20,9 +20,10 @@
   plan asked for from the live state becomes the plan in force.  Every ``replan_period`` s of
   mission time (odometry stamps) it is replanned from the latest odometry, warm-started from the
   plan in force with the request's target (:func:`~auv_bangbang.replanning.replan_surfacing`,
-  the configured search as fallback), until ``replan_freeze`` s before the planned surfacing or
-  the surface.  A new plan is published on the latched topics, stamped with its odometry's
-  time; a failed replan keeps the plan in force and says why.  Each replan is reported on
+  the configured search as fallback, its budget cut to the period), until ``replan_freeze`` s
+  before the planned surfacing or the surface.  A new plan is published on the latched topics,
+  stamped with its odometry's time; a failed replan keeps the plan in force and says why.
+  Each replan is reported on
   ``/diagnostics`` (status ``planner_node receding horizon``: method, solve time, t_f, how far
   the planned surfacing moved).  A plan from a given pose is a what-if: it ends replanning.
   Service requests and replans are served one at a time, so plan stamps never go back.
@@ -53,6 +54,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry, Path
 from nav_msgs.srv import GetPlan
 import numpy as np
+import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import MultiThreadedExecutor
@@ -62,8 +64,9 @@ from trajectory_msgs.msg import JointTrajectory
 
 from .auv_models import surfacing_problem
 from .estimation import DisturbanceEstimator
+from .node_main import stop_requested
 from .planning import PLANNER_SEARCH, PlanWorker, ReplanRequest, SurfacingRequest
-from .replanning import final_arc_margin_deg, RecedingHorizon
+from .replanning import fallback_options, final_arc_margin_deg, RecedingHorizon
 from .ros_common import (
     diagnostic_array,
     ERROR,
@@ -119,6 +122,7 @@ PLANNER_PARAMS = MODEL_PARAMS + (
         False,
         'Replans plan on the model plus the disturbance accelerations observed in the last '
         'observer_window s of odometry and fin commands (auv/fin_cmd).',
+        read_only=True,
     ),
     Param(
         'observer_window',
@@ -255,9 +259,12 @@ class PlannerNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(Odometry, 'auv/odom', self._on_odom, 10, callback_group=io_group)
         # the disturbance observer: odometry and the fin held up to it (the latest command)
-        self.observer = DisturbanceEstimator(self.model, self.params['observer_window'])
-        self.fin = None
-        self.create_subscription(Float64, 'auv/fin_cmd', self._on_fin, 10, callback_group=io_group)
+        self.observer, self.fin = None, None
+        if self.params['disturbance_observer']:
+            self.observer = DisturbanceEstimator(self.model, self.params['observer_window'])
+            self.create_subscription(
+                Float64, 'auv/fin_cmd', self._on_fin, 10, callback_group=io_group
+            )
         self._warm_up()
         self.create_service(
             GetPlan,
@@ -315,7 +322,7 @@ class PlannerNode(Node):
     def _on_odom(self, msg: Odometry):
         with self.odom_lock:
             self.odom = msg
-            if self.fin is not None and self.params['disturbance_observer']:
+            if self.observer is not None and self.fin is not None:
                 self.observer.add(seconds(msg.header.stamp), odometry_state(msg), self.fin)
         self.odom_seen.set()
 
@@ -501,10 +508,15 @@ class PlannerNode(Node):
             try:
                 self._replan(x0, stamp)
             except Exception as exc:  # noqa: BLE001 - the node must survive any replan
+                if self._stopping():
+                    return  # shut down during the replan: nothing to report
                 self.get_logger().error(f'replan {self.replans} failed unexpectedly: {exc!r}')
                 self._diagnose(
                     ERROR, f'internal error: {exc!r}', {'replan': self.replans}, REPLAN_STATUS
                 )
+
+    def _stopping(self) -> bool:
+        return stop_requested() or not rclpy.ok(context=self.context)
 
     def _replan(self, x0, stamp: float):
         """Replan the plan in force from odometry ``x0`` stamped ``stamp``; publish or keep."""
@@ -512,8 +524,12 @@ class PlannerNode(Node):
         started = time.perf_counter()
         old_stamp, arcs, controls, old_t_f = self.horizon.plan
         elapsed = self.horizon.elapsed(stamp)
-        base = replace(self.plan_job, start=tuple(float(v) for v in x0))
-        if self.params['disturbance_observer']:
+        base = replace(
+            self.plan_job,
+            start=tuple(float(v) for v in x0),
+            options=fallback_options(self.plan_job.options, self.horizon.period),
+        )
+        if self.observer is not None:
             with self.odom_lock:
                 estimate = self.observer.estimate()
             if estimate is not None:
@@ -540,6 +556,8 @@ class PlannerNode(Node):
             reason = None if result['success'] else result['message']
         except RuntimeError as exc:
             result, reason = {}, str(exc)
+        if self._stopping():
+            return  # the worker went down with the node
         values['solve_time'] = time.perf_counter() - started
         if reason is not None:
             message = f'replan {self.replans} failed, the plan in force stays: {reason}'

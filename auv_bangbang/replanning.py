@@ -32,6 +32,7 @@ __all__ = [
     'RecedingHorizon',
     'FINAL_ARC_MARGIN_DEG',
     'final_arc_margin_deg',
+    'fallback_options',
 ]
 
 #: the final-arc margin each model replans with by default (deg).  Measured on nominal missions
@@ -39,6 +40,18 @@ __all__ = [
 #: 4 s of full fin) and within 0.1 deg with 1 deg, for 0.1 % in time; the paper's last arc is
 #: 15 s long, so the same margin costs it 3.5 % in time, and it arrives within 0.1 deg without.
 FINAL_ARC_MARGIN_DEG = {'paper': 0.0, 'remus100': 1.0}
+
+
+def fallback_options(options: dict, period: float) -> dict:
+    """
+    Return the global search options a replan falls back to.
+
+    Its time budget is cut to the replan period (at least 1 s): a search that outlasts the
+    period answers for a state long gone, while the plan in force flies on.
+    """
+    budget = options.get('time_budget')
+    cut = max(1.0, float(period))
+    return {**options, 'time_budget': cut if budget is None else min(float(budget), cut)}
 
 
 def final_arc_margin_deg(model_name: str, value: Optional[float] = None) -> float:

@@ -28,7 +28,7 @@ def test_a_known_disturbance_is_recovered(name):
     model = make_model(name)
     disturbance = np.array([0.01, -0.02, 0.004])  # m/s^2, m/s^2, rad/s^2
     estimates = fly(model.with_disturbance(*disturbance), model)
-    assert estimates[0] is None and estimates[40] is None  # the window is not full yet
+    assert estimates[0] is None and estimates[40] is None  # the window is not filled yet
     np.testing.assert_allclose(estimates[-1], disturbance, rtol=0.02, atol=2e-4)
     # the model itself shows none
     np.testing.assert_allclose(fly(model, model)[-1], 0.0, atol=2e-4)

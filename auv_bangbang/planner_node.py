@@ -56,7 +56,6 @@ from nav_msgs.srv import GetPlan
 import numpy as np
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.clock import Clock, ClockType
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import Float64
@@ -272,10 +271,9 @@ class PlannerNode(Node):
             self._on_request,
             callback_group=plan_group,
         )
-        # replans are checked on wall time, due on mission time (odometry stamps)
-        self.create_timer(
-            0.02, self._on_replan_timer, plan_group, clock=Clock(clock_type=ClockType.STEADY_TIME)
-        )
+        # replans are due on mission time (odometry stamps): the odometry callback wakes the
+        # replan callback, which runs with the requests (one solve at a time)
+        self.replan_wake = self.create_guard_condition(self._on_replan_due, plan_group)
         self.get_logger().info(
             f'planning for model {self.model.name} ({self.model.description}); '
             'service auv/plan_surfacing ready'
@@ -325,6 +323,8 @@ class PlannerNode(Node):
             if self.observer is not None and self.fin is not None:
                 self.observer.add(seconds(msg.header.stamp), odometry_state(msg), self.fin)
         self.odom_seen.set()
+        if self._replan_due(msg):
+            self.replan_wake.trigger()
 
     def _on_fin(self, msg: Float64):
         if math.isfinite(msg.data):
@@ -490,30 +490,34 @@ class PlannerNode(Node):
         return path
 
     # ---- receding horizon -----------------------------------------------------------------
-    def _on_replan_timer(self):
+    def _replan_due(self, odom) -> bool:
+        """Whether the plan in force is due a replan from odometry ``odom``."""
         horizon = self.horizon
         horizon.period = self.params['replan_period']
         horizon.freeze = self.params['replan_freeze']
-        if horizon.plan is None or horizon.period <= 0:
-            return
+        plan = horizon.plan
+        if plan is None or horizon.period <= 0:
+            return False
+        x0, stamp = odometry_state(odom), seconds(odom.header.stamp)
+        return bool(np.all(np.isfinite(x0)) and stamp > plan[0] and horizon.due(stamp, x0[5]))
+
+    def _on_replan_due(self):
         with self.odom_lock:
             odom = self.odom
-        if odom is None:
-            return
+        if odom is None or not self._replan_due(odom):
+            return  # (woken twice for one replan, or the plan changed meanwhile)
+        horizon = self.horizon
         x0, stamp = odometry_state(odom), seconds(odom.header.stamp)
-        if not np.all(np.isfinite(x0)) or stamp <= horizon.plan[0]:
-            return
-        if horizon.due(stamp, x0[5]):
-            horizon.attempted(stamp)
-            try:
-                self._replan(x0, stamp)
-            except Exception as exc:  # noqa: BLE001 - the node must survive any replan
-                if self._stopping():
-                    return  # shut down during the replan: nothing to report
-                self.get_logger().error(f'replan {self.replans} failed unexpectedly: {exc!r}')
-                self._diagnose(
-                    ERROR, f'internal error: {exc!r}', {'replan': self.replans}, REPLAN_STATUS
-                )
+        horizon.attempted(stamp)
+        try:
+            self._replan(x0, stamp)
+        except Exception as exc:  # noqa: BLE001 - the node must survive any replan
+            if self._stopping():
+                return  # shut down during the replan: nothing to report
+            self.get_logger().error(f'replan {self.replans} failed unexpectedly: {exc!r}')
+            self._diagnose(
+                ERROR, f'internal error: {exc!r}', {'replan': self.replans}, REPLAN_STATUS
+            )
 
     def _stopping(self) -> bool:
         return stop_requested() or not rclpy.ok(context=self.context)

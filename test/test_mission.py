@@ -392,9 +392,9 @@ def test_replanning_on_the_observed_disturbance_over_topics(tmp_path):
     table = make_model('paper').params['table']
     expected = 0.05 * table[2][2] * 6.9**1.86
     observed = np.median([d[2] for d in estimates])
-    # (coarse: over topics a fin command can reach the planner after the next odometry, so some
-    # samples pair with the wrong fin; 0.5-1.0 of it measured, offline 1.0)
-    assert 0.25 * expected < observed < 2.0 * expected
+    # (over topics a fin command can reach the planner after the next odometry, so some samples
+    # pair with the wrong fin: 0.64-1.13 of it measured, offline 1.0)
+    assert 0.5 * expected < observed < 1.5 * expected
     assert summary.values['surfaced']
-    # (the arrival over topics varies with when each replan lands: 10.0-16 deg measured, so the
-    # figure to compare is the offline one, test_campaign.py)
+    # (the arrival over topics varies with when each replan lands: 10.5-12.2 deg measured, so
+    # the figure to compare is the offline one, test_campaign.py)

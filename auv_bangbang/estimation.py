@@ -45,8 +45,7 @@ class DisturbanceEstimator:
         self.window = float(window)
         self.limit = np.asarray(limit, dtype=float)
         self.samples: deque = deque()
-        # compile the model's pointwise form for calls from Python now (about 0.6 s), not on
-        # the first odometry of a mission
+        # load (or compile) the model's kernels now, not on the first odometry of a mission
         self._rates(self.model.start, 0.0)
 
     def reset(self) -> None:
@@ -78,9 +77,7 @@ class DisturbanceEstimator:
             self.samples.popleft()
 
     def _rates(self, state, fin: float) -> np.ndarray:
-        rate = np.empty(6)
-        self.model.dynamics.pointwise(state, float(fin), rate, self.model.dynamics.params)
-        return rate[:3]
+        return self.model.dynamics(state.reshape(1, -1), float(fin))[0, :3]
 
     def estimate(self) -> Optional[np.ndarray]:
         """Return [u', w', q'] (SI), or None until samples span 3/4 of the window."""

@@ -24,6 +24,8 @@ from scipy.integrate import solve_ivp
 try:  # numba is a pinned dependency, but the package still works without it.
     import numba
     from numba.core.registry import CPUDispatcher
+
+    from .kernels import kernels_for
 except ImportError:  # pragma: no cover - exercised only without numba
     numba = None
     CPUDispatcher = ()
@@ -232,7 +234,8 @@ def _propagate_pointwise(
     return x_final, violation, last
 
 
-_propagate_compiled = numba.njit(cache=False, nogil=True)(_propagate_pointwise) if numba else None
+#: The generic kernels, inlined into each right-hand side's own kernels (:mod:`.kernels`).
+propagate_inline = numba.njit(inline='always')(_propagate_pointwise) if numba else None
 
 
 def _rk4_steps_pointwise(rhs, p, x0, u, h, n_steps):
@@ -252,7 +255,7 @@ def _rk4_steps_pointwise(rhs, p, x0, u, h, n_steps):
     return out
 
 
-_rk4_steps_compiled = numba.njit(cache=False, nogil=True)(_rk4_steps_pointwise) if numba else None
+rk4_steps_inline = numba.njit(inline='always')(_rk4_steps_pointwise) if numba else None
 
 
 def rk4_steps(dynamics, x0, u: float, step: float, n_steps: int) -> np.ndarray:
@@ -265,8 +268,8 @@ def rk4_steps(dynamics, x0, u: float, step: float, n_steps: int) -> np.ndarray:
     x0 = np.ascontiguousarray(x0, dtype=float).reshape(-1)
     with np.errstate(all='ignore'):
         if is_compiled(dynamics):
-            return _rk4_steps_compiled(
-                dynamics.pointwise, dynamics.params, x0, float(u), float(step), int(n_steps)
+            return kernels_for(dynamics.pointwise).rk4_steps(
+                dynamics.params, x0, float(u), float(step), int(n_steps)
             )
         out = np.empty((int(n_steps) + 1, x0.size))
         x = x0.copy()
@@ -314,7 +317,7 @@ class CompiledDynamics:
             for b in range(x.shape[0]):
                 self.pointwise(x[b], u, out[b], self.params)
             return out
-        return _batch_compiled(self.pointwise, self.params, x, float(u))
+        return kernels_for(self.pointwise).batch(self.params, x, float(u))
 
 
 def _batch(rhs, p, x, u):
@@ -324,7 +327,7 @@ def _batch(rhs, p, x, u):
     return out
 
 
-_batch_compiled = numba.njit(cache=False)(_batch) if numba else None
+batch_inline = numba.njit(inline='always')(_batch) if numba else None
 
 
 def compiled_dynamics(pointwise) -> CompiledDynamics:
@@ -365,7 +368,7 @@ def propagate_batch(
         raise ValueError(
             f'{problem.name}: {zeta.shape[1]} arc durations for {controls.size} controls'
         )
-    lower, upper = problem.path_bound_arrays()
+    lower, upper, target, weights = problem.integration_arrays
     args = (
         problem.x0,
         zeta,
@@ -376,14 +379,15 @@ def propagate_batch(
         problem.has_path_bounds,
         bool(shared_steps),
         bool(free_last),
-        problem.target_filled,
-        problem.constrained_mask.astype(float),
+        target,
+        weights,
         float(penalty),
         penalty_form == 'norm',
     )
+    if is_compiled(problem.dynamics):  # (compiled code raises no floating-point warnings)
+        kernel = kernels_for(problem.dynamics.pointwise).propagate
+        return kernel(problem.dynamics.params, *args)
     with np.errstate(all='ignore'):
-        if is_compiled(problem.dynamics):
-            return _propagate_compiled(problem.dynamics.pointwise, problem.dynamics.params, *args)
         return _propagate_batched(problem.dynamics, *args)
 
 

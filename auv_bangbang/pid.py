@@ -36,6 +36,8 @@ from .ipso import as_generator, ipso_minimize
 
 try:
     import numba
+
+    from .kernels import kernels_for
 except ImportError:  # pragma: no cover
     numba = None
 
@@ -86,7 +88,7 @@ def _pid_update(mem, e, meas, ff, dt, kp, ki, kd, limit, tau, ref_rate):
     return out
 
 
-_pid_update_compiled = numba.njit(cache=False)(_pid_update) if numba else _pid_update
+_pid_update_compiled = numba.njit(cache=True)(_pid_update) if numba else _pid_update
 
 
 @dataclass
@@ -268,7 +270,8 @@ def _closed_loop(
     return ise, worst, traj
 
 
-_closed_loop_compiled = numba.njit(cache=False, nogil=True)(_closed_loop) if numba else None
+#: The generic closed loop, inlined into each right-hand side's own kernel (:mod:`.kernels`).
+closed_loop_inline = numba.njit(inline='always')(_closed_loop) if numba else None
 
 
 @dataclass(frozen=True)
@@ -338,8 +341,7 @@ def _run(
     substeps = max(1, int(np.ceil(period / step - 1e-9)))
     gains = np.ascontiguousarray(np.atleast_2d(gains), dtype=float)
     with np.errstate(all='ignore'):
-        return _closed_loop_compiled(
-            model.dynamics.pointwise,
+        return kernels_for(model.dynamics.pointwise).closed_loop(
             model.dynamics.params,
             x0,
             ref_pitch,

@@ -11,6 +11,7 @@ switch structure (number of switches, first control level).
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from typing import Callable, Optional, Sequence
 
 import numpy as np
@@ -161,6 +162,15 @@ class BangBangProblem:
     @property
     def has_path_bounds(self) -> bool:
         return bool(self.path_lower) or bool(self.path_upper)
+
+    @cached_property
+    def integration_arrays(self) -> tuple:
+        """(lower, upper, target_filled, weights) for the integrators, read-only, computed once."""
+        weights = self.constrained_mask.astype(float)
+        arrays = (*self.path_bound_arrays(), self.target_filled, weights)
+        for a in arrays:
+            a.setflags(write=False)
+        return arrays
 
     def controls(self, n_switches: int, first_sign: int) -> np.ndarray:
         """Control level of each of the ``n_switches + 1`` arcs, alternating."""

@@ -264,7 +264,6 @@ class PlannerNode(Node):
             self.create_subscription(
                 Float64, 'auv/fin_cmd', self._on_fin, 10, callback_group=io_group
             )
-        self._warm_up()
         self.create_service(
             GetPlan,
             'auv/plan_surfacing',
@@ -274,6 +273,7 @@ class PlannerNode(Node):
         # replans are due on mission time (odometry stamps): the odometry callback wakes the
         # replan callback, which runs with the requests (one solve at a time)
         self.replan_wake = self.create_guard_condition(self._on_replan_due, plan_group)
+        self._warm_up()  # last: a constructor stopped before it leaves no worker behind
         self.get_logger().info(
             f'planning for model {self.model.name} ({self.model.description}); '
             'service auv/plan_surfacing ready'
@@ -295,10 +295,11 @@ class PlannerNode(Node):
             raise ValueError(f'first_signs must list -1 and/or 1 once each, got {signs}')
 
     def _warm_up(self):
-        """Start the solver process and compile its integrators now, not on the first request."""
+        """Start the solver process and load its kernels now, not on the first request."""
         self.worker = PlanWorker()
+        started = time.perf_counter()
         try:
-            seconds_taken = self.worker.warm_up(
+            warming = self.worker.warm_up(
                 self._request(
                     self.model.start,
                     self.params['target_pitch_deg'],
@@ -309,9 +310,17 @@ class PlannerNode(Node):
         except BaseException:  # stopped (Ctrl-C) or failed while starting: no worker left behind
             self.worker.shutdown(force=True)
             raise
-        self.get_logger().info(
-            f'solver process ready, integrators compiled in {seconds_taken:.1f} s'
-        )
+        logger = self.get_logger()
+
+        def report(future):  # (in the worker's manager thread; requests wait behind it)
+            if future.cancelled():
+                return
+            if future.exception() is not None:
+                logger.error(f'solver process failed to start: {future.exception()!r}')
+            else:
+                logger.info(f'solver process ready in {time.perf_counter() - started:.1f} s')
+
+        warming.add_done_callback(report)
 
     def destroy_node(self):
         self.worker.shutdown()

@@ -230,6 +230,7 @@ class PlanWorker:
     def __init__(self):
         self._pool = None
         self._busy = False
+        self._warming = None
         self._start()
 
     def _start(self):
@@ -240,9 +241,12 @@ class PlanWorker:
             initializer=_ignore_interrupts,
         )
 
-    def warm_up(self, request: SurfacingRequest, timeout: float = 300.0) -> float:
-        """Compile the integrators in the worker with a tiny solve; returns the seconds taken."""
-        started = time.perf_counter()
+    def warm_up(self, request: SurfacingRequest):
+        """
+        Start the worker and load its kernels with a tiny solve; return its Future at once.
+
+        Requests solved meanwhile wait behind it in the worker (one process, first come).
+        """
         tiny = {
             'max_iterations': 1,
             'n_screen': 1,
@@ -252,8 +256,8 @@ class PlanWorker:
             'first_signs': (1,),
             'n_particles': 2,
         }
-        self.solve(SurfacingRequest(**{**asdict(request), 'options': tiny}), timeout)
-        return time.perf_counter() - started
+        self._warming = self._submit(SurfacingRequest(**{**asdict(request), 'options': tiny}))
+        return self._warming
 
     def _submit(self, request):
         # a Ctrl-C reaches the whole process group: the worker (started by the first submit) is
@@ -284,7 +288,8 @@ class PlanWorker:
         """Stop the worker: at once when ``force`` or a solve is running, else cleanly."""
         if self._pool is None:
             return
-        if force or self._busy:
+        warming = self._warming is not None and not self._warming.done()
+        if force or self._busy or warming:
             for process in list(getattr(self._pool, '_processes', {}).values()):
                 if process.is_alive():
                     process.kill()

@@ -23,8 +23,10 @@ IPSO then SLSQP, minimising ISE = integral of e(t)^2 over the plan (Eq. 20).
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 import math
+import os
 from typing import Optional
 
 import numpy as np
@@ -465,12 +467,16 @@ def tune_pid(
     reference_rate: bool = True,
     seed=None,
     rng: Optional[np.random.Generator] = None,
+    swarm_step: Optional[float] = 0.025,
 ) -> PIDTuningResult:
     """
     Tune the PID gains to minimise ISE.
 
     Gains minimising ISE: IPSO over the gain box (paper: swarm 30, c1 = c2 = 2.1,
     [-1000, 0]^3), then SLSQP from the swarm's best.  ``seed`` or ``rng`` makes it reproducible.
+    The swarm integrates the loop with steps of about ``swarm_step`` s (None: ``step``), five
+    times cheaper than ``step`` and the same ISE within the spread between seeds; SLSQP and
+    the reported ISE use ``step``.
     """
     lower = np.array([b[0] for b in bounds], dtype=float)
     upper = np.array([b[1] for b in bounds], dtype=float)
@@ -487,14 +493,17 @@ def tune_pid(
     }
     nfev = 0
 
-    def objective(gains):
+    def objective(gains, step=step):
         nonlocal nfev
         nfev += len(gains)
-        return tracking_cost(model, reference, gains, **kwargs)[0]
+        return tracking_cost(model, reference, gains, **{**kwargs, 'step': step})[0]
 
     generator = as_generator(rng if rng is not None else seed)
+    coarse = step
+    if swarm_step is not None and swarm_step > step:  # a whole number of steps a period
+        coarse = control_period / max(1, round(control_period / swarm_step))
     swarm = ipso_minimize(
-        objective,
+        lambda gains: objective(gains, coarse),
         lower,
         upper,
         n_particles=n_particles,
@@ -561,38 +570,43 @@ def choose_controller(
     """
     target_pitch = math.degrees(float(reference.pitch[-1]))
     t_f = reference.final_time
-    candidates = []
-    for mode in modes:
-        for rate in (True, False):
-            tuned = tune_pid(
-                model,
-                reference,
-                start=start,
-                mode=mode,
-                seed=seed,
-                control_period=control_period,
-                delayed=delayed,
-                reference_rate=rate,
-                max_iterations=max_iterations,
-            )
-            run = simulate_tracking(
-                model,
-                reference,
-                tuned.x,
-                start=start,
-                mode=mode,
-                control_period=control_period,
-                delayed=delayed,
-                reference_rate=rate,
-                extra_time=10.0,
-            )
-            hit = run.surfacing()
-            miss = (
-                (abs(math.degrees(hit[1][3]) - target_pitch) + 10.0 * abs(hit[0] - t_f) / t_f)
-                if hit
-                else math.inf
-            )
-            candidates.append((miss, tuned.ise, tuned))
+
+    def candidate(mode, rate):
+        tuned = tune_pid(
+            model,
+            reference,
+            start=start,
+            mode=mode,
+            seed=seed,
+            control_period=control_period,
+            delayed=delayed,
+            reference_rate=rate,
+            max_iterations=max_iterations,
+        )
+        run = simulate_tracking(
+            model,
+            reference,
+            tuned.x,
+            start=start,
+            mode=mode,
+            control_period=control_period,
+            delayed=delayed,
+            reference_rate=rate,
+            extra_time=10.0,
+        )
+        hit = run.surfacing()
+        miss = (
+            (abs(math.degrees(hit[1][3]) - target_pitch) + 10.0 * abs(hit[0] - t_f) / t_f)
+            if hit
+            else math.inf
+        )
+        return miss, tuned.ise, tuned
+
+    # the variants are independent and the closed loop runs without the interpreter lock:
+    # one thread per core, the same answers as one after the other
+    variants = [(mode, rate) for mode in modes for rate in (True, False)]
+    with ThreadPoolExecutor(max_workers=max(1, min(len(variants), os.cpu_count() or 1))) as pool:
+        candidates = list(pool.map(lambda v: candidate(*v), variants))
     miss, _, best = min(candidates, key=lambda c: (c[0], c[1]))
     best.miss = miss
     best.candidates = [(c[2].mode, c[2].reference_rate, c[0], c[1]) for c in candidates]

@@ -102,7 +102,8 @@ def main():
     for i, node in enumerate(READY):
         times = [node_ready_time(node, 150 + i) for _ in range(args.repeats + 1)]
         rows.append((f'{node} ready', times))
-    print(f'fresh processes, kernel cache {cache} (first run {"cold" if args.cold else "as found"})')
+    state = 'cold' if args.cold else 'as found'
+    print(f'fresh processes, kernel cache {cache} (first run {state})')
     print('| process | first run (s) | then, median (s) |')
     print('|---|---|---|')
     for name, times in rows:

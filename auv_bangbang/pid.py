@@ -467,16 +467,18 @@ def tune_pid(
     reference_rate: bool = True,
     seed=None,
     rng: Optional[np.random.Generator] = None,
-    swarm_step: Optional[float] = 0.025,
+    swarm_step: Optional[float] = None,
 ) -> PIDTuningResult:
     """
     Tune the PID gains to minimise ISE.
 
     Gains minimising ISE: IPSO over the gain box (paper: swarm 30, c1 = c2 = 2.1,
     [-1000, 0]^3), then SLSQP from the swarm's best.  ``seed`` or ``rng`` makes it reproducible.
-    The swarm integrates the loop with steps of about ``swarm_step`` s (None: ``step``), five
-    times cheaper than ``step`` and the same ISE within the spread between seeds; SLSQP and
-    the reported ISE use ``step``.
+    With ``swarm_step`` (s, e.g. 0.025) the swarm integrates the loop with steps of about that
+    much: five times cheaper than ``step``, and on ``paper`` the same ISE within the spread
+    between seeds; where its best ISE differs from the one at ``step`` by more than 5 % (a stiff
+    loop, as on ``remus100``) the swarm runs again at ``step``.  SLSQP and the reported ISE use
+    ``step``.  The default (None) tunes at ``step`` throughout.
     """
     lower = np.array([b[0] for b in bounds], dtype=float)
     upper = np.array([b[1] for b in bounds], dtype=float)
@@ -502,18 +504,30 @@ def tune_pid(
     coarse = step
     if swarm_step is not None and swarm_step > step:  # a whole number of steps a period
         coarse = control_period / max(1, round(control_period / swarm_step))
-    swarm = ipso_minimize(
-        lambda gains: objective(gains, coarse),
-        lower,
-        upper,
-        n_particles=n_particles,
-        c1=c1,
-        c2=c2,
-        max_iterations=max_iterations,
-        stall_tol=stall_tol,
-        stall_iterations=stall_iterations,
-        rng=generator,
-    )
+    seed_state = generator.bit_generator.state
+
+    def run_swarm(integration_step):
+        generator.bit_generator.state = seed_state  # the same swarm for either step
+        return ipso_minimize(
+            lambda gains: objective(gains, integration_step),
+            lower,
+            upper,
+            n_particles=n_particles,
+            c1=c1,
+            c2=c2,
+            max_iterations=max_iterations,
+            stall_tol=stall_tol,
+            stall_iterations=stall_iterations,
+            rng=generator,
+        )
+
+    swarm = run_swarm(coarse)
+    if coarse != step:
+        # the coarse loop is trusted only where it agrees with the accurate one (a stiff
+        # closed loop, as on remus100, does not): else the swarm runs again at ``step``
+        accurate = float(objective(swarm.x[None, :])[0])
+        if not abs(accurate - swarm.fun) <= 0.05 * abs(accurate):
+            swarm = run_swarm(step)
     scale = upper - lower
 
     def scaled(z):  # SLSQP on gains scaled to [0, 1]: the box is 1000 wide

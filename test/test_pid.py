@@ -105,3 +105,20 @@ def test_tune_pid_command_line(tmp_path, capsys):
     params = yaml.safe_load(out.read_text())['pid_node']['ros__parameters']
     assert params['kp'] == report['gains']['kp'] and params['mode'] == 'pid'
     assert cli_main(['tune-pid', '--depth', 'nan']) == 2
+
+
+def test_a_coarse_swarm_step_reports_the_accurate_ise_or_falls_back(paper_plan):
+    model, reference, _ = paper_plan
+    fine = tune_pid(model, reference, mode='feedforward_pid', seed=0, max_iterations=40)
+    coarse = tune_pid(
+        model, reference, mode='feedforward_pid', seed=0, max_iterations=40, swarm_step=0.025
+    )
+    # the reported ISE is the accurate loop's (step 0.005 s), whatever the swarm integrated
+    accurate = tracking_cost(model, reference, coarse.x[None, :], mode='feedforward_pid')[0][0]
+    assert coarse.ise == accurate
+    # where the coarse loop's best ISE disagrees with the accurate loop's, the swarm ran again
+    # at the accurate step: the same gains as tuning at that step throughout
+    if coarse.nfev > fine.nfev:
+        assert coarse.gains == fine.gains and coarse.ise == fine.ise
+    else:
+        assert coarse.ise < 1.5 * fine.ise

@@ -56,6 +56,7 @@ from nav_msgs.srv import GetPlan
 import numpy as np
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import Float64
@@ -271,8 +272,13 @@ class PlannerNode(Node):
             callback_group=plan_group,
         )
         # replans are due on mission time (odometry stamps): the odometry callback wakes the
-        # replan callback, which runs with the requests (one solve at a time)
+        # replan callback, which runs with the requests (one solve at a time); a slow wall-clock
+        # check backs the wake up (a replan is never more than 0.5 s late), cheaply: a fast timer
+        # would starve the odometry callbacks
         self.replan_wake = self.create_guard_condition(self._on_replan_due, plan_group)
+        self.create_timer(
+            0.5, self._on_replan_due, plan_group, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
         self._warm_up()  # last: a constructor stopped before it leaves no worker behind
         self.get_logger().info(
             f'planning for model {self.model.name} ({self.model.description}); '

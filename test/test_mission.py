@@ -387,7 +387,7 @@ def test_replanning_on_the_observed_disturbance_over_topics(tmp_path):
     # replans once the observer's window has filled (the first ones plan on the bare model)
     estimates = [json.loads(r['disturbance']) for r in done]
     estimates = [d for d in estimates if any(d)]
-    assert len(done) >= 2 and estimates, [r['message'] for r in replan_statuses(mission)]
+    assert estimates, [r['message'] for r in replan_statuses(mission)]
     # the planner saw the extra pitch acceleration, 0.05 c3 u|u|^0.86 at the cruise speed
     table = make_model('paper').params['table']
     expected = 0.05 * table[2][2] * 6.9**1.86

@@ -372,7 +372,7 @@ def test_replanning_on_the_observed_disturbance_over_topics(tmp_path):
     with Mission(
         'paper',
         50.0,
-        rtf=2.0,
+        rtf=1.0,  # (real time: the observer pairs odometry and fin commands as they arrive)
         mode='feedforward_pid',
         log_dir=str(tmp_path),
         sim_parameters={'truth_constants': ['c3*1.05']},

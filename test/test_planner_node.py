@@ -94,18 +94,23 @@ def test_default_plan_matches_the_core_library_and_is_latched(launch, probe, cor
 
 
 def test_plans_from_the_live_vehicle_state(launch, probe, core_answer):
-    launch('sim_node', real_time_factor=5.0)
+    # lockstep: the simulator advances a step per fin command, so the manoeuvre below is the
+    # same however loaded the machine is
+    launch('sim_node', real_time_factor=5.0, start_paused=True, lockstep=True)
     launch('planner_node')
     odom = probe.subscribe('/auv/odom', Odometry)
     assert probe.spin_until(lambda: len(odom) > 0, STARTUP)
-    # move the vehicle: a nose-up fin for a few simulated seconds, then freeze the clock
-    for _ in range(20):
+    assert probe.call(SetBool, '/auv/sim/pause', SetBool.Request(data=False)).success
+    # move the vehicle: a nose-up fin for 6 simulated seconds, then freeze the clock
+    while seconds(odom[-1].header.stamp) < 6.0:
+        count = len(odom)
         probe.publish('/auv/fin_cmd', Float64(data=math.radians(-4.0)))
-        probe.spin_for(0.1)
+        assert probe.spin_until(lambda: len(odom) > count, 10.0)
     assert probe.call(SetBool, '/auv/sim/pause', SetBool.Request(data=True)).success
     # paused, the simulator republishes one state at 10 Hz: wait for a few repeats so the
     # planner, a subscriber like this probe, has seen it too
     assert probe.spin_until(lambda: repeats_of_last(odom) >= 4, 10.0)
+    assert seconds(odom[-1].header.stamp) < 7.0
     path = plan(probe, GetPlan.Request())  # empty start: plan from auv/odom
     assert len(path.poses) > 2
     # the plan starts from an odometry message, stamped with its time: usually the paused

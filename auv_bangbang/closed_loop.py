@@ -2,10 +2,9 @@
 One surfacing mission flown offline: the loop the three nodes close over topics, as a for-loop.
 
 The pieces are the ones the nodes host: :class:`~auv_bangbang.vehicle.TruthSimulator`
-
-(``sim_node``:
-the truth model, the sensors), :func:`~auv_bangbang.planning.solve_surfacing` on the planner's
-model (``planner_node``), :class:`~auv_bangbang.tracking.PitchTracker` (``pid_node``).  They are
+(``sim_node``: the truth model, the sensors), :func:`~auv_bangbang.planning.solve_surfacing`
+on the planner's model (``planner_node``), :class:`~auv_bangbang.tracking.PitchTracker`
+(``pid_node``).  They are
 stepped the way ``sim_node`` in lockstep and ``pid_node`` with ``control_on_odometry`` step them:
 at every odometry instant the controller answers the newest measurement, and the simulator
 integrates the next period with that fin.  The plan is asked for from the first odometry (the
@@ -18,7 +17,8 @@ the planner's global search as fallback), not in the last ``replan_freeze`` s of
 replan that fails keeps the plan in force.  Guidance ``replan_observer`` replans the same way on
 the planner's model plus the disturbance accelerations a
 :class:`~auv_bangbang.estimation.DisturbanceEstimator` sees in the last ``observer_window`` s
-of odometry and fins.
+of odometry, each paired by stamp with the fin held up to it (the fin feedback ``sim_node``
+publishes on ``auv/joint_states``).
 """
 
 from __future__ import annotations
@@ -231,8 +231,8 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
             else:
                 failures += 1
         tracker.measured(y.stamp, y.state[3], y.state[5])
-        if observer is not None:  # the fin held since the last odometry, as a node sees it
-            observer.add(y.stamp, y.state, sim.fin)
+        if observer is not None:  # paired by stamp with the fin feedback, as on a node
+            observer.measured(y.stamp, y.state)
         if tracker.wants_command():
             sim.set_fin(tracker.control(y.stamp))
         if record:
@@ -240,6 +240,8 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
         if sim.status != 'running' or k == n_max:
             break
         sim.advance((k + 1) * period)
+        if observer is not None:  # the fin held over the step (sim_node's auv/joint_states)
+            observer.fin_applied(sim.t, sim.fin)
         if sim.status != 'surfaced':
             planned = float(np.interp(sim.t - stamp, plan_times, plan_depth))
             excursion = max(excursion, abs(float(sim.state[5]) - planned))

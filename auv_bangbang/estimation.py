@@ -10,10 +10,17 @@ the next plan with what the vehicle really does (drag, buoyancy, thrust or pitch
 instead of what the model says.  Integrating, not differentiating, keeps the sensor noise
 down.  No ROS here: the planner node and the offline loop feed the same object.  Units: SI,
 radians.
+
+Each odometry sample is paired with the fin actually held over the interval that ends at its
+stamp.  Fed by :meth:`DisturbanceEstimator.fin_applied` (the actuator's stamped feedback, e.g.
+``sensor_msgs/JointState``) and :meth:`DisturbanceEstimator.measured` (odometry) in any
+interleaving, the pairing is by stamp, not by arrival, so transport delays and odometry latency
+do not mispair them; :meth:`DisturbanceEstimator.add` takes a sample already paired.
 """
 
 from __future__ import annotations
 
+import bisect
 from collections import deque
 import math
 from typing import Optional
@@ -45,12 +52,68 @@ class DisturbanceEstimator:
         self.window = float(window)
         self.limit = np.asarray(limit, dtype=float)
         self.samples: deque = deque()
+        # stamped fin feedback, (stamps, fins) ascending, and odometry waiting for its fin
+        self._fin_stamps: list = []
+        self._fins: list = []
+        self._pending: deque = deque()
         # load (or compile) the model's kernels now, not on the first odometry of a mission
         self._rates(self.model.start, 0.0)
 
     def reset(self) -> None:
         """Forget every sample."""
         self.samples.clear()
+        self._fin_stamps.clear()
+        self._fins.clear()
+        self._pending.clear()
+
+    def fin_applied(self, stamp: float, fin: float) -> None:
+        """
+        Record that ``fin`` (rad) was held over the interval ending at ``stamp`` (s).
+
+        An earlier stamp than the last one (a reset simulator) starts again; a repeated one is
+        ignored.  Odometry waiting for this fin is added.
+        """
+        if not (math.isfinite(stamp) and math.isfinite(fin)):
+            return
+        if self._fin_stamps and stamp <= self._fin_stamps[-1]:
+            if stamp < self._fin_stamps[-1]:
+                self.reset()
+            else:
+                return
+        self._fin_stamps.append(float(stamp))
+        self._fins.append(float(fin))
+        self._pair()
+
+    def measured(self, stamp: float, state) -> None:
+        """
+        Add the odometry ``state`` [u, w, q, theta, x, z] measured at ``stamp`` (s).
+
+        It is paired with the fin of the first :meth:`fin_applied` stamp at or after it (the fin
+        held up to the measured instant), now or once that fin is reported.
+        """
+        if not math.isfinite(stamp):
+            return
+        if self._pending and stamp < self._pending[-1][0]:
+            self._pending.clear()  # time went back: the waiting samples belong to the past
+        self._pending.append((float(stamp), np.array(state, dtype=float)))
+        while self._pending and stamp - self._pending[0][0] > self.window + 1e-9:
+            self._pending.popleft()  # its fin never came: too old to matter
+        self._pair()
+
+    def _pair(self) -> None:
+        stamps = self._fin_stamps
+        while self._pending and stamps and stamps[-1] >= self._pending[0][0]:
+            stamp, state = self._pending.popleft()
+            self.add(stamp, state, self._fins[bisect.bisect_left(stamps, stamp)])
+        if self._pending:
+            oldest = self._pending[0][0]
+        elif self.samples:
+            oldest = self.samples[-1][0]
+        else:
+            return
+        drop = bisect.bisect_left(stamps, oldest)  # no later odometry needs an earlier fin
+        if drop:
+            del stamps[:drop], self._fins[:drop]
 
     def add(self, stamp: float, state, fin: float) -> None:
         """

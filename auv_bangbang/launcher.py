@@ -1,13 +1,11 @@
 """
 A small process runner for the package's nodes (``ros2 launch`` does not exist here).
 
-Each node runs as its own Python process, ``python -m auv_bangbang.node_main <node> --ros-args
-
-...``
-(the same entry point as the installed executables), so the runner
-works the same from a virtual environment with the PyPI wheels and from a full ROS 2 Jazzy
-install.  The environment is inherited whole (the PyPI wheels re-execute Python with their
-library path), with ``ROS_DOMAIN_ID`` set and discovery limited to localhost.  No rclpy here.
+Each node runs as its own Python process, ``python -m auv_bangbang.node_main <node>
+--ros-args ...`` (the same entry point as the installed executables), so the runner works the
+same from a virtual environment with the PyPI wheels and from a full ROS 2 Jazzy install.
+The environment is inherited whole (the PyPI wheels re-execute Python with their library
+path), with ``ROS_DOMAIN_ID`` set and discovery limited to localhost.  No rclpy here.
 """
 
 from __future__ import annotations
@@ -96,9 +94,14 @@ class NodeProcess:
         for path in params_files:
             self.command += ['--params-file', str(path)]
         self.env = ros_environment(self.domain_id, env)
-        self.log_path = (
-            Path(log_dir or tempfile.gettempdir()) / f'{name}-{os.getpid()}-{self.domain_id}.log'
-        )
+        folder = Path(log_dir or tempfile.gettempdir())
+        stem = f'{name}-{os.getpid()}-{self.domain_id}'
+        self.log_path = folder / f'{stem}.log'
+        restarts = 1
+        while self.log_path.exists():  # a restarted node keeps the earlier one's log
+            restarts += 1
+            self.log_path = folder / f'{stem}-{restarts}.log'
+
         if parameters:
             # a node-specific block in a later file overrides the earlier files; `-p` would not
             # (rcl ranks a file's node block above a command-line `-p`)

@@ -168,6 +168,7 @@ class Mission:
         from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import Odometry, Path
         from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64, Float64MultiArray
         from trajectory_msgs.msg import JointTrajectory
 
@@ -183,6 +184,7 @@ class Mission:
             topics += [
                 ('/auv/odom', Odometry, 10),
                 ('/auv/fin_cmd', Float64, 10),
+                ('/auv/joint_states', JointState, 10),
                 ('/clock', Clock, 10),
             ]
         for topic, msg_type, qos in topics:

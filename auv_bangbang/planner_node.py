@@ -33,21 +33,27 @@
   ``plan_fin_margin_deg`` plans every arc of every plan that far inside it.
   With ``disturbance_observer`` replans plan on the model plus the disturbance accelerations
   [u', w', q'] a :class:`~auv_bangbang.estimation.DisturbanceEstimator` sees in the last
-  ``observer_window`` s of odometry and fin commands (``auv/fin_cmd``, the fin held up to each
-  odometry); the estimate is in each replan's diagnostics.
+  ``observer_window`` s of odometry, each paired by stamp with the fin held up to it: the fin
+  feedback on ``auv/joint_states`` (``sensor_msgs/JointState``, joint ``fin_joint``, stamped
+  with the end of the interval it was held over; ``sim_node`` publishes it), or with
+  ``observer_fin_source`` ``fin_cmd`` for a vehicle without one, the latest ``auv/fin_cmd`` on
+  each odometry's arrival (a command that crosses an odometry in transport is then mispaired);
+  the estimate is in each replan's diagnostics.
 
-The solve runs in a worker process (:mod:`auv_bangbang.planning`), waited for in its own
-callback group under a multi-threaded executor, so odometry, parameter requests and diagnostics
-keep being served meanwhile and the solve does not compete for the interpreter lock.  Requests
-are served one at a time: a request that arrives during a solve waits and is answered after it.
-A solve that exceeds ``time_budget`` + 30 s is abandoned (the worker is restarted) with a reason.
+The solve runs in a worker process (:mod:`auv_bangbang.planning`), so it does not compete for
+the interpreter lock.  The node spins a single-threaded executor; requests and replans are
+coroutines that await the worker, so odometry, parameter requests and diagnostics keep being
+served meanwhile.  (rclpy's multi-threaded executor kept a core busy re-building its wait set
+and dropped odometry at 40 messages/s.)  Requests and replans share one mutually exclusive
+callback group, so they are served one at a time: a request that arrives during a solve waits
+and is answered after it.  A solve that exceeds ``time_budget`` + 30 s is abandoned (the worker
+is restarted) with a reason.
 """
 
 from __future__ import annotations
 
 from dataclasses import replace
 import math
-import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -57,8 +63,9 @@ import numpy as np
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.task import Future
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
@@ -121,9 +128,19 @@ PLANNER_PARAMS = MODEL_PARAMS + (
         'disturbance_observer',
         False,
         'Replans plan on the model plus the disturbance accelerations observed in the last '
-        'observer_window s of odometry and fin commands (auv/fin_cmd).',
+        'observer_window s of odometry and fins (observer_fin_source).',
         read_only=True,
     ),
+    Param(
+        'observer_fin_source',
+        'joint_states',
+        "The observer's fin: joint_states (auv/joint_states, the stamped fin feedback, "
+        'joint fin_joint) or fin_cmd (the latest auv/fin_cmd, for a vehicle without fin '
+        'feedback).',
+        choices=('joint_states', 'fin_cmd'),
+        read_only=True,
+    ),
+    Param('fin_joint', 'stern_plane', 'Joint name of the fin on auv/joint_states.'),
     Param(
         'observer_window',
         3.0,
@@ -243,28 +260,34 @@ class PlannerNode(Node):
         self.model = model_from_parameters(self.params.values)
         self.constants = tuple(e for e in self.params['model_constants'] if e.strip())
         self.odom = None
-        self.odom_lock = threading.Lock()
-        self.odom_seen = threading.Event()
         self.requests = 0
         self.replans = 0
         # the plan in force (a plan from the live state) and its request: what replans refine
         self.horizon = RecedingHorizon(self.params['replan_period'], self.params['replan_freeze'])
         self.plan_job = None
         io_group = MutuallyExclusiveCallbackGroup()
-        plan_group = MutuallyExclusiveCallbackGroup()  # requests and replans: one at a time
+        # requests and replans: one at a time (the group stays busy while a solve is awaited)
+        plan_group = MutuallyExclusiveCallbackGroup()
+        self.io_group = io_group
         self.path_pub = self.create_publisher(Path, 'auv/plan/path', LATCHED)
         self.schedule_pub = self.create_publisher(
             JointTrajectory, 'auv/plan/fin_schedule', LATCHED
         )
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(Odometry, 'auv/odom', self._on_odom, 10, callback_group=io_group)
-        # the disturbance observer: odometry and the fin held up to it (the latest command)
+        # the disturbance observer: odometry and the fin held up to it (by stamp from the fin
+        # feedback, or the latest command)
         self.observer, self.fin = None, None
         if self.params['disturbance_observer']:
             self.observer = DisturbanceEstimator(self.model, self.params['observer_window'])
-            self.create_subscription(
-                Float64, 'auv/fin_cmd', self._on_fin, 10, callback_group=io_group
-            )
+            if self.params['observer_fin_source'] == 'joint_states':
+                self.create_subscription(
+                    JointState, 'auv/joint_states', self._on_joints, 10, callback_group=io_group
+                )
+            else:
+                self.create_subscription(
+                    Float64, 'auv/fin_cmd', self._on_fin, 10, callback_group=io_group
+                )
         self.create_service(
             GetPlan,
             'auv/plan_surfacing',
@@ -333,13 +356,22 @@ class PlannerNode(Node):
         return super().destroy_node()
 
     def _on_odom(self, msg: Odometry):
-        with self.odom_lock:
-            self.odom = msg
-            if self.observer is not None and self.fin is not None:
-                self.observer.add(seconds(msg.header.stamp), odometry_state(msg), self.fin)
-        self.odom_seen.set()
+        self.odom = msg
+        if self.observer is not None:
+            stamp, state = seconds(msg.header.stamp), odometry_state(msg)
+            if self.params['observer_fin_source'] == 'joint_states':
+                self.observer.measured(stamp, state)
+            elif self.fin is not None:
+                self.observer.add(stamp, state, self.fin)
         if self._replan_due(msg):
             self.replan_wake.trigger()
+
+    def _on_joints(self, msg: JointState):
+        try:
+            fin = msg.position[list(msg.name).index(self.params['fin_joint'])]
+        except (ValueError, IndexError):
+            return  # another joint's state, or no position
+        self.observer.fin_applied(seconds(msg.header.stamp), float(fin))
 
     def _on_fin(self, msg: Float64):
         if math.isfinite(msg.data):
@@ -377,20 +409,20 @@ class PlannerNode(Node):
         )
 
     # ---- request -> problem ---------------------------------------------------------------
-    def _start(self, request):
+    async def _start(self, request):
         """(start state, plan start time s, description)."""
         start = request.start
         if not start.header.frame_id:
             wait = self.params['odom_wait']
-            if not self.odom_seen.wait(
-                wait
-            ):  # odometry keeps arriving meanwhile (its own callback group)
+            deadline = time.monotonic() + wait
+            while self.odom is None and time.monotonic() < deadline:
+                await self._sleep(min(0.05, deadline - time.monotonic()))  # odometry meanwhile
+            if self.odom is None:
                 raise PlanRequestError(
                     f'no odometry received on auv/odom within odom_wait = {wait:g} s: give a '
                     'start pose or start the simulator'
                 )
-            with self.odom_lock:
-                odom = self.odom
+            odom = self.odom
             x0 = odometry_state(odom)
             if not np.all(np.isfinite(x0)):
                 raise PlanRequestError(f'the latest odometry is not finite: {x0.tolist()}')
@@ -440,17 +472,17 @@ class PlannerNode(Node):
         return request
 
     # ---- service ----------------------------------------------------------------------------
-    def _on_request(self, request, response):
+    async def _on_request(self, request, response):
         self.requests += 1
         started = time.perf_counter()
         seed = self.params['seed']
         values = {'request': self.requests, 'seed': seed, 'model': self.model.name}
         try:
-            x0, t0, origin = self._start(request)
+            x0, t0, origin = await self._start(request)
             values.update(start_state=x0, start_origin=origin, plan_stamp=t0)
             job = self._job(request, x0)
             try:
-                result = self.worker.solve(job, timeout=self.params['time_budget'] + 30.0)
+                result = await self._solve(job)
             except RuntimeError as exc:
                 raise PlanRequestError(str(exc)) from None
             values.update(structures_tried=result['structures'], nfev=result['nfev'])
@@ -516,16 +548,15 @@ class PlannerNode(Node):
         x0, stamp = odometry_state(odom), seconds(odom.header.stamp)
         return bool(np.all(np.isfinite(x0)) and stamp > plan[0] and horizon.due(stamp, x0[5]))
 
-    def _on_replan_due(self):
-        with self.odom_lock:
-            odom = self.odom
+    async def _on_replan_due(self):
+        odom = self.odom
         if odom is None or not self._replan_due(odom):
             return  # (woken twice for one replan, or the plan changed meanwhile)
         horizon = self.horizon
         x0, stamp = odometry_state(odom), seconds(odom.header.stamp)
         horizon.attempted(stamp)
         try:
-            self._replan(x0, stamp)
+            await self._replan(x0, stamp)
         except Exception as exc:  # noqa: BLE001 - the node must survive any replan
             if self._stopping():
                 return  # shut down during the replan: nothing to report
@@ -537,7 +568,7 @@ class PlannerNode(Node):
     def _stopping(self) -> bool:
         return stop_requested() or not rclpy.ok(context=self.context)
 
-    def _replan(self, x0, stamp: float):
+    async def _replan(self, x0, stamp: float):
         """Replan the plan in force from odometry ``x0`` stamped ``stamp``; publish or keep."""
         self.replans += 1
         started = time.perf_counter()
@@ -549,8 +580,7 @@ class PlannerNode(Node):
             options=fallback_options(self.plan_job.options, self.horizon.period),
         )
         if self.observer is not None:
-            with self.odom_lock:
-                estimate = self.observer.estimate()
+            estimate = self.observer.estimate()
             if estimate is not None:
                 base = replace(base, disturbance=tuple(float(v) for v in estimate))
         job = ReplanRequest(
@@ -571,7 +601,7 @@ class PlannerNode(Node):
             'disturbance': list(base.disturbance),
         }
         try:
-            result = self.worker.solve(job, timeout=self.params['time_budget'] + 30.0)
+            result = await self._solve(job)
             reason = None if result['success'] else result['message']
         except RuntimeError as exc:
             result, reason = {}, str(exc)
@@ -602,6 +632,52 @@ class PlannerNode(Node):
         self.get_logger().info(f'{message} ({values["solve_time"] * 1e3:.0f} ms)')
         self._diagnose(OK, message, values, REPLAN_STATUS)
 
+    # ---- awaiting the worker ----------------------------------------------------------------
+    def _wake_future(self) -> Future:
+        """Return a Future whose completion, from any thread, wakes the executor's spin."""
+        future = Future(executor=self.executor)
+        future.add_done_callback(lambda _: None)  # (done callbacks are executor tasks)
+        return future
+
+    async def _sleep(self, seconds: float):
+        """Let the executor serve other callbacks for ``seconds`` (wall clock)."""
+        done = self._wake_future()
+        timer = self.create_timer(
+            max(seconds, 1e-3),
+            lambda: done.set_result(None),
+            self.io_group,
+            clock=Clock(clock_type=ClockType.STEADY_TIME),
+        )
+        try:
+            await done
+        finally:
+            self.destroy_timer(timer)
+
+    async def _solve(self, job) -> dict:
+        """Solve ``job`` in the worker; RuntimeError (and a fresh worker) on failure or timeout."""
+        timeout = self.params['time_budget'] + 30.0
+        job_future = self.worker.submit(job)
+        done = self._wake_future()
+        job_future.add_done_callback(lambda _: done.set_result(None))
+        timer = self.create_timer(
+            timeout,
+            lambda: done.set_result(None),
+            self.io_group,
+            clock=Clock(clock_type=ClockType.STEADY_TIME),
+        )
+        try:
+            await done
+        finally:
+            self.destroy_timer(timer)
+        if not job_future.done():
+            self.worker.restart()
+            raise RuntimeError(f'solver worker failed: no answer within {timeout:g} s')
+        try:
+            return job_future.result()
+        except Exception as exc:  # noqa: BLE001 - broken pool, pickling: restart, report
+            self.worker.restart()
+            raise RuntimeError(f'solver worker failed: {exc!r}') from None
+
     def _diagnose(self, level, message, values, name=PLAN_STATUS):
         self.diag_pub.publish(
             diagnostic_array(
@@ -616,9 +692,7 @@ class PlannerNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(
-        PlannerNode, args, executor_factory=lambda: MultiThreadedExecutor(num_threads=3)
-    )
+    return run_node(PlannerNode, args)
 
 
 if __name__ == '__main__':

@@ -225,11 +225,15 @@ def _ignore_interrupts():
 
 
 class PlanWorker:
-    """One solver process; :meth:`solve` blocks the calling thread only (no interpreter lock)."""
+    """
+    One solver process: :meth:`submit` returns a Future at once, :meth:`solve` blocks.
+
+    The solve runs in the worker, so the caller keeps its interpreter lock.
+    """
 
     def __init__(self):
         self._pool = None
-        self._busy = False
+        self._running = None  # the Future of the latest submitted job
         self._warming = None
         self._start()
 
@@ -267,29 +271,40 @@ class PlanWorker:
             job = solve_replan if isinstance(request, ReplanRequest) else solve_surfacing
             return self._pool.submit(job, request)
 
+    def submit(self, request):
+        """
+        Start solving a SurfacingRequest or a ReplanRequest; return its Future at once.
+
+        Jobs run one at a time, in order.  A job that fails or is given up on needs
+        :meth:`restart`.
+        """
+        self._running = self._submit(request)
+        return self._running
+
+    def restart(self):
+        """Kill the worker (a job that hung or broke it) and start a fresh one."""
+        self.shutdown(force=True)
+        self._start()
+
     def solve(self, request, timeout: float) -> dict:
         """
-        Solve a SurfacingRequest or a ReplanRequest in the worker.
+        Solve a SurfacingRequest or a ReplanRequest in the worker; block for the answer.
 
         On a timeout or a dead worker: a fresh worker and RuntimeError.
         """
-        self._busy = True
-        future = self._submit(request)
+        future = self.submit(request)
         try:
             return future.result(timeout=timeout)
         except Exception as exc:  # noqa: BLE001 - timeout, broken pool, pickling: restart, report
-            self.shutdown(force=True)
-            self._start()
+            self.restart()
             raise RuntimeError(f'solver worker failed: {exc!r}') from None
-        finally:
-            self._busy = False
 
     def shutdown(self, force: bool = False):
         """Stop the worker: at once when ``force`` or a solve is running, else cleanly."""
         if self._pool is None:
             return
-        warming = self._warming is not None and not self._warming.done()
-        if force or self._busy or warming:
+        busy = any(f is not None and not f.done() for f in (self._running, self._warming))
+        if force or busy:
             for process in list(getattr(self._pool, '_processes', {}).values()):
                 if process.is_alive():
                     process.kill()

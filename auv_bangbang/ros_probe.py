@@ -81,6 +81,21 @@ class RosProbe:
         finally:
             self.node.destroy_client(client)
 
+    def servers(self, name: str) -> set:
+        """
+        Return the endpoint ids of the servers of service ``name`` (absolute) in the graph.
+
+        A killed server lingers in the graph until its discovery lease ends (seconds), and a
+        client that finds it ready may send a request only it receives: after a restart, wait
+        for an id that was not there before the kill.  (DDS names services' request topics
+        ``rq/<name>Request``.)
+        """
+        topic = f'rq{name}Request'
+        return {
+            bytes(info.endpoint_gid)
+            for info in self.node.get_subscriptions_info_by_topic(topic, no_mangle=True)
+        }
+
     def call(
         self, srv_type, name: str, request, timeout: float = 30.0, wait_service: float = 30.0
     ):

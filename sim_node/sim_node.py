@@ -12,6 +12,9 @@ are global):
   (positive theta nose-up), ``twist.linear`` = (u, 0, w), ``twist.angular`` = (0, q, 0).
 * publishes ``auv/state`` (``std_msgs/Float64MultiArray``): [t, u, w, q, theta, x, z, fin],
   the model state as the planner uses it, with simulated time t (s) and the applied fin (rad).
+* publishes ``auv/joint_states`` (``sensor_msgs/JointState``, joint ``fin_joint``): the fin
+  actually applied (rad, after saturation) over the step that ends at the stamp, with every
+  odometry step; the actuator feedback a disturbance observer pairs with the odometry by stamp.
 * publishes ``/clock`` (``rosgraph_msgs/Clock``) every step; it runs ``real_time_factor``
   times faster than the wall clock (other nodes use ``use_sim_time:=true``).
 * publishes ``/diagnostics``: running / surfaced / diverged, once a second and on each event.
@@ -54,6 +57,7 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import SetBool, Trigger
 
@@ -106,6 +110,7 @@ SIM_PARAMS = MODEL_PARAMS + (
     ),
     Param('world_frame', 'odom_ned', 'Odometry header frame (world, NED).'),
     Param('body_frame', 'base_link_frd', 'Odometry child frame (body, forward-right-down).'),
+    Param('fin_joint', 'stern_plane', 'Joint name of the fin on auv/joint_states.'),
     Param(
         'truth_constants',
         [''],
@@ -189,6 +194,7 @@ class SimNode(Node):
         )
         self.odom_pub = self.create_publisher(Odometry, 'auv/odom', 10)
         self.state_pub = self.create_publisher(Float64MultiArray, 'auv/state', 10)
+        self.joint_pub = self.create_publisher(JointState, 'auv/joint_states', 10)
         self.clock_pub = self.create_publisher(Clock, '/clock', 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(Float64, 'auv/fin_cmd', self._on_fin, 10)
@@ -310,6 +316,10 @@ class SimNode(Node):
         msg = Float64MultiArray(data=[t, *(float(v) for v in self.sim.state), float(self.sim.fin)])
         msg.layout.dim = [MultiArrayDimension(label=STATE_LAYOUT, size=8, stride=8)]
         self.state_pub.publish(msg)
+        # the fin held over the step just integrated (set_fin between steps applies to the next)
+        joint = JointState(name=[self.params['fin_joint']], position=[float(self.sim.fin)])
+        joint.header.stamp = stamp
+        self.joint_pub.publish(joint)
         # the clock last: a controller woken by it finds this step's odometry already sent
         self.clock_pub.publish(Clock(clock=stamp))
 

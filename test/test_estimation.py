@@ -44,6 +44,64 @@ def test_a_weaker_thruster_shows_as_a_surge_deceleration_through_the_noise():
     assert estimate[0] == pytest.approx(expected, rel=0.2)
 
 
+def fly_over_a_transport(truth, model, sensor, shuffle_seed, seconds=4.0):
+    """
+    As :func:`fly`, the observer fed as a node is: stamped fin feedback and odometry.
+
+    Each topic is delivered in order, each message 0-3 odometry periods late at random, so
+    the two topics interleave arbitrarily.
+    """
+    sim = TruthSimulator(truth, 0.005, sensor)
+    messages = []  # (arrival, kind, stamp, payload)
+    delays = np.random.default_rng(shuffle_seed)
+    last = {'odom': 0.0, 'fin': 0.0}
+
+    def send(kind, stamp, payload):
+        last[kind] = max(last[kind], stamp + delays.uniform(0, 0.15))
+        messages.append((last[kind], kind, stamp, payload))
+
+    for k in range(int(seconds * 20) + 1):
+        y = sim.measure()
+        send('odom', y.stamp, y.state)
+        sim.set_fin(math.radians(-5.0 + 4.0 * math.sin(0.8 * sim.t)))
+        sim.advance((k + 1) / 20.0)
+        send('fin', sim.t, sim.fin)
+    observer = DisturbanceEstimator(model)
+    for _, kind, stamp, payload in sorted(messages, key=lambda m: m[0]):
+        if kind == 'odom':
+            observer.measured(stamp, payload)
+        else:
+            observer.fin_applied(stamp, payload)
+    return observer
+
+
+@pytest.mark.parametrize('latency', [0.0, 0.12])
+def test_fin_feedback_pairs_by_stamp_whatever_the_arrival_order(latency):
+    model = make_model('paper')
+    disturbance = np.array([0.01, -0.02, 0.004])
+    truth = model.with_disturbance(*disturbance)
+    sensor = SensorModel(latency=latency)
+    observer = fly_over_a_transport(truth, model, sensor, shuffle_seed=1)
+    # every odometry whose fin was reported is in, and the fins no later one needs are gone
+    assert observer.samples[-1][0] == pytest.approx(4.0 - latency, abs=1e-9)
+    assert len(observer._fins) <= 5
+    np.testing.assert_allclose(observer.estimate(), disturbance, rtol=0.02, atol=2e-4)
+    # each odometry paired with the fin last commanded when it is measured (exact without
+    # latency): with latency the odometry's interval had an earlier fin, and the varying fin
+    # makes a disturbance of its own
+    sim = TruthSimulator(truth, 0.005, sensor)
+    naive, fin = DisturbanceEstimator(model), 0.0
+    for k in range(81):
+        y = sim.measure()
+        naive.add(y.stamp, y.state, fin)
+        fin = sim.set_fin(math.radians(-5.0 + 4.0 * math.sin(0.8 * sim.t)))
+        sim.advance((k + 1) / 20.0)
+    if latency:
+        assert abs(naive.estimate()[2] - disturbance[2]) > 5 * abs(
+            observer.estimate()[2] - disturbance[2]
+        )
+
+
 def test_the_observer_starts_again_when_time_goes_back_and_refuses_bad_samples():
     model = make_model('paper')
     observer = DisturbanceEstimator(model, window=1.0)

@@ -71,10 +71,15 @@ def test_planner_killed_and_restarted_mid_mission(tmp_path):
         assert mission.probe.spin_until(
             lambda: mission.last_state()[0] - mission.plan_stamp > 4.0, 30.0
         )
+        dead = mission.probe.servers('/auv/plan_surfacing')
         mission.nodes['planner_node'].kill()
         restarted = mission.start_node('planner_node')
         assert mission.wait_surfaced(sim_timeout=40.0)  # the PID keeps tracking the latched plan
         summary = mission.summary()
+        # (the dead planner's service lingers in the graph: wait for the new one's)
+        assert mission.probe.spin_until(
+            lambda: mission.probe.servers('/auv/plan_surfacing') - dead, 60.0
+        )
         request = GetPlan.Request()
         request.start.header.frame_id = 'odom_ned'
         request.start.pose = pose_of(0.0, 50.0, 0.0)
@@ -146,6 +151,7 @@ def test_demo_command_writes_its_outputs(tmp_path, capsys):
     for topic in (
         '/auv/odom',
         '/auv/fin_cmd',
+        '/auv/joint_states',
         '/auv/plan/path',
         '/auv/plan/fin_schedule',
         '/diagnostics',
@@ -300,6 +306,7 @@ def test_planner_killed_while_replanning_and_asked_again_resumes(tmp_path):
         mission.tune(seed=0)
         mission.go()
         assert mission.probe.spin_until(lambda: len(replan_statuses(mission)) >= 2, 30.0)
+        dead = mission.probe.servers('/auv/plan_surfacing')
         mission.nodes['planner_node'].kill()
         killed_at, killed_depth = mission.last_state()[0], mission.last_state()[6]
         plans_before = len(mission.paths)
@@ -309,8 +316,10 @@ def test_planner_killed_while_replanning_and_asked_again_resumes(tmp_path):
             mission.probe.spin_until(lambda: mission.last_state()[0] > killed_at + 3.0, 30.0)
             and mission.last_state()[6] < killed_depth - 1.0
         )
-        # (the dead planner's service may linger in the graph: wait for the new one's)
-        assert mission.probe.spin_until(lambda: 'plan_surfacing ready' in restarted.log(), 60.0)
+        # (the dead planner's service lingers in the graph: wait for the new one's)
+        assert mission.probe.spin_until(
+            lambda: mission.probe.servers('/auv/plan_surfacing') - dead, 60.0
+        )
         since = len(mission.diagnostics)
         mission.probe.call(
             GetPlan, '/auv/plan_surfacing', GetPlan.Request(), timeout=60, wait_service=90
@@ -367,12 +376,23 @@ def test_a_request_storm_during_replanning_keeps_plans_in_order(tmp_path):
 
 
 def test_replanning_on_the_observed_disturbance_over_topics(tmp_path):
+    from auv_bangbang.closed_loop import fly_mission, MissionSetup
+    from auv_bangbang.tracking import TrackerSettings
+
     # paper with 5 % more drag-induced pitch moment (c3 u|u|^0.86): offline, replanning on the
     # observed disturbance surfaces at 10.5 deg within 1.1 % of the vehicle's optimum
+    offline = fly_mission(
+        MissionSetup(
+            tracker=TrackerSettings(**CAMPAIGN_TRACKERS['paper']),
+            truth_constants=('c3*1.05',),
+            guidance='replan_observer',
+            replan_period=2.0,
+        )
+    )
     with Mission(
         'paper',
         50.0,
-        rtf=1.0,  # (real time: the observer pairs odometry and fin commands as they arrive)
+        rtf=2.0,
         mode='feedforward_pid',
         log_dir=str(tmp_path),
         sim_parameters={'truth_constants': ['c3*1.05']},
@@ -383,18 +403,25 @@ def test_replanning_on_the_observed_disturbance_over_topics(tmp_path):
         mission.go()
         assert mission.wait_surfaced(sim_timeout=60.0)
         summary = mission.summary()
-    done = [r for r in replan_statuses(mission) if r['level'] == DiagnosticStatus.OK]
-    # replans once the observer's window has filled (the first ones plan on the bare model)
+    replans = replan_statuses(mission)
+    # on time: every replan_period s of mission time, the planner seeing every odometry (up
+    # to the first failure: a failed local solve falls back to a search of up to a period)
+    stamps = [float(r['plan_stamp']) for r in replans]
+    levels = [r['level'] for r in replans] + [DiagnosticStatus.WARN]
+    stamps = stamps[: levels.index(DiagnosticStatus.WARN) + 1]
+    assert len(stamps) >= 5 and np.diff(stamps) == pytest.approx(2.0, abs=0.11), stamps
+    # replans once the observer's window has filled (the first one plans on the bare model)
+    done = [r for r in replans if r['level'] == DiagnosticStatus.OK]
     estimates = [json.loads(r['disturbance']) for r in done]
     estimates = [d for d in estimates if any(d)]
-    assert estimates, [r['message'] for r in replan_statuses(mission)]
-    # the planner saw the extra pitch acceleration, 0.05 c3 u|u|^0.86 at the cruise speed
+    assert len(estimates) >= 3, [r['message'] for r in replans]
+    # the planner saw the extra pitch acceleration, 0.05 c3 u|u|^0.86 at the cruise speed: each
+    # odometry paired by stamp with the fin sim_node applied over it (auv/joint_states)
     table = make_model('paper').params['table']
     expected = 0.05 * table[2][2] * 6.9**1.86
-    observed = np.median([d[2] for d in estimates])
-    # (over topics a fin command can reach the planner after the next odometry, so some samples
-    # pair with the wrong fin: 0.64-1.13 of it measured, offline 1.0)
-    assert 0.5 * expected < observed < 1.5 * expected
-    assert summary.values['surfaced']
-    # (the arrival over topics varies with when each replan lands: 10.5-12.2 deg measured, so
-    # the figure to compare is the offline one, test_campaign.py)
+    assert [d[2] for d in estimates] == pytest.approx([expected] * len(estimates), rel=0.1)
+    # and the mission over topics flies as the offline loop does
+    v = summary.values
+    assert v['surfaced'] and offline['surfaced']
+    assert v['surfacing_time'] == pytest.approx(offline['surfacing_time'], rel=0.01)
+    assert v['pitch_at_surface_deg'] == pytest.approx(offline['pitch_at_surface_deg'], abs=0.5)

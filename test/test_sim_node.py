@@ -7,6 +7,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
@@ -132,6 +133,32 @@ def test_bad_commands_saturation_and_reset(launch, probe):
     assert after[7] == 0.0  # fin back to neutral
     assert after[6] == pytest.approx(50.0, abs=0.01) and 0 < after[5] < 6.901 * 0.06
     assert 'non-finite fin command' in sim.log()
+
+
+def test_joint_states_report_the_fin_applied_over_each_step(launch, probe):
+    # lockstep: a step per command, so each command is the fin of exactly one step
+    launch('sim_node', real_time_factor=5.0, lockstep=True, lockstep_timeout=5.0)
+    odom = probe.subscribe('/auv/odom', Odometry)
+    joints = probe.subscribe('/auv/joint_states', JointState)
+    assert probe.spin_until(lambda: odom and joints, STARTUP)
+
+    def ns(msg):
+        return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+
+    commands = [math.radians(-3.0), math.radians(5.0), 1.0, -1.0, 0.0]  # 1 rad saturates
+    sent = {}
+    for fin in commands:
+        count = len(odom)
+        sent[ns(odom[-1])] = fin  # held from this odometry's instant to the next
+        probe.publish('/auv/fin_cmd', Float64(data=fin))
+        assert probe.spin_until(lambda: len(odom) > count, 10.0)
+    assert probe.spin_until(lambda: ns(joints[-1]) >= ns(odom[-1]), 5.0)
+    by_stamp = {ns(m): m for m in joints}
+    assert {ns(m) for m in odom} <= set(by_stamp)  # one with every odometry
+    for stamp, fin in sent.items():
+        applied = by_stamp[stamp + 50_000_000]  # stamped at the end of the 20 Hz step
+        assert list(applied.name) == ['stern_plane']
+        assert applied.position[0] == pytest.approx(float(np.clip(fin, -FIN7, FIN7)))
 
 
 def test_literal_table_diverges_and_the_node_keeps_serving(launch, probe):

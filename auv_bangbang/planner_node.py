@@ -26,7 +26,9 @@
   Each replan is reported on
   ``/diagnostics`` (status ``planner_node receding horizon``: method, solve time, t_f, how far
   the planned surfacing moved).  A plan from a given pose is a what-if: it ends replanning.
-  Service requests and replans are served one at a time, so plan stamps never go back.
+  Service requests and replans are served one at a time, each live plan from a newer odometry
+  than the last plan's (a request waits up to 1 s for one; a paused clock repeats its stamp),
+  so plan stamps strictly increase.
   A restarted planner has no plan in force until it is asked for one again.
   Replans plan the last arc ``final_arc_margin_deg`` inside the fin limit (the arrival pitch is
   decided there, and a saturated fin leaves the PID nothing to correct with);
@@ -260,6 +262,7 @@ class PlannerNode(Node):
         self.model = model_from_parameters(self.params.values)
         self.constants = tuple(e for e in self.params['model_constants'] if e.strip())
         self.odom = None
+        self.last_plan_stamp = -math.inf  # of the latest plan published
         self.requests = 0
         self.replans = 0
         # the plan in force (a plan from the live state) and its request: what replans refine
@@ -414,9 +417,19 @@ class PlannerNode(Node):
         start = request.start
         if not start.header.frame_id:
             wait = self.params['odom_wait']
-            deadline = time.monotonic() + wait
+            started = time.monotonic()
+            deadline = started + wait
             while self.odom is None and time.monotonic() < deadline:
                 await self._sleep(min(0.05, deadline - time.monotonic()))  # odometry meanwhile
+            # plans stamps strictly increase: an odometry newer than the last plan's, if one
+            # comes within a second (a paused clock repeats its stamp)
+            deadline = min(deadline, started + 1.0)
+            while (
+                self.odom is not None
+                and seconds(self.odom.header.stamp) <= self.last_plan_stamp
+                and time.monotonic() < deadline
+            ):
+                await self._sleep(min(0.02, deadline - time.monotonic()))
             if self.odom is None:
                 raise PlanRequestError(
                     f'no odometry received on auv/odom within odom_wait = {wait:g} s: give a '
@@ -534,6 +547,7 @@ class PlannerNode(Node):
             schedule
         )  # the schedule first: controllers pair it with the path
         self.path_pub.publish(path)
+        self.last_plan_stamp = max(self.last_plan_stamp, t0)
         return path
 
     # ---- receding horizon -----------------------------------------------------------------

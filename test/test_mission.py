@@ -371,8 +371,8 @@ def test_a_request_storm_during_replanning_keeps_plans_in_order(tmp_path):
     assert len(answers) == 6 and all(len(a.plan.poses) > 10 for a in answers)
     assert replan_statuses(mission)
     stamps = path_stamps(mission)
-    # never back in time (two plans from one odometry message share its stamp)
-    assert len(stamps) >= 8 and np.all(np.diff(stamps) >= 0), stamps
+    # forward in time, each plan from a newer odometry than the last
+    assert len(stamps) >= 8 and np.all(np.diff(stamps) > 0), stamps
 
 
 def test_replanning_on_the_observed_disturbance_over_topics(tmp_path):

@@ -15,6 +15,7 @@ Two integrators serve two purposes:
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 import numpy as np
@@ -34,7 +35,9 @@ __all__ = [
     'propagate_batch',
     'rk4_steps',
     'simulate_arcs',
+    'simulate_arcs_fixed',
     'ArcTrajectory',
+    'FixedStepTrajectory',
     'CompiledDynamics',
     'compiled_dynamics',
     'is_compiled',
@@ -459,3 +462,55 @@ class ArcTrajectory:
 def simulate_arcs(problem, arcs, controls, **kwargs) -> ArcTrajectory:
     """Integrate an arc sequence accurately (DOP853); see :class:`ArcTrajectory`."""
     return ArcTrajectory(problem, arcs, controls, **kwargs)
+
+
+class FixedStepTrajectory:
+    """
+    Compiled fixed-step RK4 trajectory of one arc sequence, every step kept.
+
+    The same interface as :class:`ArcTrajectory` (``arcs``, ``controls``, ``switch_times``,
+    ``final_time``, ``final_state``, :meth:`control_at`, :meth:`sample`, linear between the
+    steps).  Each arc is split into whole steps no longer than ``step`` (s).
+    """
+
+    def __init__(self, problem, arcs, controls, step: float):
+        if not (math.isfinite(step) and step > 0):
+            raise ValueError(f'{problem.name}: the step must be > 0 s, got {step}')
+        self.problem = problem
+        self.arcs = np.asarray(arcs, dtype=float)
+        self.controls = np.asarray(controls, dtype=float)
+        self.boundaries = np.concatenate([[0.0], np.cumsum(self.arcs)])
+        times, states = [np.zeros(1)], [problem.x0[None, :]]
+        x = problem.x0
+        for k, (dt, u) in enumerate(zip(self.arcs, self.controls)):
+            if dt <= 0.0:
+                continue
+            n = max(1, int(math.ceil(dt / step - 1e-9)))
+            path = rk4_steps(problem.dynamics, x, float(u), dt / n, n)
+            if not np.all(np.isfinite(path)):
+                raise DivergenceError(
+                    f'{problem.name}: integration failed on arc {k + 1} (non-finite state)'
+                )
+            times.append(self.boundaries[k] + dt * np.arange(1, n + 1) / n)
+            states.append(path[1:])
+            x = path[-1]
+        self.times = np.concatenate(times)
+        self.states = np.concatenate(states)
+        self.final_state = self.states[-1].copy()
+
+    final_time = ArcTrajectory.final_time
+    switch_times = ArcTrajectory.switch_times
+    control_at = ArcTrajectory.control_at
+
+    def sample(self, t) -> np.ndarray:
+        """States at times ``t`` (s), shape ``(len(t), n)``; clipped to [0, t_f]."""
+        t = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.final_time)
+        return np.stack(
+            [np.interp(t, self.times, self.states[:, i]) for i in range(self.states.shape[1])],
+            axis=1,
+        )
+
+
+def simulate_arcs_fixed(problem, arcs, controls, step: float) -> FixedStepTrajectory:
+    """Integrate an arc sequence by compiled RK4 at ``step`` (s); see FixedStepTrajectory."""
+    return FixedStepTrajectory(problem, arcs, controls, step)

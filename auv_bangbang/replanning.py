@@ -22,7 +22,7 @@ from scipy.optimize import OptimizeResult
 from .auv_models import surfacing_problem
 from .integrate import DivergenceError
 from .solver import collapse_arcs, solve_bangbang, SolverOptions, verify_arcs
-from .sqp import refine_arcs
+from .sqp import correct_arcs, refine_arcs
 
 
 __all__ = [
@@ -40,6 +40,12 @@ __all__ = [
 #: 4 s of full fin) and within 0.1 deg with 1 deg, for 0.1 % in time; the paper's last arc is
 #: 15 s long, so the same margin costs it 3.5 % in time, and it arrives within 0.1 deg without.
 FINAL_ARC_MARGIN_DEG = {'paper': 0.0, 'remus100': 1.0}
+
+#: a warm replan is checked by compiled RK4 at this fraction of the step it was refined with (the
+#: global search's plans by the adaptive DOP853, which costs a REMUS replan 90 ms of its 170)
+VERIFY_STEP_FRACTION = 0.5
+#: the Newton correction's terminal error, as a fraction of the problem's tolerance
+CORRECTION_TOLERANCE = 1e-3
 
 
 def fallback_options(options: dict, period: float) -> dict:
@@ -107,6 +113,39 @@ def _warm_starts(remaining, levels, n_constraints: int, extra: float = 0.2):
         yield np.insert(remaining, 0, extra), np.insert(levels, 0, -levels[0])
 
 
+def _refine(problem, levels, arcs):
+    """
+    SLSQP at 8x the accurate step, then Newton to the terminal constraints at the accurate one.
+
+    (SLSQP at the accurate step, the solver's own second pass, took 8 integrations of a REMUS
+    replan's 60 s where the correction takes 2-3; it stays the fallback.)
+    """
+    coarse_step = 8.0 * problem.accurate_step
+    # (a warm start converges in 2-6 iterations; SLSQP can then circle a feasible point at its
+    # ftol for 100, 0.8 s on REMUS: the correction below needs a feasible point, not the last
+    # digit of t_f)
+    coarse = refine_arcs(
+        problem, levels, arcs, mode='exact', steps=(coarse_step,), max_iterations=20
+    )
+    if not np.isfinite(coarse.t_f):
+        return coarse
+    corrected = correct_arcs(
+        problem,
+        levels,
+        coarse.x,
+        problem.accurate_step,
+        coarse_step,
+        CORRECTION_TOLERANCE * problem.terminal_tolerance,
+    )
+    if not corrected.success:
+        corrected = refine_arcs(
+            problem, levels, coarse.x, mode='exact', steps=(problem.accurate_step,)
+        )
+    corrected.nfev += coarse.nfev
+    corrected.nit += coarse.nit
+    return corrected
+
+
 def replan_surfacing(
     model,
     start,
@@ -125,7 +164,7 @@ def replan_surfacing(
     Replan from ``start`` ([u, w, q, theta, x, z]) the schedule that began ``elapsed`` s ago.
 
     The shifted schedule is refined by SLSQP on ``model``'s surfacing problem (the terminal
-    depth and pitch exact, depth >= 0 on the way) and verified by the accurate integrator.  If
+    depth and pitch exact, depth >= 0 on the way) and checked by RK4 at half its step.  If
     that fails, ``fallback_options`` (SolverOptions fields; None: no fallback) run the global
     IPSO-SQP search from the same start.
 
@@ -146,7 +185,7 @@ def replan_surfacing(
         levels = levels.copy()
         levels[-1] = np.sign(levels[-1]) * min(abs(levels[-1]), model.fin_limit - final_arc_margin)
     for candidate, candidate_levels in _warm_starts(remaining, levels, len(problem.constrained)):
-        refined = refine_arcs(problem, candidate_levels, candidate, mode='exact')
+        refined = _refine(problem, candidate_levels, candidate)
         nfev += refined.nfev
         ok = (
             np.isfinite(refined.t_f)
@@ -160,7 +199,9 @@ def replan_surfacing(
             continue
         kept, kept_levels = collapse_arcs(refined.x, candidate_levels, 1e-5)
         try:
-            trajectory, error, path_ok = verify_arcs(problem, kept, kept_levels)
+            trajectory, error, path_ok = verify_arcs(
+                problem, kept, kept_levels, step=VERIFY_STEP_FRACTION * problem.accurate_step
+            )
         except DivergenceError as exc:
             warm_message = str(exc)
             continue

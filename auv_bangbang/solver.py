@@ -18,7 +18,7 @@ from typing import Optional
 import numpy as np
 from scipy.optimize import OptimizeResult
 
-from .integrate import DivergenceError, propagate_batch, simulate_arcs
+from .integrate import DivergenceError, propagate_batch, simulate_arcs, simulate_arcs_fixed
 from .ipso import as_generator, ipso_minimize
 from .sqp import penalty_fitness, PENALTY_FORMS, refine_arcs, SQP_MODES
 
@@ -384,14 +384,27 @@ def _structure_pass(problem, n_switches, first_sign, options, rng, t_max):
     }
 
 
-def verify_arcs(problem, arcs, controls):
-    """Adaptive-integrator check: (trajectory, terminal error, path ok)."""
-    traj = simulate_arcs(problem, arcs, controls)
+def verify_arcs(problem, arcs, controls, step=None):
+    """
+    Check an arc sequence: (trajectory, terminal error, path ok).
+
+    ``step`` None: the adaptive DOP853 integrator (independent of the RK4 the arcs were
+    optimised with); a step (s): compiled RK4 at that step, every step checked against the
+    path bounds (cheap; use a finer step than the optimisation's).
+    """
+    if step is None:
+        traj = simulate_arcs(problem, arcs, controls)
+    else:
+        traj = simulate_arcs_fixed(problem, arcs, controls, step)
     err = problem.terminal_error(traj.final_state)
     path_ok = True
     if problem.has_path_bounds:
         lo, hi = problem.path_bound_arrays()
-        states = traj.sample(np.linspace(0.0, traj.final_time, 2001))
+        states = (
+            traj.states
+            if step is not None
+            else traj.sample(np.linspace(0.0, traj.final_time, 2001))
+        )
         slack = max(
             1e-6, problem.terminal_tolerance
         )  # the end state itself may miss by the tolerance

@@ -24,7 +24,7 @@ from scipy.optimize import minimize, OptimizeResult
 from .integrate import propagate_batch
 
 
-__all__ = ['ArcEvaluator', 'penalty_fitness', 'refine_arcs', 'SQP_MODES']
+__all__ = ['ArcEvaluator', 'correct_arcs', 'penalty_fitness', 'refine_arcs', 'SQP_MODES']
 
 SQP_MODES = ('exact', 'penalty')
 
@@ -157,6 +157,60 @@ def refine_arcs(
             break
     res.nit, res.nfev = nit, nfev
     return res
+
+
+def correct_arcs(
+    problem,
+    controls,
+    zeta0,
+    step: float,
+    jacobian_step: float,
+    tol: float,
+    max_iterations: int = 6,
+    lower=None,
+) -> OptimizeResult:
+    """
+    Restore the terminal constraints at RK4 ``step`` from arcs refined at a coarser one.
+
+    Minimum-norm Newton steps ``zeta -= pinv(J) e``, with the Jacobian ``J`` of the terminal
+    error taken once at ``jacobian_step`` (the coarse step the arcs were optimised with: the
+    sensitivities barely depend on the step), one integration at ``step`` per iteration.  The
+    arcs move by the integration error only, so ``t_f`` stays optimal to second order.
+    ``success`` when the terminal error is at most ``tol`` and no path bound is violated;
+    the result has the fields of :func:`refine_arcs`.
+    """
+    lo = problem.arc_bounds[0] if lower is None else float(lower)
+    hi = problem.arc_bounds[1]
+    zeta = np.clip(np.asarray(zeta0, dtype=float), lo, hi)
+    coarse = ArcEvaluator(problem, controls, jacobian_step)
+    fine = ArcEvaluator(problem, controls, step)
+    with np.errstate(all='ignore'):
+        jac = coarse.error_jacobian(zeta)
+        if not np.all(np.isfinite(jac)):
+            inverse = None
+        else:
+            inverse = np.linalg.pinv(jac)
+        err = fine.error(zeta)
+        nit = 0
+        while inverse is not None and nit < max_iterations and np.all(np.isfinite(err)):
+            if np.linalg.norm(err) <= tol:
+                break
+            zeta = np.clip(zeta - inverse @ err, lo, hi)
+            err = fine.error(zeta)
+            nit += 1
+    error = float(np.linalg.norm(err)) if np.all(np.isfinite(err)) else float('inf')
+    violation = fine.violation_value(zeta)
+    success = error <= tol and violation <= 1e-10
+    return OptimizeResult(
+        x=zeta,
+        t_f=float(np.sum(zeta)),
+        terminal_error=error,
+        violation=violation,
+        nit=nit,
+        nfev=coarse.nfev + fine.nfev,
+        success=success,
+        message='terminal constraints restored' if success else 'Newton correction failed',
+    )
 
 
 def _slsqp(

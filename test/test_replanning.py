@@ -20,6 +20,38 @@ def paper_plan():
     return model, plan
 
 
+@pytest.mark.parametrize('name', ['paper', 'remus100'])
+def test_the_newton_correction_lands_where_slsqp_at_the_accurate_step_does(name):
+    from auv_bangbang.integrate import DivergenceError, simulate_arcs_fixed
+    from auv_bangbang.sqp import correct_arcs, refine_arcs
+
+    model = make_model(name)
+    plan = solve_bangbang(
+        surfacing_problem(model), options=SolverOptions(**PLANNER_SEARCH), seed=0
+    )
+    # a drifted state, the rest of the plan refined at 8x the accurate step
+    state = plan.sample([5.0])[0] + np.array([0.0, 0.0, 0.0, math.radians(0.5), 0.0, 0.1])
+    problem = surfacing_problem(model, start=state)
+    coarse_step = 8 * problem.accurate_step
+    arcs, controls = shift_schedule(plan.arcs, plan.controls, 5.0)
+    coarse = refine_arcs(problem, controls, arcs, steps=(coarse_step,))
+    tol = 1e-3 * problem.terminal_tolerance
+    corrected = correct_arcs(problem, controls, coarse.x, problem.accurate_step, coarse_step, tol)
+    accurate = refine_arcs(problem, controls, coarse.x, steps=(problem.accurate_step,))
+    assert corrected.success and corrected.terminal_error <= tol
+    assert corrected.nfev <= coarse.x.size + 1 + 4  # one Jacobian, a few corrections
+    assert corrected.t_f == pytest.approx(accurate.t_f, abs=1e-6)
+    assert corrected.x == pytest.approx(accurate.x, abs=1e-5)
+    # the check a replan passes: RK4 at half the step, every step kept
+    traj = simulate_arcs_fixed(problem, corrected.x, controls, problem.accurate_step / 2)
+    assert traj.final_time == pytest.approx(corrected.t_f)
+    assert problem.terminal_error(traj.final_state) <= problem.terminal_tolerance
+    np.testing.assert_allclose(traj.sample(traj.times[::50]), traj.states[::50], atol=1e-12)
+    wild = surfacing_problem(model, start=state * np.array([1, 1, 1e9, 1, 1, 1]))
+    with pytest.raises(DivergenceError):
+        simulate_arcs_fixed(wild, corrected.x, controls, 0.01)
+
+
 def test_shift_schedule_drops_flown_arcs_and_shortens_the_current_one():
     arcs, fins = shift_schedule([2.0, 3.0, 1.0], [-1.0, 1.0, -1.0], 2.5)
     np.testing.assert_allclose(arcs, [2.5, 1.0])

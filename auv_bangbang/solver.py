@@ -45,7 +45,9 @@ class SolverOptions:
     (Eq. 13 with ``penalty_weight``).  The paper starts SQP from the swarm's best
     point; here a cheap SLSQP at the swarm's step (``screen_iterations``) first
     runs from up to ``n_screen`` distinct personal bests and the ``n_refine``
-    best screened points get the accurate SLSQP.  The swarm scores particles with
+    best screened points get the accurate SLSQP; a screening SLSQP whose terminal error,
+    still 1000 tolerances off, has not fallen by 10 % in ``screen_stall`` iterations stops
+    (a structure that cannot reach the target; 0: run to ``screen_iterations``).  The swarm scores particles with
     ``swarm_penalty`` ("norm": exact penalty, default; "squared": Eq. 13) and
     ``swarm_penalty_weight``.  Structure search: start at
     ``initial_switches``, explore down to 0 and up to ``max_switches``, for the
@@ -71,6 +73,7 @@ class SolverOptions:
     n_refine: int = 2
     n_screen: int = 30
     screen_iterations: int = 40
+    screen_stall: int = 5
     initial_switches: int = 4
     max_switches: int = 8
     first_signs: tuple = (1, -1)
@@ -99,6 +102,7 @@ class SolverOptions:
                 self.n_refine >= 1 and self.n_screen >= 1 and self.screen_iterations >= 1,
                 'n_refine, n_screen and screen_iterations must be >= 1',
             ),
+            (self.screen_stall >= 0, 'screen_stall must be >= 0'),
             (
                 0 <= self.initial_switches <= self.max_switches,
                 'initial_switches must be in [0, max_switches]',
@@ -350,6 +354,8 @@ def _structure_pass(problem, n_switches, first_sign, options, rng, t_max):
             steps=(problem.swarm_step,),
             max_iterations=options.screen_iterations,
             t_max=t_max,
+            stall_iterations=options.screen_stall,
+            stall_above=1e3 * problem.terminal_tolerance,
         )
         nfev += r.nfev
         if acceptable(r, 1e3 * problem.terminal_tolerance):

@@ -129,6 +129,8 @@ def refine_arcs(
     lower=None,
     steps=None,
     t_max=None,
+    stall_iterations: int = 0,
+    stall_above: float = np.inf,
 ) -> OptimizeResult:
     """
     SLSQP from ``zeta0`` for the arc sequence ``controls``.
@@ -136,7 +138,9 @@ def refine_arcs(
     Runs SLSQP once per RK4 step size in ``steps`` (s), each from the previous
     answer; the default is ``8 * accurate_step`` (cheap, converges to within
     that step's integration error) then ``accurate_step`` (a few iterations).
-    ``t_max`` (s) adds the cut ``sum(zeta) <= t_max``.  Returns an
+    ``t_max`` (s) adds the cut ``sum(zeta) <= t_max``.  ``stall_iterations`` > 0 (exact
+    mode): stop once the terminal error, still above ``stall_above``, has not fallen by 10 %
+    in that many iterations (a structure that cannot reach the target).  Returns an
     ``OptimizeResult`` with ``x`` (arc durations, s), ``t_f`` (s),
     ``terminal_error`` (RK4 at the last step size), ``violation``, ``nit``,
     ``nfev`` (trajectory integrations), ``success``, ``message``.
@@ -148,7 +152,18 @@ def refine_arcs(
         steps = (8.0 * problem.accurate_step, problem.accurate_step)
     for step in steps:
         res = _slsqp(
-            problem, controls, zeta, step, mode, penalty_weight, max_iterations, ftol, lower, t_max
+            problem,
+            controls,
+            zeta,
+            step,
+            mode,
+            penalty_weight,
+            max_iterations,
+            ftol,
+            lower,
+            t_max,
+            stall_iterations,
+            stall_above,
         )
         nit += res.nit
         nfev += res.nfev
@@ -213,8 +228,35 @@ def correct_arcs(
     )
 
 
+def _stall_callback(ev, iterations: int, above: float):
+    """Return an SLSQP callback that halts when the terminal error stagnates above ``above``."""
+    errors = []
+
+    def callback(intermediate_result):
+        errors.append(float(np.linalg.norm(ev.error(intermediate_result.x))))
+        if (
+            len(errors) > iterations
+            and errors[-1] > above
+            and min(errors[-iterations:]) > 0.9 * min(errors[:-iterations])
+        ):
+            raise StopIteration
+
+    return callback
+
+
 def _slsqp(
-    problem, controls, zeta0, step, mode, penalty_weight, max_iterations, ftol, lower, t_max
+    problem,
+    controls,
+    zeta0,
+    step,
+    mode,
+    penalty_weight,
+    max_iterations,
+    ftol,
+    lower,
+    t_max,
+    stall_iterations=0,
+    stall_above=np.inf,
 ):
     if mode not in SQP_MODES:
         raise ValueError(f'{problem.name}: SQP mode must be one of {SQP_MODES}, got {mode!r}')
@@ -251,6 +293,11 @@ def _slsqp(
                 bounds=bounds,
                 constraints=constraints,
                 options=options,
+                callback=(
+                    _stall_callback(ev, stall_iterations, stall_above)
+                    if stall_iterations > 0
+                    else None
+                ),
             )
         else:
 

@@ -47,9 +47,9 @@ class SolverOptions:
     runs from up to ``n_screen`` distinct personal bests and the ``n_refine``
     best screened points get the accurate SLSQP; a screening SLSQP whose terminal error,
     still 1000 tolerances off, has not fallen by 10 % in ``screen_stall`` iterations stops
-    (a structure that cannot reach the target; 0: run to ``screen_iterations``).  The swarm scores particles with
-    ``swarm_penalty`` ("norm": exact penalty, default; "squared": Eq. 13) and
-    ``swarm_penalty_weight``.  Structure search: start at
+    (a structure that cannot reach the target; 0: run to ``screen_iterations``).  The
+    swarm scores particles with ``swarm_penalty`` ("norm": exact penalty, default;
+    "squared": Eq. 13) and ``swarm_penalty_weight``.  Structure search: start at
     ``initial_switches``, explore down to 0 and up to ``max_switches``, for the
     signs in ``first_signs``; an improvement must beat the best ``t_f`` by
     ``improve_tol`` (s).  Arcs shorter than ``collapse_tol`` (s) are removed from

@@ -25,6 +25,18 @@ def test_benchmark_reaches_true_optimum(name, seed):
     assert (4, 1) in tried and (4, -1) in tried
 
 
+def test_screening_stops_on_structures_that_cannot_reach_the_target():
+    problem = make_problem('rayleigh')
+    full = solve_bangbang(problem, seed=0, screen_stall=0)
+    stopped = solve_bangbang(problem, seed=0)  # screen_stall 5
+    assert full.success and stopped.success
+    assert stopped.t_f == pytest.approx(full.t_f, abs=1e-9)
+    assert stopped.t_f == pytest.approx(KNOWN_OPTIMA['rayleigh']['t_f'], abs=1e-4)
+    assert stopped.nfev < 0.6 * full.nfev
+    with pytest.raises(ValueError, match='screen_stall'):
+        SolverOptions(screen_stall=-1)
+
+
 def test_result_trajectory_and_dict():
     result = solve_bangbang(make_problem('vanderpol'), seed=3)
     p = result.problem

@@ -280,10 +280,13 @@ def run_node(factory: Callable, args=None, executor_factory: Optional[Callable] 
     try:
         if stop_requested():  # a stop that came just before rclpy's handlers were in place
             return 0
-        node = factory()
+        # the executor first: built in microseconds, where a node can take seconds (compiling):
+        # a stop that shuts the context down in the middle of an executor's constructor leaves a
+        # half-built object whose destructor prints a traceback
         executor = (
             executor_factory() if executor_factory else rclpy.executors.SingleThreadedExecutor()
         )
+        node = factory()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -22,7 +22,7 @@ from scipy.optimize import OptimizeResult
 from .auv_models import surfacing_problem
 from .integrate import DivergenceError
 from .solver import collapse_arcs, solve_bangbang, SolverOptions, verify_arcs
-from .sqp import correct_arcs, refine_arcs
+from .sqp import refine_arcs
 
 
 __all__ = [
@@ -44,8 +44,6 @@ FINAL_ARC_MARGIN_DEG = {'paper': 0.0, 'remus100': 1.0}
 #: a warm replan is checked by compiled RK4 at this fraction of the step it was refined with (the
 #: global search's plans by the adaptive DOP853, which costs a REMUS replan 90 ms of its 170)
 VERIFY_STEP_FRACTION = 0.5
-#: the Newton correction's terminal error, as a fraction of the problem's tolerance
-CORRECTION_TOLERANCE = 1e-3
 
 
 def fallback_options(options: dict, period: float) -> dict:
@@ -117,33 +115,12 @@ def _refine(problem, levels, arcs):
     """
     SLSQP at 8x the accurate step, then Newton to the terminal constraints at the accurate one.
 
-    (SLSQP at the accurate step, the solver's own second pass, took 8 integrations of a REMUS
-    replan's 60 s where the correction takes 2-3; it stays the fallback.)
+    (SLSQP at the accurate step took 8 integrations of a REMUS replan's 60 s where the
+    correction takes 2-3; it stays the fallback.  A warm start converges in 2-6 iterations;
+    SLSQP can then circle a feasible point at its ftol for 100, 0.8 s on REMUS: the correction
+    needs a feasible point, not the last digit of t_f, so 20 at most.)
     """
-    coarse_step = 8.0 * problem.accurate_step
-    # (a warm start converges in 2-6 iterations; SLSQP can then circle a feasible point at its
-    # ftol for 100, 0.8 s on REMUS: the correction below needs a feasible point, not the last
-    # digit of t_f)
-    coarse = refine_arcs(
-        problem, levels, arcs, mode='exact', steps=(coarse_step,), max_iterations=20
-    )
-    if not np.isfinite(coarse.t_f):
-        return coarse
-    corrected = correct_arcs(
-        problem,
-        levels,
-        coarse.x,
-        problem.accurate_step,
-        coarse_step,
-        CORRECTION_TOLERANCE * problem.terminal_tolerance,
-    )
-    if not corrected.success:
-        corrected = refine_arcs(
-            problem, levels, coarse.x, mode='exact', steps=(problem.accurate_step,)
-        )
-    corrected.nfev += coarse.nfev
-    corrected.nit += coarse.nit
-    return corrected
+    return refine_arcs(problem, levels, arcs, mode='exact', max_iterations=20, correct='always')
 
 
 def replan_surfacing(

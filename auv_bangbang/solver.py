@@ -375,6 +375,7 @@ def _structure_pass(problem, n_switches, first_sign, options, rng, t_max):
             mode=options.sqp_mode,
             penalty_weight=options.penalty_weight,
             t_max=t_max,
+            correct=True,
         )
         nfev += refined.nfev
         if acceptable(refined, problem.terminal_tolerance) and (
@@ -509,7 +510,7 @@ def solve_bangbang(
             seed,
         )
     if arcs.size < winner['arcs'].size and options.sqp_mode == 'exact':
-        polished = refine_arcs(problem, controls, arcs, mode='exact')
+        polished = refine_arcs(problem, controls, arcs, mode='exact', correct=True)
         nfev += polished.nfev
         if _feasible(problem, polished) and polished.t_f <= winner['t_f'] + 1e-9:
             arcs = polished.x

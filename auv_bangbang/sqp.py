@@ -131,6 +131,7 @@ def refine_arcs(
     t_max=None,
     stall_iterations: int = 0,
     stall_above: float = np.inf,
+    correct=False,
 ) -> OptimizeResult:
     """
     SLSQP from ``zeta0`` for the arc sequence ``controls``.
@@ -140,7 +141,11 @@ def refine_arcs(
     that step's integration error) then ``accurate_step`` (a few iterations).
     ``t_max`` (s) adds the cut ``sum(zeta) <= t_max``.  ``stall_iterations`` > 0 (exact
     mode): stop once the terminal error, still above ``stall_above``, has not fallen by 10 %
-    in that many iterations (a structure that cannot reach the target).  Returns an
+    in that many iterations (a structure that cannot reach the target).  ``correct`` (exact
+    mode, two steps or more): where the previous pass converged (``'always'``: ended
+    anywhere finite, for a warm start already near its optimum), the last step's pass is
+    :func:`correct_arcs` with that pass's Jacobian (terminal error at most 1e-3 tolerances),
+    SLSQP only where that fails.  Returns an
     ``OptimizeResult`` with ``x`` (arc durations, s), ``t_f`` (s),
     ``terminal_error`` (RK4 at the last step size), ``violation``, ``nit``,
     ``nfev`` (trajectory integrations), ``success``, ``message``.
@@ -150,7 +155,23 @@ def refine_arcs(
     res = None
     if steps is None:
         steps = (8.0 * problem.accurate_step, problem.accurate_step)
-    for step in steps:
+    for i, step in enumerate(steps):
+        if (
+            correct
+            and mode == 'exact'
+            and i == len(steps) - 1
+            and i > 0
+            and (res.success or (correct == 'always' and np.isfinite(res.t_f)))
+        ):
+            fixed = correct_arcs(
+                problem, controls, zeta, step, steps[i - 1], 1e-3 * problem.terminal_tolerance,
+                lower=lower,
+            )
+            nfev += fixed.nfev
+            if fixed.success and (t_max is None or fixed.t_f <= t_max + 1e-9):
+                fixed.nit += nit
+                fixed.nfev = nfev
+                return fixed
         res = _slsqp(
             problem,
             controls,

@@ -443,7 +443,9 @@ class PIDTuningResult(OptimizeResult):
 
     Result of :func:`tune_pid`: ``gains`` {kp, ki, kd}, ``x`` (same, array), ``ise``
     (rad^2 s), ``max_abs_error`` (rad), ``swarm_ise`` (after IPSO), ``history`` (swarm best ISE
-    per iteration), ``nfev`` (closed-loop runs), ``success``, ``message``, ``seed``.
+    per iteration), ``nfev`` (closed-loop runs), ``swarm_step`` (s: the loop step the swarm's
+    answer was integrated with, the accurate step where a coarse one fell back), ``success``,
+    ``message``, ``seed``.
     """
 
 
@@ -522,12 +524,14 @@ def tune_pid(
         )
 
     swarm = run_swarm(coarse)
+    swarm_step_used = coarse
     if coarse != step:
         # the coarse loop is trusted only where it agrees with the accurate one (a stiff
         # closed loop, as on remus100, does not): else the swarm runs again at ``step``
         accurate = float(objective(swarm.x[None, :])[0])
         if not abs(accurate - swarm.fun) <= 0.05 * abs(accurate):
             swarm = run_swarm(step)
+            swarm_step_used = step
     scale = upper - lower
 
     def scaled(z):  # SLSQP on gains scaled to [0, 1]: the box is 1000 wide
@@ -557,6 +561,7 @@ def tune_pid(
         history=swarm.history,
         nit=int(swarm.nit),
         nfev=int(nfev),
+        swarm_step=float(swarm_step_used),
         seed=seed,
         mode=mode,
         reference_rate=bool(reference_rate),

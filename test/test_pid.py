@@ -118,7 +118,24 @@ def test_a_coarse_swarm_step_reports_the_accurate_ise_or_falls_back(paper_plan):
     assert coarse.ise == accurate
     # where the coarse loop's best ISE disagrees with the accurate loop's, the swarm ran again
     # at the accurate step: the same gains as tuning at that step throughout
-    if coarse.nfev > fine.nfev:
+    assert fine.swarm_step == 0.005 and coarse.swarm_step in (0.025, 0.005)
+    if coarse.swarm_step == 0.005:
         assert coarse.gains == fine.gains and coarse.ise == fine.ise
     else:
         assert coarse.ise < 1.5 * fine.ise
+
+
+def test_a_coarse_swarm_step_falls_back_on_the_stiff_remus100_loop():
+    # the REMUS closed loop is stiff: at 0.025 s its ISE is several times the accurate one, so
+    # the swarm runs again at 0.005 s, from the same random state
+    model = make_model('remus100')
+    plan = solve_bangbang(
+        surfacing_problem(model), options=SolverOptions(**SURFACING_SEARCH), seed=0
+    )
+    reference = Reference.from_result(plan)
+    options = {'mode': 'feedforward_pid', 'seed': 0, 'max_iterations': 3, 'n_particles': 10}
+    fine = tune_pid(model, reference, **options)
+    coarse = tune_pid(model, reference, swarm_step=0.025, **options)
+    assert coarse.swarm_step == fine.swarm_step == 0.005
+    assert coarse.gains == fine.gains and coarse.ise == fine.ise
+    assert coarse.nfev > fine.nfev  # the coarse swarm, then the accurate one

@@ -653,9 +653,8 @@ class PlannerNode(Node):
         future.add_done_callback(lambda _: None)  # (done callbacks are executor tasks)
         return future
 
-    async def _sleep(self, seconds: float):
-        """Let the executor serve other callbacks for ``seconds`` (wall clock)."""
-        done = self._wake_future()
+    async def _wait(self, done: Future, seconds: float):
+        """Serve other callbacks until ``done`` completes or ``seconds`` (wall clock) pass."""
         timer = self.create_timer(
             max(seconds, 1e-3),
             lambda: done.set_result(None),
@@ -667,22 +666,17 @@ class PlannerNode(Node):
         finally:
             self.destroy_timer(timer)
 
+    async def _sleep(self, seconds: float):
+        """Let the executor serve other callbacks for ``seconds`` (wall clock)."""
+        await self._wait(self._wake_future(), seconds)
+
     async def _solve(self, job) -> dict:
         """Solve ``job`` in the worker; RuntimeError (and a fresh worker) on failure or timeout."""
         timeout = self.params['time_budget'] + 30.0
         job_future = self.worker.submit(job)
         done = self._wake_future()
         job_future.add_done_callback(lambda _: done.set_result(None))
-        timer = self.create_timer(
-            timeout,
-            lambda: done.set_result(None),
-            self.io_group,
-            clock=Clock(clock_type=ClockType.STEADY_TIME),
-        )
-        try:
-            await done
-        finally:
-            self.destroy_timer(timer)
+        await self._wait(done, timeout)
         if not job_future.done():
             self.worker.restart()
             raise RuntimeError(f'solver worker failed: no answer within {timeout:g} s')

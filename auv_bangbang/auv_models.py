@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 import re
 
+import numba
 import numpy as np
 
 from .integrate import CompiledDynamics, DivergenceError, simulate_arcs
@@ -24,6 +25,13 @@ from .problem import BangBangProblem
 
 __all__ = [
     'AUVModel',
+    'applied_fin',
+    'control_label',
+    'fin_schedule',
+    'hold_control',
+    'hold_pitch',
+    'is_hold',
+    'HOLD_BANDWIDTH',
     'make_model',
     'TABLE_NAMES',
     'MODELS',
@@ -90,12 +98,66 @@ ABSURD_SPEED = 50.0
 ABSURD_RATE = 10.0
 
 
+#: A control value at or above ``HOLD_THRESHOLD`` is not a fin angle (any fin limit is below
+#: pi/2) but a boundary ("hold") arc: ``HOLD_CODE + theta_b`` holds the pitch at ``theta_b``.
+HOLD_CODE = 4.0
+HOLD_THRESHOLD = 2.0
+#: Bandwidth (rad/s) of the hold arc's pitch law (see :func:`_hold_fin`).
+HOLD_BANDWIDTH = 2.0
+#: Share of the fin's deceleration authority the hold arc's braking curve plans to use.
+HOLD_BRAKING = 0.9
+
+
+def hold_control(theta_b: float) -> float:
+    """Return the control value of a hold arc that keeps the pitch at ``theta_b`` (rad)."""
+    theta_b = float(theta_b)
+    if not (np.isfinite(theta_b) and abs(theta_b) < np.pi / 2):
+        raise ValueError(f'hold pitch must be finite and within +-90 deg, got {theta_b} rad')
+    return HOLD_CODE + theta_b
+
+
+def is_hold(control) -> np.ndarray:
+    """Return True where a control value codes a hold arc, not a fin angle."""
+    return np.asarray(control, dtype=float) >= HOLD_THRESHOLD
+
+
+def hold_pitch(control) -> np.ndarray:
+    """Return the pitch (rad) a hold-arc control value holds."""
+    return np.asarray(control, dtype=float) - HOLD_CODE
+
+
+def _hold_fin(theta_b, theta, q, qdot_free, qdot_per_fin, limit, omega):
+    """
+    Return the fin (rad) of a hold arc: the boundary control, with feedback on the pitch.
+
+    The pitch acceleration is affine in the fin, ``q' = qdot_free + qdot_per_fin * fin``.
+    The law brings the pitch to ``theta_b`` along a braking curve and holds it there: it asks
+    for the pitch rate ``q_d = s (sqrt(c^2 + 2 a |e|) - c)`` (``e = theta - theta_b``, ``s``
+    towards the bound, ``a`` = ``HOLD_BRAKING`` of the deceleration the fin can give here,
+    ``c = a / omega``: ``-omega e`` near the bound, the braking curve far from it) and for
+    ``q' = 4 omega (q_d - q)``; clamped to the fin limit.  Far from the bound it is the bang
+    towards it; on the bound (e = 0, q = 0) exactly the fin that keeps the pitch there.
+    """
+    if qdot_per_fin == 0.0:
+        return 0.0
+    e = theta - theta_b
+    towards = -1.0 if e > 0.0 else 1.0
+    brake = max(HOLD_BRAKING * (towards * qdot_free + abs(qdot_per_fin) * limit), 1e-6)
+    c = brake / omega
+    q_wanted = towards * (np.sqrt(c * c + 2.0 * brake * abs(e)) - c)
+    fin = (4.0 * omega * (q_wanted - q) - qdot_free) / qdot_per_fin
+    return min(max(fin, -limit), limit)
+
+
+hold_fin = numba.njit(inline='always')(_hold_fin)
+
+
 # Constants arrays of the compiled right-hand sides (one compiled function per model family:
 # vehicles that differ only in their constants or the water current share the compiled code).
 # paper: the 33 table entries row by row, thrust, current north, current down, the three
-# disturbance accelerations (u', w', q').
-# remus100: M^-1 row by row (9), W, B, zg, m, the 15 force/moment coefficients, current north,
-# current down, the three disturbance accelerations.
+# disturbance accelerations (u', w', q'), the fin limit, the hold arc's bandwidth.
+# remus100: M^-1 row by row (9), W, B, zg, m, the 14 force/moment coefficients, current north,
+# current down, the three disturbance accelerations, the fin limit, the hold arc's bandwidth.
 _REMUS_FORCES = (
     'X_uu',
     'X_wq',
@@ -120,8 +182,8 @@ def _paper_pointwise(x, fin, out, p):
     s, c = np.sin(th), np.cos(th)
     thrust = p[33]
     t0, t1, t2, t3, t4 = s, c, u * np.abs(u) ** 0.86, q * u, q * w
-    t5, t6, t7, t8, t9 = u * w, fin * u * u, q * np.abs(q), w * np.abs(w), q * q
-    for row in range(3):
+    t5, t7, t8, t9 = u * w, q * np.abs(q), w * np.abs(w), q * q
+    for row in range(3):  # the fin-free part first: a hold arc's fin depends on it
         b = 11 * row
         out[row] = (
             p[b] * t0
@@ -130,13 +192,16 @@ def _paper_pointwise(x, fin, out, p):
             + p[b + 3] * t3
             + p[b + 4] * t4
             + p[b + 5] * t5
-            + p[b + 6] * t6
             + p[b + 7] * t7
             + p[b + 8] * t8
             + p[b + 9] * t9
             + p[b + 10] * thrust
             + p[36 + row]
         )
+    if fin >= HOLD_THRESHOLD:
+        fin = hold_fin(fin - HOLD_CODE, th, q, out[2], p[28] * u * u, p[39], p[40])
+    for row in range(3):
+        out[row] += p[11 * row + 6] * fin * u * u
     out[3] = q
     out[4] = u * c + w * s + p[34]
     out[5] = -u * s + w * c + p[35]
@@ -158,7 +223,6 @@ def _remus_pointwise(x, fin, out, p):
         + Z_uw * u * w
         + (Z_uq + m) * u * q
         + m * zg * q * q
-        + Z_uud * u * u * fin
     )
     fm = (
         -zg * W * s
@@ -167,8 +231,13 @@ def _remus_pointwise(x, fin, out, p):
         + M_uw * u * w
         + M_uq * u * q
         - m * zg * w * q
-        + M_uud * u * u * fin
     )
+    if fin >= HOLD_THRESHOLD:
+        qdot_free = p[6] * fx + p[7] * fz + p[8] * fm + p[31]
+        qdot_per_fin = (p[7] * Z_uud + p[8] * M_uud) * u * u
+        fin = hold_fin(fin - HOLD_CODE, th, q, qdot_free, qdot_per_fin, p[32], p[33])
+    fz += Z_uud * u * u * fin
+    fm += M_uud * u * u * fin
     for row in range(3):
         out[row] = p[3 * row] * fx + p[3 * row + 1] * fz + p[3 * row + 2] * fm + p[29 + row]
     out[3] = q
@@ -180,18 +249,19 @@ _PAPER_RHS = CompiledDynamics(_paper_pointwise)
 _REMUS_RHS = CompiledDynamics(_remus_pointwise)
 
 
-def _paper_constants(params: dict, current, disturbance) -> np.ndarray:
+def _paper_constants(params: dict, current, disturbance, fin_limit) -> np.ndarray:
     return np.concatenate(
         [
             np.asarray(params['table'], dtype=float).ravel(),
             [float(params['thrust'])],
             np.asarray(current, dtype=float),
             np.asarray(disturbance, dtype=float),
+            [float(fin_limit), HOLD_BANDWIDTH],
         ]
     )
 
 
-def _remus_constants(p: dict, current, disturbance) -> np.ndarray:
+def _remus_constants(p: dict, current, disturbance, fin_limit) -> np.ndarray:
     m = p['W'] / 9.81
     zg, Iyy = p['zg'], p['Iyy']
     mass = np.array(
@@ -208,6 +278,7 @@ def _remus_constants(p: dict, current, disturbance) -> np.ndarray:
             [p[name] for name in _REMUS_FORCES],
             np.asarray(current, dtype=float),
             np.asarray(disturbance, dtype=float),
+            [float(fin_limit), HOLD_BANDWIDTH],
         ]
     )
 
@@ -292,10 +363,10 @@ class AUVModel:
         object.__setattr__(self, 'disturbance', disturbance)
         if self.dynamics is None:
             if self.name.startswith('paper'):
-                constants = _paper_constants(self.params, current, disturbance)
+                constants = _paper_constants(self.params, current, disturbance, self.fin_limit)
                 dynamics = _PAPER_RHS.with_params(constants)
             else:
-                constants = _remus_constants(self.params, current, disturbance)
+                constants = _remus_constants(self.params, current, disturbance, self.fin_limit)
                 dynamics = _REMUS_RHS.with_params(constants)
             object.__setattr__(self, 'dynamics', dynamics)
 
@@ -395,6 +466,10 @@ class AUVModel:
         """Return a copy with constant disturbance accelerations (m/s^2, m/s^2, rad/s^2)."""
         return replace(self, disturbance=(du, dw, dq), dynamics=None)
 
+    def applied_fin(self, states, control) -> np.ndarray:
+        """Return the fin (rad) ``control`` applies at each of ``states`` (:func:`applied_fin`)."""
+        return applied_fin(self.dynamics, states, control)
+
     def cruise_speed(self) -> float:
         """Level-flight surge speed (m/s) with w = q = theta = fin = 0."""
         from scipy.optimize import brentq
@@ -430,6 +505,60 @@ def make_model(name: str = 'paper', **overrides) -> AUVModel:
 
 
 MODELS = ('paper', 'paper_literal', 'remus100')
+
+
+def control_label(control) -> str:
+    """Return a control value as text: ``-7 deg`` for a fin, ``hold 30 deg`` for a hold arc."""
+    if is_hold(control):
+        return f'hold {np.rad2deg(float(hold_pitch(control))):g} deg'
+    return f'{np.rad2deg(float(control)):+g} deg'
+
+
+def fin_schedule(dynamics, trajectory, controls, spacing: float = 0.02):
+    """
+    Return the fins a plan applies as steps: (times s, fins rad), each fin held to the next time.
+
+    A fin arc is one step at its start; a hold arc (:func:`hold_control`), whose fin is a law
+    of the state, is steps every ``spacing`` s at most, each the law's fin at the middle of the
+    step along ``trajectory`` (:class:`~auv_bangbang.integrate.ArcTrajectory` or any object
+    with ``switch_times``, ``final_time`` and ``sample(t)``).  ``dynamics``: the plan's model
+    (``AUVModel.dynamics``).
+    """
+    controls = np.asarray(controls, dtype=float)
+    starts = np.concatenate([[0.0], np.asarray(trajectory.switch_times, dtype=float)])
+    ends = np.append(starts[1:], trajectory.final_time)
+    if starts.size != controls.size:
+        raise ValueError('a fin schedule needs one control per arc of the trajectory')
+    times, fins = [], []
+    for start, end, control in zip(starts, ends, controls):
+        if not is_hold(control):
+            times.append([start])
+            fins.append([control])
+            continue
+        n = max(1, int(np.ceil((end - start) / spacing - 1e-9)))
+        grid = start + (end - start) * np.arange(n) / n
+        middle = grid + 0.5 * (end - start) / n
+        times.append(grid)
+        fins.append(applied_fin(dynamics, trajectory.sample(middle), control))
+    return np.concatenate(times), np.concatenate(fins)
+
+
+def applied_fin(dynamics, states, control) -> np.ndarray:
+    """
+    Return the fin (rad) a control value applies at each of ``states`` (shape (B, 6)).
+
+    A fin angle applies itself; a hold arc (:func:`hold_control`) applies its pitch law, read
+    back from ``dynamics`` (an ``AUVModel.dynamics``: the pitch acceleration is affine in the
+    fin).
+    """
+    states = np.atleast_2d(np.asarray(states, dtype=float))
+    if not is_hold(control):
+        return np.full(states.shape[0], float(control))
+    q_law = dynamics(states, float(control))[:, 2]
+    q_zero = dynamics(states, 0.0)[:, 2]
+    per_fin = dynamics(states, 1.0)[:, 2] - q_zero
+    safe = np.where(per_fin == 0.0, 1.0, per_fin)
+    return np.where(per_fin == 0.0, 0.0, (q_law - q_zero) / safe)
 
 
 def simulate_schedule(model: AUVModel, arcs, fins, start=None):
@@ -482,6 +611,7 @@ def surfacing_problem(
     arc_lower: float = 1e-6,
     target_depth: float = 0.0,
     tolerance=None,
+    max_pitch_deg=None,
 ) -> BangBangProblem:
     """
     Build the minimum-time surfacing problem.
@@ -493,7 +623,10 @@ def surfacing_problem(
     The start speed is the model's default start unless ``start`` (6 numbers) is given.
     ``arc_lower``/``arc_upper`` (s) bound each arc: upper 30 s for the paper models (the
     paper's), 100 s for REMUS 100, which is about five times slower.  ``tolerance``: the
-    allowed terminal error (default 1e-6, REMUS 1e-4).
+    allowed terminal error (default 1e-6, REMUS 1e-4).  ``max_pitch_deg`` (None: no bound):
+    |theta| stays within it along the whole plan; the structure search then also tries
+    hold-bang: a hold arc (:func:`hold_control`; the nose-up fin limit until its braking
+    curve, then the fin that rides the pitch bound) and the nose-down limit to arrive.
     """
     remus = model.name == 'remus100'
     if arc_upper is None:
@@ -528,6 +661,25 @@ def surfacing_problem(
         tolerance = 1e-4 if remus else 1e-6
     if not (np.isfinite(tolerance) and tolerance > 0):
         raise ValueError(f'surfacing: the terminal tolerance must be > 0, got {tolerance}')
+    path_lower, path_upper, extra = {5: 0.0}, {}, ()
+    if max_pitch_deg is not None:
+        bound = float(max_pitch_deg)
+        if not (np.isfinite(bound) and 0.0 < bound < 90.0):
+            raise ValueError(
+                f'surfacing: the pitch bound must be in (0, 90) deg, got {max_pitch_deg}'
+            )
+        if abs(pitch_deg) >= bound:
+            raise ValueError(
+                f'surfacing: the target pitch ({pitch_deg:g} deg) must lie within the pitch '
+                f'bound ({bound:g} deg)'
+            )
+        b = np.deg2rad(bound)
+        # a start beyond the bound (a measured state, replanning) widens the path bound to it;
+        # the hold arc still aims at the bound itself
+        reach = max(b, abs(float(x0[3])))
+        path_lower[3], path_upper[3] = -reach, reach
+        lim = model.fin_limit
+        extra = ((hold_control(b), lim),)
     deg = 180.0 / np.pi
     return BangBangProblem(
         name=f'surfacing-{model.name}',
@@ -537,7 +689,9 @@ def surfacing_problem(
         constrained=(3, 5),
         u_max=model.fin_limit,
         arc_bounds=(arc_lower, arc_upper),
-        path_lower={5: 0.0},
+        path_lower=path_lower,
+        path_upper=path_upper,
+        extra_structures=extra,
         state_names=STATE_NAMES,
         state_units=('m/s', 'm/s', 'deg/s', 'deg', 'm', 'm'),
         state_scale=(1, 1, deg, deg, 1, 1),
@@ -548,5 +702,6 @@ def surfacing_problem(
         swarm_step=0.1,
         accurate_step=2e-3 if remus else 5e-3,
         description=f'{model.description}: from {x0[5]:g} m to {target_depth:g} m at '
-        f'{pitch_deg:g} deg pitch',
+        f'{pitch_deg:g} deg pitch'
+        + ('' if max_pitch_deg is None else f', |pitch| <= {float(max_pitch_deg):g} deg'),
     )

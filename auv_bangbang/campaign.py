@@ -185,8 +185,8 @@ def prepare_setup(config: CampaignConfig, seed: int = 0) -> tuple:
     reference = Reference(
         times=np.asarray(plan['times']),
         pitch=states[:, 3],
-        switch_times=np.asarray([0.0, *plan['switch_times']]),
-        fins=np.asarray(plan['controls']),
+        switch_times=np.asarray(plan['fin_times']),
+        fins=np.asarray(plan['fins']),
     )
     if config.tracker is not None:
         mode, kp, ki, kd, rate = config.tracker

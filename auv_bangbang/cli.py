@@ -25,6 +25,7 @@ from dataclasses import fields
 import json
 import math
 import sys
+from typing import Optional
 
 import numpy as np
 
@@ -95,6 +96,8 @@ def _load_options(path):
 
 
 def _format_result(result) -> str:
+    from .auv_models import control_label
+
     p = result.problem
     scale = p.control_scale
     unit = f' {p.control_unit}' if p.control_unit else ''
@@ -103,7 +106,11 @@ def _format_result(result) -> str:
         f'success: {result.success} - {result.message}',
     ]
     if result.n_switches >= 0:
-        controls = ', '.join(f'{u * scale:+g}{unit}' for u in result.controls)
+        levels = (p.u_min, p.u_max)
+        controls = ', '.join(  # a value other than the two levels: an extra structure's arc
+            f'{u * scale:+g}{unit}' if u in levels or p.control_name != 'fin' else control_label(u)
+            for u in result.controls
+        )
         lines += [
             f'structure: {result.n_switches} switch(es), controls [{controls}]',
             'arcs (s): [' + ', '.join(f'{a:.7f}' for a in result.arcs) + ']',
@@ -148,24 +155,41 @@ def _solve_and_report(problem, args, samples=None) -> int:
     return 0 if result.success else 1
 
 
+def _max_pitch(args) -> Optional[float]:
+    """Return the pitch bound (deg) of ``--max-pitch-deg`` (None: none), checked."""
+    value = args.max_pitch_deg
+    if not (math.isfinite(value) and 0.0 <= value < 90.0):
+        raise CliError(f'--max-pitch-deg must be in [0, 90) deg (0: no bound), got {value}')
+    return value or None
+
+
 def _cmd_plan_surfacing(args) -> int:
     from .auv_models import make_model, surfacing_problem
 
     for label, value in (('--depth', args.depth), ('--pitch', args.pitch)):
         if not math.isfinite(value):
             raise CliError(f'{label} must be finite, got {value}')
-    problem = surfacing_problem(make_model(args.model), depth=args.depth, pitch_deg=args.pitch)
+    problem = surfacing_problem(
+        make_model(args.model),
+        depth=args.depth,
+        pitch_deg=args.pitch,
+        max_pitch_deg=_max_pitch(args),
+    )
     return _solve_and_report(problem, args, samples=_surfacing_samples)
 
 
 def _surfacing_samples(result) -> dict:
     """Return the plan's samples for JSON: t (s), state [u, w, q, theta, x, z], fin_deg."""
+    from .auv_models import applied_fin
+
     times = result.sample_times(0.01)
-    return {
-        't': times.tolist(),
-        'state': result.sample(times).tolist(),
-        'fin_deg': np.degrees(result.control_at(times)).tolist(),
-    }
+    states = result.sample(times)
+    controls = result.control_at(times)
+    fins = np.array(controls, dtype=float)
+    for control in np.unique(controls):  # a hold arc's fin is its law along the plan
+        at = controls == control
+        fins[at] = applied_fin(result.problem.dynamics, states[at], control)
+    return {'t': times.tolist(), 'state': states.tolist(), 'fin_deg': np.degrees(fins).tolist()}
 
 
 def _cmd_benchmarks(args) -> int:
@@ -212,10 +236,21 @@ def _cmd_demo(args) -> int:
     )
 
 
+def _add_max_pitch(parser) -> None:
+    parser.add_argument(
+        '--max-pitch-deg',
+        type=float,
+        default=0.0,
+        help='keep |pitch| within this along the plan, riding the bound on a hold arc (deg; '
+        'default 0: no bound)',
+    )
+
+
 def _demo_guidance(args) -> dict:
     """Return planner_node parameters of the demo's guidance."""
+    bound = {'max_pitch_deg': _max_pitch(args)} if _max_pitch(args) else {}
     if args.guidance == 'open_loop':
-        return {}
+        return bound
     for name in ('replan_period', 'replan_freeze'):
         value = getattr(args, name)
         if not (math.isfinite(value) and value >= 0):
@@ -223,6 +258,7 @@ def _demo_guidance(args) -> dict:
     if args.replan_period <= 0:
         raise CliError(f'--guidance {args.guidance} needs --replan-period > 0')
     return {
+        **bound,
         'replan_period': args.replan_period,
         'replan_freeze': args.replan_freeze,
         'disturbance_observer': args.guidance == 'replan_observer',
@@ -267,7 +303,7 @@ def _cmd_tune_pid(args) -> int:
         raise CliError(f'--rate must be in [1, 1000] Hz, got {args.rate}')
     model = make_model(args.model)
     plan = solve_bangbang(
-        surfacing_problem(model, depth=args.depth),
+        surfacing_problem(model, depth=args.depth, max_pitch_deg=_max_pitch(args)),
         options=SolverOptions(**SURFACING_SEARCH),
         seed=args.seed,
     )
@@ -548,6 +584,7 @@ def build_parser() -> argparse.ArgumentParser:
         '--pitch', type=float, default=10.0, help='pitch at the surface (deg, default 10)'
     )
     plan.add_argument('--seed', type=int, default=0)
+    _add_max_pitch(plan)
     plan.add_argument('--options', help='YAML file of solver options')
     plan.add_argument('--json', action='store_true', help='print the result as one JSON object')
     plan.add_argument('--plot', metavar='FILE.png', help='draw fin, pitch, rate, speeds, x, depth')
@@ -563,6 +600,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument('--model', default='paper', choices=['paper', 'remus100'])
     demo.add_argument('--depth', type=float, default=50.0, help='start depth (m, default 50)')
+    _add_max_pitch(demo)
     demo.add_argument(
         '--rtf', type=float, default=10.0, help='real-time factor of the simulation (default 10)'
     )
@@ -621,6 +659,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tune.add_argument('--model', default='paper', choices=['paper', 'remus100'])
     tune.add_argument('--depth', type=float, default=50.0, help='start depth (m, default 50)')
+    _add_max_pitch(tune)
     tune.add_argument(
         '--mode',
         default='pid',

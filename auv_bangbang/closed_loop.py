@@ -61,7 +61,8 @@ class MissionSetup:
     the PID (it plans with ``fin_limit_deg`` less the margin); ``final_arc_margin_deg`` the
     same on the last arc only, in replans (guidance ``replan``; None: the model's default,
     :data:`~auv_bangbang.replanning.FINAL_ARC_MARGIN_DEG`); ``max_time_factor``: the mission
-    ends unsurfaced after that many planned durations (plus 10 s).
+    ends unsurfaced after that many planned durations (plus 10 s); ``max_pitch_deg`` the plans'
+    pitch bound (deg, 0: none; :func:`~auv_bangbang.auv_models.surfacing_problem`).
     """
 
     model: str = 'paper'
@@ -85,12 +86,17 @@ class MissionSetup:
     plan_fin_margin_deg: float = 0.0
     final_arc_margin_deg: Optional[float] = None  # None: the model's default
     observer_window: float = 3.0
+    max_pitch_deg: float = 0.0  # deg, |pitch| bound of the plans; 0: none
 
     def __post_init__(self):
         if self.guidance not in GUIDANCE:
             raise ValueError(f'guidance must be one of {GUIDANCE}, got {self.guidance!r}')
         if not (math.isfinite(self.depth) and self.depth > 0):
             raise ValueError(f'depth must be a positive number of metres, got {self.depth}')
+        if not (math.isfinite(self.max_pitch_deg) and 0.0 <= self.max_pitch_deg < 90.0):
+            raise ValueError(
+                f'max_pitch_deg must be in [0, 90) deg (0: none), got {self.max_pitch_deg}'
+            )
         if not (0.0 <= self.plan_fin_margin_deg < self.fin_limit_deg):
             raise ValueError(
                 'plan_fin_margin_deg must be in [0, fin_limit_deg), '
@@ -141,6 +147,7 @@ def planner_request(setup: MissionSetup, start, truth: bool = False) -> Surfacin
         spacing=setup.path_spacing,
         current=tuple(setup.current) if truth else (0.0, 0.0),
         tolerance=1e-4 if truth else None,
+        max_pitch_deg=setup.max_pitch_deg or None,
     )
 
 
@@ -183,7 +190,7 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
     plan_t_f = plan['t_f']
     plan_times = np.asarray(plan['times'])
     plan_depth = np.asarray(plan['states'])[:, 5]
-    tracker.set_schedule(stamp, [0.0, *plan['switch_times']], plan['controls'])
+    tracker.set_schedule(stamp, plan['fin_times'], plan['fins'])
     tracker.set_plan(stamp, plan_times, np.asarray(plan['states'])[:, 3])
     period = 1.0 / setup.odom_rate
     n_max = int(math.ceil((setup.max_time_factor * plan['t_f'] + 10.0) / period))
@@ -226,7 +233,7 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
                 plan_times = np.asarray(new['times'])
                 states = np.asarray(new['states'])
                 plan_depth = states[:, 5]
-                tracker.set_schedule(stamp, [0.0, *new['switch_times']], new['controls'])
+                tracker.set_schedule(stamp, new['fin_times'], new['fins'])
                 tracker.set_plan(stamp, plan_times, states[:, 3])
             else:
                 failures += 1

@@ -164,17 +164,18 @@ class Reference:
 
     times: np.ndarray  # s, increasing, from 0
     pitch: np.ndarray  # rad
-    switch_times: np.ndarray  # s: start of every arc (first 0)
-    fins: np.ndarray  # rad, one per arc
+    switch_times: np.ndarray  # s: start of every fin step (first 0)
+    fins: np.ndarray  # rad, one per step (a bang arc is one step, a hold arc many)
 
     @classmethod
     def from_result(cls, result, spacing: float = 0.05) -> 'Reference':
+        """Return the reference of a solved surfacing plan (a hold arc's fins: dense steps)."""
+        from .auv_models import fin_schedule
+
         times = np.append(np.arange(0.0, result.t_f, spacing), result.t_f)
+        fin_times, fins = fin_schedule(result.problem.dynamics, result.trajectory, result.controls)
         return cls(
-            times=times,
-            pitch=result.sample(times)[:, 3],
-            switch_times=np.concatenate([[0.0], result.switch_times]),
-            fins=np.asarray(result.controls),
+            times=times, pitch=result.sample(times)[:, 3], switch_times=fin_times, fins=fins
         )
 
     @property

@@ -12,8 +12,10 @@
     each stamped at plan start + t.  An empty path means failure; the reason is logged and
     published on ``/diagnostics``.
 * latched (transient local, depth 1): ``auv/plan/path`` and ``auv/plan/fin_schedule``
-  (``trajectory_msgs/JointTrajectory``, joint ``stern_plane``, one point at the start and at every
-  switch).  A failed request leaves the last good plan in place.
+  (``trajectory_msgs/JointTrajectory``, joint ``stern_plane``, one point at the start and at
+  every switch; a hold arc as a point every 0.02 s).  ``max_pitch_deg`` bounds |pitch| along
+  the plan (:func:`~auv_bangbang.auv_models.surfacing_problem`).  A failed request leaves the
+  last good plan in place.
 * ``/diagnostics`` after every request: outcome or reason, t_f, switch times, terminal error,
   structures tried, solve wall time, seed.
 * receding horizon (``replan_period`` > 0; 0, the default, is the paper's plan-once scheme): a
@@ -71,7 +73,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
-from .auv_models import surfacing_problem
+from .auv_models import control_label, surfacing_problem
 from .estimation import DisturbanceEstimator
 from .node_main import stop_requested
 from .planning import PLANNER_SEARCH, PlanWorker, ReplanRequest, SurfacingRequest
@@ -158,6 +160,14 @@ PLANNER_PARAMS = MODEL_PARAMS + (
         'authority in the final approach; -1 = model default (paper 0, remus100 1).',
         -1.0,
         10.0,
+    ),
+    Param(
+        'max_pitch_deg',
+        0.0,
+        'Plans keep |pitch| within this (deg) all the way, riding the bound on a hold arc '
+        'where it is active; 0 = no bound.',
+        0.0,
+        89.0,
     ),
     Param(
         'plan_fin_margin_deg',
@@ -409,6 +419,7 @@ class PlannerNode(Node):
             options=options,
             seed=p['seed'],
             spacing=p['path_spacing'],
+            max_pitch_deg=p['max_pitch_deg'] or None,
         )
 
     # ---- request -> problem ---------------------------------------------------------------
@@ -479,6 +490,7 @@ class PlannerNode(Node):
                 arc_lower=request.arc_lower,
                 arc_upper=request.arc_upper,
                 tolerance=request.tolerance,
+                max_pitch_deg=request.max_pitch_deg,
             )
         except ValueError as exc:
             raise PlanRequestError(str(exc).replace('surfacing: ', '')) from None
@@ -523,7 +535,7 @@ class PlannerNode(Node):
         values.update(
             t_f=result['t_f'],
             switch_times=result['switch_times'],
-            fins_deg=np.degrees(result['controls']),
+            controls=[control_label(u) for u in result['controls']],
             terminal_error=result['terminal_error'],
             solve_time=time.perf_counter() - started,
             solver_wall_time=result['wall_time'],
@@ -542,7 +554,7 @@ class PlannerNode(Node):
     def _publish_plan(self, t0: float, result: dict) -> Path:
         frame = self.params['world_frame']
         path = path_message(t0, result['times'], result['states'], frame)
-        schedule = schedule_message(t0, result['switch_times'], result['controls'], frame)
+        schedule = schedule_message(t0, result['fin_times'], result['fins'], frame)
         self.schedule_pub.publish(
             schedule
         )  # the schedule first: controllers pair it with the path
@@ -635,7 +647,7 @@ class PlannerNode(Node):
             t_f=result['t_f'],
             t_f_shift=shift,
             switch_times=result['switch_times'],
-            fins_deg=np.degrees(result['controls']),
+            controls=[control_label(u) for u in result['controls']],
             terminal_error=result['terminal_error'],
             solver_wall_time=result['wall_time'],
         )

@@ -69,6 +69,7 @@ class SurfacingRequest:
     disturbance: tuple = (0.0, 0.0, 0.0)  # accelerations [u', w', q'] the plan assumes (SI)
     seed: int = 0
     spacing: float = 0.1  # s between returned samples
+    max_pitch_deg: Optional[float] = None  # |pitch| bound along the plan (None: none)
 
 
 @dataclass(frozen=True)
@@ -121,8 +122,9 @@ def solve_surfacing(request: SurfacingRequest) -> dict:
     Plan one request.
 
     Plan one request; returns plain data (``success``, ``message``, ``t_f``, ``arcs``,
-    ``controls``, ``switch_times``, ``terminal_error``, ``structures``, ``nfev``, ``times``,
-    ``states`` sampled every ``spacing`` s plus t_f, ``wall_time``).
+    ``controls``, ``switch_times``, ``fin_times``, ``fins``, ``terminal_error``,
+    ``structures``, ``nfev``, ``times``, ``states`` sampled every ``spacing`` s plus t_f,
+    ``wall_time``; see :func:`_plan_data`).
     """
     from .auv_models import simulate_schedule, surfacing_problem
     from .integrate import DivergenceError
@@ -141,6 +143,7 @@ def solve_surfacing(request: SurfacingRequest) -> dict:
             arc_lower=request.arc_lower,
             arc_upper=request.arc_upper,
             tolerance=request.tolerance,
+            max_pitch_deg=request.max_pitch_deg,
         )
     except ValueError as exc:
         out.update(message=str(exc), wall_time=time.perf_counter() - started)
@@ -162,14 +165,25 @@ def solve_surfacing(request: SurfacingRequest) -> dict:
         wall_time=time.perf_counter() - started,
     )
     if result.success:
-        out.update(_plan_data(result, request.spacing))
+        out.update(_plan_data(result, request.spacing, model))
     return out
 
 
-def _plan_data(result, spacing: float) -> dict:
-    """Return the schedule of a solved plan and its samples every ``spacing`` s plus t_f."""
+def _plan_data(result, spacing: float, model) -> dict:
+    """
+    Return the schedule of a solved plan and its samples every ``spacing`` s plus t_f.
+
+    ``controls`` are the arcs' control values (a hold arc's code among them); ``fin_times``
+    and ``fins`` (s, rad) the fins as steps, a hold arc's as dense steps
+    (:func:`~auv_bangbang.auv_models.fin_schedule`): what a fin schedule carries.
+    """
+    from .auv_models import fin_schedule
+
     times = np.append(np.arange(0.0, result.t_f, spacing), result.t_f)
+    fin_times, fins = fin_schedule(model.dynamics, result.trajectory, result.controls)
     return {
+        'fin_times': fin_times.tolist(),
+        'fins': fins.tolist(),
         't_f': float(result.t_f),
         'arcs': np.asarray(result.arcs).tolist(),
         'controls': np.asarray(result.controls).tolist(),
@@ -203,6 +217,7 @@ def solve_replan(request: ReplanRequest) -> dict:
         fallback_options=base.options,
         seed=base.seed,
         final_arc_margin=request.final_arc_margin,
+        max_pitch_deg=base.max_pitch_deg,
     )
     out = {
         'success': bool(result.success),
@@ -215,7 +230,7 @@ def solve_replan(request: ReplanRequest) -> dict:
         'wall_time': result.wall_time,
     }
     if result.success:
-        out.update(_plan_data(result, base.spacing))
+        out.update(_plan_data(result, base.spacing, _model(base)))
     return out
 
 

@@ -65,6 +65,11 @@ class BangBangProblem:
         components, in state units) for an answer to count as a success.
     swarm_step, accurate_step:
         Largest RK4 step (s) used for the swarm's fitness and for the SQP stage.
+    extra_structures:
+        Control sequences searched before the bang-bang structures, each a tuple of one
+        control value per arc.  A value other than the two levels is passed to ``dynamics``
+        as it is, so a model can read it as a feedback law (e.g. a boundary arc that holds a
+        state on its path bound); the arc durations stay the decision variables.
 
     """
 
@@ -87,6 +92,7 @@ class BangBangProblem:
     terminal_tolerance: float = 1e-6
     swarm_step: float = 0.05
     accurate_step: float = 2e-3
+    extra_structures: tuple = ()
     description: str = ''
 
     def __post_init__(self):
@@ -127,6 +133,10 @@ class BangBangProblem:
             v = float(getattr(self, label))
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f'{self.name}: {label} must be positive, got {v}')
+        extra = tuple(tuple(float(u) for u in seq) for seq in self.extra_structures)
+        if any(not seq or not all(np.isfinite(seq)) for seq in extra):
+            raise ValueError(f'{self.name}: extra structures must be non-empty and finite')
+        set_(self, 'extra_structures', extra)
         if self.state_names is None:
             set_(self, 'state_names', tuple(f'x{i + 1}' for i in range(n)))
         if self.state_units is None:

@@ -19,7 +19,7 @@ from typing import Optional
 import numpy as np
 from scipy.optimize import OptimizeResult
 
-from .auv_models import surfacing_problem
+from .auv_models import is_hold, surfacing_problem
 from .integrate import DivergenceError
 from .solver import collapse_arcs, solve_bangbang, SolverOptions, verify_arcs
 from .sqp import refine_arcs
@@ -106,9 +106,11 @@ def _warm_starts(remaining, levels, n_constraints: int, extra: float = 0.2):
     if remaining.size == 0:
         return
     yield remaining, levels
-    if remaining.size < n_constraints:
-        yield np.append(remaining, extra), np.append(levels, -levels[-1])
-        yield np.insert(remaining, 0, extra), np.insert(levels, 0, -levels[0])
+    if remaining.size < n_constraints:  # (a hold arc has no opposite)
+        if not is_hold(levels[-1]):
+            yield np.append(remaining, extra), np.append(levels, -levels[-1])
+        if not is_hold(levels[0]):
+            yield np.insert(remaining, 0, extra), np.insert(levels, 0, -levels[0])
 
 
 def _refine(problem, levels, arcs):
@@ -136,6 +138,7 @@ def replan_surfacing(
     fallback_options: Optional[dict] = None,
     seed: int = 0,
     final_arc_margin: float = 0.0,
+    max_pitch_deg: Optional[float] = None,
 ) -> ReplanResult:
     """
     Replan from ``start`` ([u, w, q, theta, x, z]) the schedule that began ``elapsed`` s ago.
@@ -148,17 +151,23 @@ def replan_surfacing(
     ``final_arc_margin`` (rad): the last arc is planned that much inside the fin limit, so the
     tracking controller keeps authority in the final approach, where the arrival pitch is most
     sensitive (a REMUS pitches down about 12 deg/s there: 0.1 s early is 1.2 deg too high).
+    ``max_pitch_deg``: the plan's pitch bound (:func:`~auv_bangbang.auv_models.surfacing_problem`).
     """
     started = time.perf_counter()
     if not (math.isfinite(final_arc_margin) and 0 <= final_arc_margin < model.fin_limit):
         raise ValueError(f'final_arc_margin must be in [0, fin limit), got {final_arc_margin}')
     problem = surfacing_problem(
-        model, start=start, pitch_deg=pitch_deg, target_depth=target_depth, tolerance=tolerance
+        model,
+        start=start,
+        pitch_deg=pitch_deg,
+        target_depth=target_depth,
+        tolerance=tolerance,
+        max_pitch_deg=max_pitch_deg,
     )
     nfev = 0
     warm_message = 'no schedule left to refine'
     remaining, levels = shift_schedule(arcs, controls, elapsed, problem.arc_bounds[0])
-    if levels.size and final_arc_margin > 0:
+    if levels.size and final_arc_margin > 0 and not is_hold(levels[-1]):
         levels = levels.copy()
         levels[-1] = np.sign(levels[-1]) * min(abs(levels[-1]), model.fin_limit - final_arc_margin)
     for candidate, candidate_levels in _warm_starts(remaining, levels, len(problem.constrained)):

@@ -251,7 +251,7 @@ def diagnostic_array(
         if isinstance(v, float):
             return f'{v:.6g}'
         if isinstance(v, (list, tuple, np.ndarray)):
-            return '[' + ', '.join(text(float(x)) for x in v) + ']'
+            return '[' + ', '.join(x if isinstance(x, str) else text(float(x)) for x in v) + ']'
         return str(v)
 
     status = DiagnosticStatus(

@@ -106,12 +106,17 @@ def path_profile(path: Path):
     return times, pitch, depth
 
 
-def schedule_message(t0: float, switch_times, fins, frame: str) -> JointTrajectory:
-    """Fin schedule: one point at the start and one at every switch (``time_from_start``)."""
+def schedule_message(t0: float, times, fins, frame: str) -> JointTrajectory:
+    """
+    Return a fin schedule: a point at the start of every step (``time_from_start``, s).
+
+    ``times`` (the first 0) and ``fins`` (rad): each fin is held from its time to the next;
+    a bang arc is one step, a hold arc dense steps (``planning`` ``fin_times``, ``fins``).
+    """
     msg = JointTrajectory(joint_names=[FIN_JOINT])
     msg.header.stamp = time_msg(t0)
     msg.header.frame_id = frame
-    for t, fin in zip([0.0, *switch_times], fins):
+    for t, fin in zip(times, fins):
         msg.points.append(
             JointTrajectoryPoint(positions=[float(fin)], time_from_start=duration_msg(float(t)))
         )

@@ -128,8 +128,9 @@ class BangBangResult(OptimizeResult):
     Answer of :func:`solve_bangbang`.
 
     Fields: ``success``, ``message``, ``x`` (= ``arcs``, s), ``t_f`` (s),
-    ``arcs``, ``switch_times`` (s), ``controls`` (level of each arc),
-    ``first_control`` (+1/-1), ``n_switches``, ``terminal_state``,
+    ``arcs``, ``switch_times`` (s), ``controls`` (level of each arc, or the value of an
+    extra structure's arc), ``first_control`` (+1/-1, 0 when the first arc is at neither
+    level), ``n_switches``, ``terminal_state``,
     ``terminal_error`` (Euclidean, constrained components, by the adaptive
     DOP853 integrator), ``structures`` (list of dicts, one per structure tried),
     ``nfev`` (trajectory integrations), ``wall_time`` (s), ``seed``, ``problem``.
@@ -216,6 +217,12 @@ def _feasible(problem, refined) -> bool:
     )
 
 
+def _first_control(problem, controls) -> int:
+    """Return +1 or -1 when the first arc is at the upper or lower level, else 0."""
+    first = float(controls[0])
+    return 1 if first == problem.u_max else (-1 if first == problem.u_min else 0)
+
+
 def solve_structure(
     problem,
     n_switches: int,
@@ -223,9 +230,13 @@ def solve_structure(
     options: SolverOptions = SolverOptions(),
     rng=None,
     t_max: Optional[float] = None,
+    controls=None,
 ) -> dict:
     """
     IPSO then SLSQP for one structure, with successive cuts; returns a dict.
+
+    The structure is ``n_switches`` alternating levels starting with ``first_sign``, or the
+    given ``controls`` (one value per arc, e.g. one of the problem's ``extra_structures``).
 
     After a feasible answer with final time ``t``, the search is repeated (up to
     ``options.n_cuts`` times) with the cut ``sum(zeta) <= t * (1 - cut_fraction)``,
@@ -238,9 +249,15 @@ def solve_structure(
     best cost per iteration of the first pass).
     """
     rng = as_generator(rng)
+    if controls is None:
+        controls = problem.controls(n_switches, first_sign)
+    else:
+        controls = np.asarray(controls, dtype=float)
+        n_switches, first_sign = controls.size - 1, _first_control(problem, controls)
     entry = {
         'n_switches': int(n_switches),
         'first_control': int(first_sign),
+        'controls': controls,
         't_f': float('inf'),
         'arcs': None,
         'feasible': False,
@@ -253,7 +270,7 @@ def solve_structure(
         options.n_cuts + 1 if options.sqp_mode == 'exact' else 1
     )  # a cut needs a feasible answer
     for npass in range(passes):
-        found = _structure_pass(problem, n_switches, first_sign, options, rng, cut)
+        found = _structure_pass(problem, controls, options, rng, cut)
         entry['nfev'] += found.pop('nfev')
         entry['cuts'] = npass + 1
         if npass == 0:
@@ -271,8 +288,7 @@ def solve_structure(
     return entry
 
 
-def _structure_pass(problem, n_switches, first_sign, options, rng, t_max):
-    controls = problem.controls(n_switches, first_sign)
+def _structure_pass(problem, controls, options, rng, t_max):
     k = controls.size
     lo, hi = problem.arc_bounds
     lower, upper = np.full(k, lo), np.full(k, hi)
@@ -436,11 +452,12 @@ def solve_bangbang(
     budget_hit = False
     exact = options.sqp_mode == 'exact'
 
-    def run(n, sign):
+    def run(n, sign, controls=None):
         # Every structure after the first only looks for an improvement on the
         # incumbent: its search is cut at the best final time found so far.
         nonlocal budget_hit
-        if (n, sign) not in tried:
+        key = (n, sign) if controls is None else ('extra', tuple(controls))
+        if key not in tried:
             if (
                 options.time_budget is not None
                 and time.perf_counter() - started > options.time_budget
@@ -449,11 +466,15 @@ def solve_bangbang(
                 return None
             found = [e['t_f'] for e in tried.values() if e['feasible']]
             cut = min(found) * (1.0 - options.cut_fraction) if found and exact else None
-            tried[(n, sign)] = solve_structure(problem, n, sign, options, generator, t_max=cut)
-            tried[(n, sign)]['cut'] = cut
-        return tried[(n, sign)]
+            tried[key] = solve_structure(
+                problem, n, sign, options, generator, t_max=cut, controls=controls
+            )
+            tried[key]['cut'] = cut
+        return tried[key]
 
-    per_sign = {}
+    # the extra structures first: their answer cuts the bang-bang search
+    extra = [run(None, None, seq) for seq in problem.extra_structures]
+    per_sign = {('extra', i): e for i, e in enumerate(extra) if e is not None}
     for sign in options.first_signs:
         n0 = options.initial_switches
         best = run(n0, sign)
@@ -475,6 +496,7 @@ def solve_bangbang(
         {
             'n_switches': e['n_switches'],
             'first_control': e['first_control'],
+            'controls': e['controls'].tolist(),
             't_f': e['t_f'],
             't_max': e['cut'],
             'feasible': e['feasible'],
@@ -498,8 +520,7 @@ def solve_bangbang(
         )
         return _failure(problem, reason, structures, nfev, started, seed)
     winner = min(feasible, key=lambda e: e['t_f'])
-    controls = problem.controls(winner['n_switches'], winner['first_control'])
-    arcs, controls = collapse_arcs(winner['arcs'], controls, options.collapse_tol)
+    arcs, controls = collapse_arcs(winner['arcs'], winner['controls'], options.collapse_tol)
     if arcs.size == 0:
         return _failure(
             problem,
@@ -526,7 +547,11 @@ def solve_bangbang(
     if options.sqp_mode == 'penalty':
         message = f'penalty mode: terminal error {err:.3g} (biased by the penalty)'
     elif success:
-        message = 'time-optimal bang-bang control found'
+        message = (
+            'time-optimal bang-bang control found'
+            if np.all((controls == problem.u_max) | (controls == problem.u_min))
+            else "time-optimal control found (bang arcs and the extra structure's arcs)"
+        )
     else:
         message = (
             f'verification failed: terminal error {err:.3g} > {problem.terminal_tolerance:g}'
@@ -535,7 +560,7 @@ def solve_bangbang(
         )
     if budget_hit:
         message += ' (time budget reached: structure search stopped early)'
-    first = 1 if controls[0] == problem.u_max else -1
+    first = _first_control(problem, controls)
     return BangBangResult(
         success=success,
         message=message,

@@ -1,6 +1,15 @@
 """AUV depth-plane models: the documented behaviour of NOTES.md."""
 
-from auv_bangbang.auv_models import make_model, simulate_schedule, surfacing_problem
+from auv_bangbang.auv_models import (
+    fin_schedule,
+    hold_control,
+    hold_pitch,
+    is_hold,
+    make_model,
+    simulate_schedule,
+    surfacing_problem,
+    SURFACING_SEARCH,
+)
 from auv_bangbang.integrate import DivergenceError
 from auv_bangbang.solver import solve_bangbang
 import numpy as np
@@ -59,8 +68,76 @@ def test_surfacing_plan_on_paper_model_has_one_switch():
         (lambda: make_model('paper').with_params(mass=3.0), 'unknown parameter'),
         (lambda: surfacing_problem(make_model('paper'), depth=-5.0), 'below the surface'),
         (lambda: surfacing_problem(make_model('paper'), pitch_deg=float('nan')), 'pitch'),
+        (lambda: surfacing_problem(make_model('paper'), max_pitch_deg=8.0), 'within the pitch'),
+        (lambda: surfacing_problem(make_model('paper'), max_pitch_deg=0.0), 'pitch bound'),
+        (lambda: hold_control(float('nan')), 'hold pitch'),
     ],
 )
 def test_bad_model_input_raises(call, words):
     with pytest.raises(ValueError, match=words):
         call()
+
+
+@pytest.fixture(scope='module')
+def remus_pitch_bounded():
+    """Solve the planner's search for REMUS 100 from 50 m with |theta| <= 30 deg."""
+    problem = surfacing_problem(make_model('remus100'), max_pitch_deg=30.0)
+    return solve_bangbang(problem, seed=0, **SURFACING_SEARCH)
+
+
+def test_a_pitch_bound_rides_a_hold_arc_near_the_continuous_fin_optimum(remus_pitch_bounded):
+    result = remus_pitch_bounded
+    assert result.success, result.message
+    # a continuous-fin direct method (CasADi + IPOPT, 600 RK4 intervals) needs 71.60 s
+    assert 71.60 <= result.t_f <= 71.60 * 1.005
+    assert is_hold(result.controls[0]) and result.controls[-1] == pytest.approx(FIN7)
+    assert hold_pitch(result.controls[0]) == pytest.approx(np.deg2rad(30.0))
+    times = np.linspace(0.0, result.t_f, 4001)
+    states = result.sample(times)  # DOP853, the accurate trajectory
+    assert np.rad2deg(states[:, 3]).max() <= 30.0 + 1e-3
+    assert abs(result.terminal_state[5]) < 1e-4
+    assert np.rad2deg(result.terminal_state[3]) == pytest.approx(10.0, abs=1e-3)
+    model = make_model('remus100')
+    on_hold = times < result.switch_times[0]
+    fins = model.applied_fin(states[on_hold], result.controls[0])
+    assert np.all(np.abs(fins) <= FIN7 + 1e-12)
+    assert fins[0] == pytest.approx(-FIN7)  # the law starts as the nose-up bang
+    # riding the bound: the fin that holds 30 deg (IPOPT's continuous fin there: -5.3 deg)
+    riding = (times > 20.0) & (times < 50.0)
+    ride = np.rad2deg(model.applied_fin(states[riding], result.controls[0]))
+    assert np.all(np.abs(ride + 5.32) < 0.1)
+    assert np.all(np.abs(np.rad2deg(states[riding, 3]) - 30.0) < 1e-3)
+
+
+def test_the_fin_schedule_of_a_hold_arc_is_dense_steps_of_its_law(remus_pitch_bounded):
+    result = remus_pitch_bounded
+    model = make_model('remus100')
+    times, fins = fin_schedule(model.dynamics, result.trajectory, result.controls, spacing=0.02)
+    switch = result.switch_times[0]
+    hold = times < switch
+    assert times[0] == 0.0 and np.all(np.diff(times) > 0) and np.all(np.diff(times) <= 0.02)
+    assert times[-1] == pytest.approx(switch) and fins[-1] == pytest.approx(FIN7)  # one bang step
+    assert np.all(np.abs(fins) <= FIN7 + 1e-12) and len(np.unique(np.round(fins[hold], 6))) > 100
+    # replayed as steps the schedule flies the plan: over the first 10 s (bang, braking, riding)
+    # within 1e-4; REMUS is open-loop unstable, so a replay drifts off later (0.3 m by 30 s):
+    # the hold arc is flown by feedback on the pitch, the schedule is the feedforward
+    first = times < 10.0
+    arcs = np.diff(np.append(times[first], 10.0))
+    replayed = simulate_schedule(model, arcs, fins[first]).final_state
+    np.testing.assert_allclose(replayed, result.sample([10.0])[0], atol=1e-4)
+
+
+def test_on_the_bound_the_hold_law_is_the_fin_that_keeps_the_pitch(remus_pitch_bounded):
+    model = make_model('remus100')
+    bound = np.deg2rad(30.0)
+    state = remus_pitch_bounded.sample([30.0])  # riding the bound
+    state[0, 2], state[0, 3] = 0.0, bound  # exactly on it
+    fin = model.applied_fin(state, hold_control(bound))[0]
+    assert abs(fin) < model.fin_limit
+    assert model.dynamics(state, fin)[0, 2] == pytest.approx(0.0, abs=1e-12)
+    above, below = state.copy(), state.copy()
+    above[0, 3] += np.deg2rad(2.0)
+    below[0, 3] -= np.deg2rad(2.0)
+    assert model.dynamics(above, hold_control(bound))[0, 2] < 0.0  # pushed back to the bound
+    assert model.dynamics(below, hold_control(bound))[0, 2] > 0.0
+    assert model.applied_fin(state, 0.05)[0] == 0.05  # a fin applies itself

@@ -105,3 +105,24 @@ def test_a_negative_vector_is_taken_in_the_natural_form():
 def test_demo_truth_options_are_checked_before_any_node_starts(args, words):
     out = run(*args)
     assert out.returncode == 2 and words in out.stderr, out.stderr
+
+
+def test_plan_surfacing_with_a_pitch_bound_rides_it_on_a_hold_arc():
+    out = run('plan-surfacing', '--model', 'remus100', '--max-pitch-deg', '30', '--json')
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert data['success'] and 71.60 <= data['t_f'] <= 71.60 * 1.005
+    samples = data['samples']
+    t, state, fin = (np.array(samples[k]) for k in ('t', 'state', 'fin_deg'))
+    assert np.all(np.diff(t) <= 0.01 + 1e-12) and data['switch_times'][0] in samples['t']
+    assert np.degrees(state[:, 3]).max() <= 30.0 + 1e-3
+    assert np.all(np.abs(fin) <= 7.0 + 1e-9)  # the hold arc's fin, not its code
+    riding = (t > 20.0) & (t < 50.0)
+    assert np.all(np.abs(fin[riding] + 5.32) < 0.1)
+    text = run('plan-surfacing', '--model', 'remus100', '--max-pitch-deg', '30')
+    assert 'controls [hold 30 deg, +7 deg]' in text.stdout
+
+
+def test_a_pitch_bound_below_the_target_pitch_is_refused():
+    out = run('plan-surfacing', '--max-pitch-deg', '5')
+    assert out.returncode == 2 and 'within the pitch bound' in out.stderr

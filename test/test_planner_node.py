@@ -93,6 +93,26 @@ def test_default_plan_matches_the_core_library_and_is_latched(launch, probe, cor
     assert np.degrees(fins) == pytest.approx([-7.0, 7.0])
 
 
+def test_a_pitch_bounded_plan_carries_its_hold_arc_as_dense_fin_steps(launch, probe):
+    launch('planner_node', model='remus100', max_pitch_deg=30.0)
+    diagnostics = probe.subscribe('/diagnostics', DiagnosticArray)
+    schedules = probe.subscribe('/auv/plan/fin_schedule', JointTrajectory, LATCHED)
+    path = plan(probe, pose_request())
+    times, pitch, depth = path_profile(path)
+    assert 71.60 <= times[-1] <= 71.60 * 1.005
+    assert math.degrees(pitch.max()) <= 30.0 + 1e-3 and abs(depth[-1]) < 1e-3
+    assert probe.spin_until(lambda: schedules and planner_status(diagnostics), 10.0)
+    steps, fins = schedule_of(schedules[-1])
+    switch = steps[-1]  # the last step: the nose-down bang to the nest
+    assert np.degrees(fins[-1]) == pytest.approx(7.0) and switch == pytest.approx(69.37, abs=0.05)
+    assert np.all(np.diff(steps) <= 0.02 + 1e-9) and len(steps) > 3000
+    assert np.all(np.abs(np.degrees(fins)) <= 7.0 + 1e-9)
+    riding = (steps > 20.0) & (steps < 50.0)
+    assert np.all(np.abs(np.degrees(fins[riding]) + 5.32) < 0.1)  # the fin that holds 30 deg
+    values = {kv.key: kv.value for kv in planner_status(diagnostics)[-1].values}
+    assert values['controls'] == '[hold 30 deg, +7 deg]'
+
+
 def test_plans_from_the_live_vehicle_state(launch, probe, core_answer):
     # lockstep: the simulator advances a step per fin command, so the manoeuvre below is the
     # same however loaded the machine is

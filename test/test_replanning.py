@@ -2,7 +2,7 @@
 
 import math
 
-from auv_bangbang.auv_models import make_model, surfacing_problem
+from auv_bangbang.auv_models import is_hold, make_model, surfacing_problem
 from auv_bangbang.planning import PLANNER_SEARCH, PlanWorker, ReplanRequest, SurfacingRequest
 from auv_bangbang.replanning import RecedingHorizon, replan_surfacing, shift_schedule
 from auv_bangbang.solver import solve_bangbang, SolverOptions
@@ -166,3 +166,27 @@ def test_a_final_arc_margin_leaves_fin_authority_on_the_last_arc(paper_plan):
     assert inside.t_f > full.t_f  # authority kept costs time
     with pytest.raises(ValueError, match='final_arc_margin'):
         replan_surfacing(model, state, plan.arcs, plan.controls, 10.0, final_arc_margin=1.0)
+
+
+def test_a_pitch_bounded_plan_is_replanned_on_its_hold_arc():
+    model = make_model('remus100')
+    problem = surfacing_problem(model, max_pitch_deg=30.0)
+    plan = solve_bangbang(problem, options=SolverOptions(**PLANNER_SEARCH), seed=0)
+    assert plan.success and is_hold(plan.controls[0])
+    for elapsed in (10.0, 40.0):
+        state = plan.sample([elapsed])[0]
+        on_plan = replan_surfacing(
+            model, state, plan.arcs, plan.controls, elapsed, max_pitch_deg=30.0
+        )
+        assert on_plan.method == 'warm' and is_hold(on_plan.controls[0])
+        assert on_plan.t_f == pytest.approx(plan.t_f - elapsed, abs=1e-6)
+        state[3] += math.radians(0.3)  # drifted above the bound, and 5 cm deeper
+        state[5] += 0.05
+        drifted = replan_surfacing(
+            model, state, plan.arcs, plan.controls, elapsed, max_pitch_deg=30.0
+        )
+        assert drifted.success and drifted.method == 'warm' and is_hold(drifted.controls[0])
+        assert 0.0 < drifted.t_f - on_plan.t_f < 0.2
+        pitch = np.degrees(drifted.trajectory.sample(np.linspace(0, drifted.t_f, 2001))[:, 3])
+        assert pitch.max() <= math.degrees(state[3]) + 1e-6  # back to the bound, not above
+        assert abs(pitch[-1] - 10.0) < 1e-3

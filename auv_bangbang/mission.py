@@ -280,12 +280,23 @@ class Mission:
         return seconds(self.plan_path.poses[-1].header.stamp) - self.plan_stamp
 
     def planned_switch_times(self) -> list:
-        """Switch times (s from the plan's start) of the current plan's fin schedule."""
+        """
+        Return the switch times (s from the plan's start) of the current plan's fin schedule.
+
+        A hold arc's dense steps (each at most 0.02 s) count as one arc: a switch is a step
+        that begins or ends a run of them, or any step between longer ones.
+        """
         from .ros_convert import schedule_of, seconds
 
         for msg in reversed(self.schedules):
             if abs(seconds(msg.header.stamp) - self.plan_stamp) < 1e-6:
-                return [float(t) for t in schedule_of(msg)[0][1:]]
+                times = schedule_of(msg)[0]
+                dense = np.diff(times) <= 0.02 + 1e-9  # step k lasts times[k+1] - times[k]
+                return [
+                    float(times[k])
+                    for k in range(1, times.size)
+                    if not (dense[k - 1] and k < dense.size and dense[k])
+                ]
         return []
 
     def _planner_status(self, since: int):

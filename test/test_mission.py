@@ -25,9 +25,15 @@ def check_surfaced(summary, planned_t_f=None):
 
 
 # the paper model's full mission is the demo test below
-@pytest.mark.parametrize('model, t_f', [('remus100', 63.595)])
-def test_full_mission(tmp_path, model, t_f):
-    with Mission(model, 50.0, rtf=10.0, log_dir=str(tmp_path)) as mission:
+@pytest.mark.parametrize(
+    'model, t_f, planner',
+    [('remus100', 63.595, {}), ('remus100', 71.658, {'max_pitch_deg': 30.0})],
+    ids=['remus100', 'remus100-pitch-bound'],
+)
+def test_full_mission(tmp_path, model, t_f, planner):
+    with Mission(
+        model, 50.0, rtf=10.0, log_dir=str(tmp_path), planner_parameters=planner
+    ) as mission:
         mission.plan()
         mission.tune(seed=0)
         mission.go()
@@ -36,6 +42,8 @@ def test_full_mission(tmp_path, model, t_f):
     assert summary.values['planned_t_f'] == pytest.approx(t_f, abs=0.01)
     check_surfaced(summary)
     assert summary.values['max_abs_pitch_error_deg'] < 2.0
+    if planner:  # the hold arc, flown by the PID on its dense fin steps, is one arc
+        assert summary.values['planned_switch_times'] == pytest.approx([69.369], abs=0.01)
     for node in mission.nodes.values():
         assert not node.running  # stopped cleanly
         assert node.returncode == 0, node.log()

@@ -32,6 +32,7 @@ __all__ = [
     'hold_pitch',
     'is_hold',
     'HOLD_BANDWIDTH',
+    'HOLD_FIN_STEP',
     'make_model',
     'TABLE_NAMES',
     'MODELS',
@@ -106,6 +107,8 @@ HOLD_THRESHOLD = 2.0
 HOLD_BANDWIDTH = 2.0
 #: Share of the fin's deceleration authority the hold arc's braking curve plans to use.
 HOLD_BRAKING = 0.9
+#: Longest step (s) of a hold arc's fins in a fin schedule (:func:`fin_schedule`).
+HOLD_FIN_STEP = 0.02
 
 
 def hold_control(theta_b: float) -> float:
@@ -514,7 +517,7 @@ def control_label(control) -> str:
     return f'{np.rad2deg(float(control)):+g} deg'
 
 
-def fin_schedule(dynamics, trajectory, controls, spacing: float = 0.02):
+def fin_schedule(dynamics, trajectory, controls, spacing: float = HOLD_FIN_STEP):
     """
     Return the fins a plan applies as steps: (times s, fins rad), each fin held to the next time.
 

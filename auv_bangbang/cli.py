@@ -248,7 +248,8 @@ def _add_max_pitch(parser) -> None:
 
 def _demo_guidance(args) -> dict:
     """Return planner_node parameters of the demo's guidance."""
-    bound = {'max_pitch_deg': _max_pitch(args)} if _max_pitch(args) else {}
+    max_pitch = _max_pitch(args)
+    bound = {'max_pitch_deg': max_pitch} if max_pitch else {}
     if args.guidance == 'open_loop':
         return bound
     for name in ('replan_period', 'replan_freeze'):

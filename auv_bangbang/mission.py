@@ -283,15 +283,16 @@ class Mission:
         """
         Return the switch times (s from the plan's start) of the current plan's fin schedule.
 
-        A hold arc's dense steps (each at most 0.02 s) count as one arc: a switch is a step
-        that begins or ends a run of them, or any step between longer ones.
+        A hold arc's dense steps (each at most ``HOLD_FIN_STEP``) count as one arc: a switch is
+        a step that begins or ends a run of them, or any step between longer ones.
         """
+        from .auv_models import HOLD_FIN_STEP
         from .ros_convert import schedule_of, seconds
 
         for msg in reversed(self.schedules):
             if abs(seconds(msg.header.stamp) - self.plan_stamp) < 1e-6:
                 times = schedule_of(msg)[0]
-                dense = np.diff(times) <= 0.02 + 1e-9  # step k lasts times[k+1] - times[k]
+                dense = np.diff(times) <= HOLD_FIN_STEP + 1e-9  # step k: times[k] to [k+1]
                 return [
                     float(times[k])
                     for k in range(1, times.size)

@@ -319,32 +319,21 @@ def _structure_pass(problem, controls, options, rng, t_max):
         )
         return cost + options.swarm_penalty_weight * excess, positions
 
-    initial = None
-    if t_max is not None:  # spread the swarm over the cut simplex sum(zeta) <= t_max
-        m = options.n_particles
-        radius = t_max * rng.random(m) ** (1.0 / k)
-        initial = np.clip(rng.dirichlet(np.ones(k), size=m) * radius[:, None], lo, hi)
-    swarm = ipso_minimize(
-        fitness,
-        lower,
-        upper,
-        n_particles=options.n_particles,
-        c1=options.c1,
-        c2=options.c2,
-        max_iterations=options.max_iterations,
-        stall_tol=options.stall_tol,
-        stall_iterations=options.stall_iterations,
-        velocity_clamp=options.velocity_clamp,
-        rng=rng,
-        initial_positions=initial,
-    )
-    nfev = swarm.nfev
-    starts = [swarm.state.pbest_position, swarm.state.pbest_cost]
-    if initial is not None:  # screen the spread start points too, not only the converged bests
-        starts = [
-            np.vstack([starts[0], initial]),
-            np.concatenate([starts[1], np.full(len(initial), 1e300)]),
-        ]
+    if k == 1 and options.free_last_arc:
+        # One arc that is a horizon: each particle scores the best point of [0, its
+        # position], so one even spread of horizons is the whole search (no iterations);
+        # under a cut every horizon is the cut itself.
+        count = options.n_particles if t_max is None else 1
+        horizons = np.linspace(lo, hi, count + 1)[1:, None]
+        costs, positions = fitness(horizons)
+        costs = np.where(np.isfinite(costs), costs, np.inf)
+        starts = [positions, costs]
+        nfev, swarm_fitness, swarm_iterations = len(costs), float(np.min(costs)), 0
+        history = np.array([swarm_fitness])
+    else:
+        swarm = _swarm(fitness, lower, upper, options, rng, t_max)
+        nfev, starts = swarm.nfev, swarm.starts
+        swarm_fitness, swarm_iterations, history = float(swarm.fun), int(swarm.nit), swarm.history
 
     def score(r):
         if exact:
@@ -392,6 +381,9 @@ def _structure_pass(problem, controls, options, rng, t_max):
             penalty_weight=options.penalty_weight,
             t_max=t_max,
             correct=True,
+            stall_iterations=options.screen_stall,
+            stall_above=10.0 * problem.terminal_tolerance,
+            give_up_above=10.0 * problem.terminal_tolerance,
         )
         nfev += refined.nfev
         if acceptable(refined, problem.terminal_tolerance) and (
@@ -401,10 +393,41 @@ def _structure_pass(problem, controls, options, rng, t_max):
     return {
         'refined': best,
         'nfev': nfev,
-        'swarm_fitness': float(swarm.fun),
-        'swarm_iterations': int(swarm.nit),
-        'history': swarm.history,
+        'swarm_fitness': swarm_fitness,
+        'swarm_iterations': swarm_iterations,
+        'history': history,
     }
+
+
+def _swarm(fitness, lower, upper, options, rng, t_max):
+    """Run IPSO on one structure; ``starts`` (positions, costs) are the points to screen."""
+    k = lower.size
+    initial = None
+    if t_max is not None:  # spread the swarm over the cut simplex sum(zeta) <= t_max
+        m = options.n_particles
+        radius = t_max * rng.random(m) ** (1.0 / k)
+        initial = np.clip(rng.dirichlet(np.ones(k), size=m) * radius[:, None], lower, upper)
+    swarm = ipso_minimize(
+        fitness,
+        lower,
+        upper,
+        n_particles=options.n_particles,
+        c1=options.c1,
+        c2=options.c2,
+        max_iterations=options.max_iterations,
+        stall_tol=options.stall_tol,
+        stall_iterations=options.stall_iterations,
+        velocity_clamp=options.velocity_clamp,
+        rng=rng,
+        initial_positions=initial,
+    )
+    swarm.starts = [swarm.state.pbest_position, swarm.state.pbest_cost]
+    if initial is not None:  # screen the spread start points too, not only the converged bests
+        swarm.starts = [
+            np.vstack([swarm.starts[0], initial]),
+            np.concatenate([swarm.starts[1], np.full(len(initial), 1e300)]),
+        ]
+    return swarm
 
 
 def verify_arcs(problem, arcs, controls, step=None):

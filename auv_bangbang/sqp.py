@@ -132,6 +132,7 @@ def refine_arcs(
     stall_iterations: int = 0,
     stall_above: float = np.inf,
     correct=False,
+    give_up_above: float = np.inf,
 ) -> OptimizeResult:
     """
     SLSQP from ``zeta0`` for the arc sequence ``controls``.
@@ -145,7 +146,9 @@ def refine_arcs(
     mode, two steps or more): where the previous pass converged (``'always'``: ended
     anywhere finite, for a warm start already near its optimum), the last step's pass is
     :func:`correct_arcs` with that pass's Jacobian (terminal error at most 1e-3 tolerances),
-    SLSQP only where that fails.  Returns an
+    SLSQP only where that fails.  ``give_up_above`` (exact mode): a pass that fails with its
+    terminal error above this ends the refinement (the next, finer step cannot close such a
+    gap: it changes the trajectory by that step's integration error).  Returns an
     ``OptimizeResult`` with ``x`` (arc durations, s), ``t_f`` (s),
     ``terminal_error`` (RK4 at the last step size), ``violation``, ``nit``,
     ``nfev`` (trajectory integrations), ``success``, ``message``.
@@ -164,7 +167,12 @@ def refine_arcs(
             and (res.success or (correct == 'always' and np.isfinite(res.t_f)))
         ):
             fixed = correct_arcs(
-                problem, controls, zeta, step, steps[i - 1], 1e-3 * problem.terminal_tolerance,
+                problem,
+                controls,
+                zeta,
+                step,
+                steps[i - 1],
+                1e-3 * problem.terminal_tolerance,
                 lower=lower,
             )
             nfev += fixed.nfev
@@ -191,6 +199,8 @@ def refine_arcs(
         zeta = res.x
         if not np.isfinite(res.t_f):
             break
+        if mode == 'exact' and not res.success and res.terminal_error > give_up_above:
+            break  # a finer step moves the answer by its integration error, not this far
     res.nit, res.nfev = nit, nfev
     return res
 

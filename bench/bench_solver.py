@@ -4,8 +4,9 @@ Benchmark of the IPSO-SQP solver on the paper's problems (prints a table; no ass
 For each benchmark over N seeds: global-optimum hit rate, median / max wall time of the full
 structure search, median trajectory integrations; side by side a plain multi-start SLSQP
 baseline (random starts, the optimal structure given, same time as the median IPSO-SQP search)
-and, if installed (``pip install -r requirements-bench.txt``), CasADi + IPOPT direct collocation
-from a naive guess (one local solve, structure free: u in [u_min, u_max]).
+and, if installed (``pip install -r requirements-bench.txt``), one local CasADi + IPOPT solve
+from a naive guess (structure free: u in [u_min, u_max]): RK4 multiple shooting with 400
+intervals (the reference the ratio column divides by) and trapezoidal collocation with 100.
 
     .venv/bin/python bench/bench_solver.py [--seeds 20] [--problems vanderpol,rayleigh,f8]
 """
@@ -58,21 +59,11 @@ def multistart_slsqp(name, seeds, budget):
     return hits, statistics.median(starts)
 
 
-def casadi_collocation(name, n_intervals=100):
-    """One IPOPT solve of the free-time problem by trapezoidal collocation from a naive guess."""
-    try:
-        import casadi as ca
-    except ImportError:
-        return None
-    problem = make_problem(name)
-    n = problem.n_states
-    opti = ca.Opti()
-    x = opti.variable(n, n_intervals + 1)
-    u = opti.variable(1, n_intervals)
-    tf = opti.variable()
-    h = tf / n_intervals
+def casadi_rhs(name):
+    """Return the problem's right-hand side written for CasADi (the compiled model's equations)."""
+    import casadi as ca
 
-    def f(xk, uk):  # the same equations as the compiled dynamics, written for CasADi
+    def f(xk, uk):
         if name == 'vanderpol':
             return ca.vertcat(xk[1], -xk[0] - (xk[0] ** 2 - 1) * xk[1] + uk)
         if name == 'rayleigh':
@@ -101,8 +92,43 @@ def casadi_collocation(name, n_intervals=100):
             + 61.4 * uk**3,
         )
 
-    for k in range(n_intervals):
-        opti.subject_to(x[:, k + 1] == x[:, k] + h / 2 * (f(x[:, k], u[k]) + f(x[:, k + 1], u[k])))
+    return f
+
+
+def casadi_local(name, method='shooting', n_intervals=400):
+    """
+    One IPOPT solve of the free-time problem from a naive guess; (t_f, seconds) or None.
+
+    ``shooting``: multiple shooting, one RK4 step per interval (400 intervals); ``collocation``:
+    trapezoidal collocation (pass ``n_intervals``).  The guess: the state held at the start,
+    u = 0, t_f = 5 s.  The time covers the solve (IPOPT and CasADi's evaluations), not building
+    the problem.
+    """
+    try:
+        import casadi as ca
+    except ImportError:
+        return None
+    problem = make_problem(name)
+    f = casadi_rhs(name)
+    n = problem.n_states
+    opti = ca.Opti()
+    x = opti.variable(n, n_intervals + 1)
+    u = opti.variable(1, n_intervals)
+    tf = opti.variable()
+    h = tf / n_intervals
+    if method == 'shooting':  # one RK4 step as an SX function, mapped over the intervals
+        xs, us, hs = ca.SX.sym('x', n), ca.SX.sym('u'), ca.SX.sym('h')
+        k1 = f(xs, us)
+        k2 = f(xs + hs / 2 * k1, us)
+        k3 = f(xs + hs / 2 * k2, us)
+        k4 = f(xs + hs * k3, us)
+        step = ca.Function('rk4', [xs, us, hs], [xs + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+        ends = step.map(n_intervals)(x[:, :-1], u, ca.repmat(h, 1, n_intervals))
+        opti.subject_to(x[:, 1:] == ends)
+    else:
+        for k in range(n_intervals):
+            xk, uk = x[:, k], u[k]
+            opti.subject_to(x[:, k + 1] == xk + h / 2 * (f(xk, uk) + f(x[:, k + 1], uk)))
     opti.subject_to(x[:, 0] == problem.x0)
     opti.subject_to(x[:, -1] == problem.target)
     opti.subject_to(opti.bounded(problem.u_min, u, problem.u_max))
@@ -129,21 +155,28 @@ def main():
     for name in args.problems.split(','):
         hits, med, worst, nfev = ipso_sqp(name, args.seeds)
         ms_hits, ms_starts = multistart_slsqp(name, args.seeds, budget=med)
-        cas = casadi_collocation(name)
-        rows.append((name, hits, med, worst, nfev, ms_hits, ms_starts, cas))
+        shooting = casadi_local(name, 'shooting', 400)
+        collocation = casadi_local(name, 'collocation', 100)
+        rows.append((name, hits, med, worst, nfev, ms_hits, ms_starts, shooting, collocation))
     print(f'IPSO-SQP full structure search, {args.seeds} seeds, default options')
     print(
         '| problem | optimum t_f | IPSO-SQP hits | median / max time (s) | median integrations '
         '| multi-start SLSQP hits (same time, structure given) | median starts '
-        '| CasADi+IPOPT t_f, time (s) |'
+        '| CasADi+IPOPT RK4 shooting (400): t_f, time (s) | IPSO-SQP / shooting '
+        '| CasADi+IPOPT collocation (100): t_f, time (s) |'
     )
-    print('|---|---|---|---|---|---|---|---|')
-    for name, hits, med, worst, nfev, ms_hits, ms_starts, cas in rows:
-        cas_text = 'not installed' if cas is None else f'{cas[0]:.4f}, {cas[1]:.2f}'
+    print('|---|---|---|---|---|---|---|---|---|---|')
+    for name, hits, med, worst, nfev, ms_hits, ms_starts, shooting, collocation in rows:
+
+        def text(cas):
+            return 'not installed' if cas is None else f'{cas[0]:.4f}, {cas[1]:.2f}'
+
+        ratio = '' if shooting is None else f'{med / shooting[1]:.2f}'
         print(
             f'| {name} | {KNOWN_OPTIMA[name]["t_f"]:.6f} | {hits}/{args.seeds} | {med:.2f} / '
             f'{worst:.2f} '
-            f'| {nfev:.0f} | {ms_hits}/{args.seeds} | {ms_starts:.0f} | {cas_text} |'
+            f'| {nfev:.0f} | {ms_hits}/{args.seeds} | {ms_starts:.0f} | {text(shooting)} '
+            f'| {ratio} | {text(collocation)} |'
         )
 
 

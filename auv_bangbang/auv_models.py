@@ -596,6 +596,11 @@ def simulate_schedule(model: AUVModel, arcs, fins, start=None):
 #: switches, screen 4 personal bests and skip the per-structure cuts (later structures are still
 #: cut at the incumbent): about 8x faster than the paper's search from 4 switches, the same answers
 #: in the checks (paper from 30/50/80 m, remus100 from 50 m; 6/6 seeds at 50 m).
+#: RK4 step (s) of the swarm and the screening SLSQP of the surfacing search: the pitch and
+#: heave modes of both models are slow enough that it ranks schedules as a 0.1 s step does
+#: (the same optima from 15 to 120 m, with and without a pitch bound), at half the cost.
+SURFACING_SWARM_STEP = {'paper': 0.2, 'remus100': 0.25}
+
 SURFACING_SEARCH = {
     'initial_switches': 1,
     'max_switches': 3,
@@ -702,7 +707,7 @@ def surfacing_problem(
         control_scale=deg,
         control_unit='deg',
         terminal_tolerance=float(tolerance),
-        swarm_step=0.1,
+        swarm_step=SURFACING_SWARM_STEP['remus100' if remus else 'paper'],
         accurate_step=2e-3 if remus else 5e-3,
         description=f'{model.description}: from {x0[5]:g} m to {target_depth:g} m at '
         f'{pitch_deg:g} deg pitch'

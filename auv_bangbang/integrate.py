@@ -164,7 +164,9 @@ def _propagate_pointwise(
 
     With ``shared_steps`` every batch member uses the step count of the longest
     arc in the batch (smooth finite differences); otherwise each member uses its
-    own ``ceil(zeta_bk / max_step)`` (cheaper for a swarm).
+    own ``ceil(zeta_bk / max_step)`` (cheaper for a swarm).  A free last arc stops once the
+    elapsed time alone exceeds the best cost along it (no later point can do better), so a long
+    horizon past the target costs nothing; the answer is that of the whole horizon.
     """
     n_batch, n_arcs = zeta.shape
     n = x0.shape[0]
@@ -228,6 +230,8 @@ def _propagate_pointwise(
                             x_final[b, j] = x[j]
                         violation[b] = v
                         last[b] = elapsed - start
+                    if elapsed >= best_cost:  # the cost is at least the elapsed time
+                        break
                 if not np.isfinite(x[0]):
                     break
         if not free_last:

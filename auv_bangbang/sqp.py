@@ -117,6 +117,10 @@ class ArcEvaluator:
         return self.dviol
 
 
+#: SLSQP's ftol for the passes before the last one of :func:`refine_arcs`.
+COARSE_FTOL = 1e-9
+
+
 def refine_arcs(
     problem,
     controls,
@@ -139,7 +143,10 @@ def refine_arcs(
 
     Runs SLSQP once per RK4 step size in ``steps`` (s), each from the previous
     answer; the default is ``8 * accurate_step`` (cheap, converges to within
-    that step's integration error) then ``accurate_step`` (a few iterations).
+    that step's integration error) then ``accurate_step`` (a few iterations).  Passes before
+    the last stop at ``COARSE_FTOL`` at the finest: a step count that changes inside the line
+    search makes the terminal state jump by about that much, and SLSQP then circles the
+    answer to its iteration limit.
     ``t_max`` (s) adds the cut ``sum(zeta) <= t_max``.  ``stall_iterations`` > 0 (exact
     mode): stop once the terminal error, still above ``stall_above``, has not fallen by 10 %
     in that many iterations (a structure that cannot reach the target).  ``correct`` (exact
@@ -188,7 +195,7 @@ def refine_arcs(
             mode,
             penalty_weight,
             max_iterations,
-            ftol,
+            ftol if i == len(steps) - 1 else max(ftol, COARSE_FTOL),
             lower,
             t_max,
             stall_iterations,

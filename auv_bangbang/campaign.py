@@ -58,7 +58,9 @@ class CampaignConfig:
     factor uniform in [1 - u, 1 + u]; ``current`` c: a vertical current uniform in [-c, c] m/s;
     ``noise``: ``none`` or ``default`` (:data:`~auv_bangbang.vehicle.DEFAULT_NOISE`);
     ``latency`` (s) of the odometry; ``guidance``: the schemes flown on every draw;
-    ``tracker`` (mode, kp, ki, kd, reference_rate) flies those gains instead of tuning them.
+    ``tracker`` (mode, kp, ki, kd, reference_rate) flies those gains instead of tuning them;
+    ``pitch_relax_deg``: replans aim at the nearest reachable pitch up to this far off when the
+    target is out of reach (``MissionSetup.replan_pitch_relax_deg``; 0: never).
     """
 
     model: str = 'paper'
@@ -72,6 +74,7 @@ class CampaignConfig:
     guidance: tuple = ('open_loop',)
     target_pitch_deg: float = 10.0
     tracker: Optional[tuple] = None  # (mode, kp, ki, kd, reference_rate): fixed gains, no tuning
+    pitch_relax_deg: float = 0.0
 
     def __post_init__(self):
         from .auv_models import MODELS
@@ -112,6 +115,10 @@ class CampaignConfig:
             (
                 len(self.guidance) >= 1 and all(g in GUIDANCE for g in self.guidance),
                 f'guidance must be among {GUIDANCE}, got {list(self.guidance)}',
+            ),
+            (
+                math.isfinite(self.pitch_relax_deg) and 0 <= self.pitch_relax_deg <= 30,
+                f'pitch_relax_deg must be in [0, 30] deg, got {self.pitch_relax_deg}',
             ),
             (
                 self.tracker is None
@@ -173,7 +180,10 @@ def prepare_setup(config: CampaignConfig, seed: int = 0) -> tuple:
     from .pid import choose_controller, Reference
 
     base = MissionSetup(
-        model=config.model, depth=config.depth, target_pitch_deg=config.target_pitch_deg
+        model=config.model,
+        depth=config.depth,
+        target_pitch_deg=config.target_pitch_deg,
+        replan_pitch_relax_deg=config.pitch_relax_deg,
     )
     nominal = truth_model(base)
     plan = solve_surfacing(planner_request(base, nominal.start))
@@ -352,6 +362,7 @@ def run_campaign(
             'noise': config.noise,
             'latency': config.latency,
             'guidance': list(config.guidance),
+            'pitch_relax_deg': config.pitch_relax_deg,
         },
         tuning=tuning,
         wall_time=time.perf_counter() - started,

@@ -457,6 +457,7 @@ def _cmd_montecarlo(args) -> int:
         latency=args.latency,
         guidance=tuple(args.guidance),
         tracker=_campaign_tracker(args),
+        pitch_relax_deg=args.pitch_relax_deg,
     )
     bar = None
     if not args.quiet:
@@ -724,6 +725,13 @@ def build_parser() -> argparse.ArgumentParser:
         help='guidance schemes, each flown on the same draws (default open_loop): open_loop '
         '(plan once, track), replan (replan every 2 s from the measured state), '
         'replan_observer (replan on the model plus the observed disturbance)',
+    )
+    mc.add_argument(
+        '--pitch-relax-deg',
+        type=float,
+        default=0.0,
+        help='replans aim at the nearest reachable pitch, up to this far off (deg), when the '
+        'target pitch is out of reach (default 0: keep the plan in force)',
     )
     mc.add_argument(
         '--gains',

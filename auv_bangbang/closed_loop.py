@@ -62,7 +62,9 @@ class MissionSetup:
     same on the last arc only, in replans (guidance ``replan``; None: the model's default,
     :data:`~auv_bangbang.replanning.FINAL_ARC_MARGIN_DEG`); ``max_time_factor``: the mission
     ends unsurfaced after that many planned durations (plus 10 s); ``max_pitch_deg`` the plans'
-    pitch bound (deg, 0: none; :func:`~auv_bangbang.auv_models.surfacing_problem`).
+    pitch bound (deg, 0: none; :func:`~auv_bangbang.auv_models.surfacing_problem`);
+    ``replan_pitch_relax_deg``: how far a replan may move its aim when the target pitch is out of
+    reach (:func:`~auv_bangbang.replanning.replan_surfacing`, 0: never).
     """
 
     model: str = 'paper'
@@ -85,6 +87,7 @@ class MissionSetup:
     replan_freeze: float = 3.0
     plan_fin_margin_deg: float = 0.0
     final_arc_margin_deg: Optional[float] = None  # None: the model's default
+    replan_pitch_relax_deg: float = 0.0  # deg a replan's aim may move when 10 deg is out of reach
     observer_window: float = 3.0
     max_pitch_deg: float = 0.0  # deg, |pitch| bound of the plans; 0: none
 
@@ -106,6 +109,12 @@ class MissionSetup:
             raise ValueError(
                 'final_arc_margin_deg must be in [0, fin_limit_deg), '
                 f'got {self.final_arc_margin_deg}'
+            )
+        if not (
+            math.isfinite(self.replan_pitch_relax_deg) and 0 <= self.replan_pitch_relax_deg <= 30
+        ):
+            raise ValueError(
+                f'replan_pitch_relax_deg must be in [0, 30] deg, got {self.replan_pitch_relax_deg}'
             )
         if not (math.isfinite(self.odom_rate) and self.odom_rate > 0):
             raise ValueError(f'odom_rate must be > 0 Hz, got {self.odom_rate}')
@@ -225,6 +234,7 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
                     tuple(controls),
                     horizon.elapsed(y.stamp),
                     math.radians(final_arc_margin_deg(setup.model, setup.final_arc_margin_deg)),
+                    setup.replan_pitch_relax_deg,
                 )
             )
             if new['success']:

@@ -32,6 +32,9 @@
   than the last plan's (a request waits up to 1 s for one; a paused clock repeats its stamp),
   so plan stamps strictly increase.
   A restarted planner has no plan in force until it is asked for one again.
+  When no schedule reaches the target pitch, ``replan_pitch_relax_deg`` > 0 lets a replan aim
+  at the nearest pitch it can reach (up to that far off; the diagnostics say so) instead of
+  keeping a plan in force that misses by more; the next replan aims at the target again.
   Replans plan the last arc ``final_arc_margin_deg`` inside the fin limit (the arrival pitch is
   decided there, and a saturated fin leaves the PID nothing to correct with);
   ``plan_fin_margin_deg`` plans every arc of every plan that far inside it.
@@ -160,6 +163,14 @@ PLANNER_PARAMS = MODEL_PARAMS + (
         'authority in the final approach; -1 = model default (paper 0, remus100 1).',
         -1.0,
         10.0,
+    ),
+    Param(
+        'replan_pitch_relax_deg',
+        0.0,
+        'When no replan reaches the target pitch, aim at the nearest pitch that can be reached, '
+        'up to this far off (deg), rather than keep the plan in force; 0 = never.',
+        0.0,
+        30.0,
     ),
     Param(
         'max_pitch_deg',
@@ -617,6 +628,7 @@ class PlannerNode(Node):
             math.radians(
                 final_arc_margin_deg(self.model.name, self.params['final_arc_margin_deg'])
             ),
+            self.params['replan_pitch_relax_deg'],
         )
         values = {
             'replan': self.replans,
@@ -644,6 +656,7 @@ class PlannerNode(Node):
         shift = stamp + result['t_f'] - (old_stamp + old_t_f)
         values.update(
             method=result['method'],
+            pitch_deg=result['pitch_deg'],
             t_f=result['t_f'],
             t_f_shift=shift,
             switch_times=result['switch_times'],
@@ -654,6 +667,11 @@ class PlannerNode(Node):
         message = (
             f'replan {self.replans} ({result["method"]}) at t = {stamp:.2f} s: '
             f'{result["t_f"]:.3f} s to go, surfacing moved {shift:+.3f} s'
+            + (
+                f', aiming at {result["pitch_deg"]:.3g} deg (the target is out of reach)'
+                if result['method'] == 'relaxed'
+                else ''
+            )
         )
         self.get_logger().info(f'{message} ({values["solve_time"] * 1e3:.0f} ms)')
         self._diagnose(OK, message, values, REPLAN_STATUS)

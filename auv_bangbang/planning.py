@@ -79,7 +79,7 @@ class ReplanRequest:
 
     ``base`` is the request with the new start (the measured state), the target and the
     fallback search; ``arcs`` (s) and ``controls`` (rad) the plan in force, begun ``elapsed`` s
-    before the measurement; ``final_arc_margin`` as in
+    before the measurement; ``final_arc_margin`` and ``pitch_relax_deg`` as in
     :func:`~auv_bangbang.replanning.replan_surfacing`.
     """
 
@@ -88,6 +88,7 @@ class ReplanRequest:
     controls: tuple
     elapsed: float
     final_arc_margin: float = 0.0  # rad inside the fin limit on the last arc
+    pitch_relax_deg: float = 0.0  # deg the aim may move when the target pitch is out of reach
 
 
 _MODELS: dict = {}
@@ -200,7 +201,8 @@ def solve_replan(request: ReplanRequest) -> dict:
 
     Calls :func:`~auv_bangbang.replanning.replan_surfacing` (warm start, the request's search as
     fallback) on the request's model; returns the plain data of :func:`solve_surfacing` plus
-    ``method`` (warm, global, none) and ``warm_message``.
+    ``method`` (warm, global, relaxed, none), ``pitch_deg`` (the arrival pitch aimed at) and
+    ``warm_message``.
     """
     from .replanning import replan_surfacing
 
@@ -218,11 +220,13 @@ def solve_replan(request: ReplanRequest) -> dict:
         seed=base.seed,
         final_arc_margin=request.final_arc_margin,
         max_pitch_deg=base.max_pitch_deg,
+        pitch_relax_deg=request.pitch_relax_deg,
     )
     out = {
         'success': bool(result.success),
         'message': result.message,
         'method': result.method,
+        'pitch_deg': result.pitch_deg,
         'warm_message': result.warm_message,
         'structures': 0,
         'nfev': int(result.nfev),

@@ -70,9 +70,11 @@ class ReplanResult(OptimizeResult):
     Answer of :func:`replan_surfacing`.
 
     Fields: ``success``, ``message``, ``method`` (``warm``: the local solve of the shifted
-    schedule; ``global``: the fallback search; ``none``: both failed), ``arcs`` (s),
-    ``controls`` (rad), ``switch_times`` (s from the new start), ``t_f`` (s from the new start),
-    ``terminal_error``, ``nfev`` (trajectory integrations), ``wall_time`` (s), ``warm_message``.
+    schedule; ``global``: the fallback search; ``relaxed``: the shifted schedule to the nearest
+    reachable pitch; ``none``: all failed), ``arcs`` (s), ``controls`` (rad), ``switch_times``
+    (s from the new start), ``t_f`` (s from the new start), ``terminal_error``, ``pitch_deg``
+    (the arrival pitch aimed at), ``nfev`` (trajectory integrations), ``wall_time`` (s),
+    ``warm_message``.
     """
 
 
@@ -120,9 +122,22 @@ def _refine(problem, levels, arcs):
     (SLSQP at the accurate step took 8 integrations of a REMUS replan's 60 s where the
     correction takes 2-3; it stays the fallback.  A warm start converges in 2-6 iterations;
     SLSQP can then circle a feasible point at its ftol for 100, 0.8 s on REMUS: the correction
-    needs a feasible point, not the last digit of t_f, so 20 at most.)
+    needs a feasible point, not the last digit of t_f, so 20 at most.  A schedule that cannot
+    reach the target stops as a screening does: its error stalls, or its coarse pass ends far
+    off and the accurate step is not tried.)
     """
-    return refine_arcs(problem, levels, arcs, mode='exact', max_iterations=20, correct='always')
+    tolerance = 10.0 * problem.terminal_tolerance
+    return refine_arcs(
+        problem,
+        levels,
+        arcs,
+        mode='exact',
+        max_iterations=20,
+        correct='always',
+        stall_iterations=5,
+        stall_above=tolerance,
+        give_up_above=tolerance,
+    )
 
 
 def replan_surfacing(
@@ -139,6 +154,7 @@ def replan_surfacing(
     seed: int = 0,
     final_arc_margin: float = 0.0,
     max_pitch_deg: Optional[float] = None,
+    pitch_relax_deg: float = 0.0,
 ) -> ReplanResult:
     """
     Replan from ``start`` ([u, w, q, theta, x, z]) the schedule that began ``elapsed`` s ago.
@@ -152,10 +168,18 @@ def replan_surfacing(
     tracking controller keeps authority in the final approach, where the arrival pitch is most
     sensitive (a REMUS pitches down about 12 deg/s there: 0.1 s early is 1.2 deg too high).
     ``max_pitch_deg``: the plan's pitch bound (:func:`~auv_bangbang.auv_models.surfacing_problem`).
+
+    ``pitch_relax_deg`` (deg, 0: off): when no schedule reaches ``pitch_deg`` on the model, the
+    shifted schedule is refined to arrive at the nearest pitch that it can reach, 1, 2, 4, 8 deg
+    off (up to ``pitch_relax_deg``, above the target first), rather than keep a plan in force
+    that is known to miss by more; the next replan aims at ``pitch_deg`` again.  Such a result
+    has ``method`` ``relaxed`` and its ``pitch_deg``.
     """
     started = time.perf_counter()
     if not (math.isfinite(final_arc_margin) and 0 <= final_arc_margin < model.fin_limit):
         raise ValueError(f'final_arc_margin must be in [0, fin limit), got {final_arc_margin}')
+    if not (math.isfinite(pitch_relax_deg) and 0 <= pitch_relax_deg <= 30):
+        raise ValueError(f'pitch_relax_deg must be in [0, 30] deg, got {pitch_relax_deg}')
     problem = surfacing_problem(
         model,
         start=start,
@@ -164,68 +188,46 @@ def replan_surfacing(
         tolerance=tolerance,
         max_pitch_deg=max_pitch_deg,
     )
-    nfev = 0
-    warm_message = 'no schedule left to refine'
     remaining, levels = shift_schedule(arcs, controls, elapsed, problem.arc_bounds[0])
     if levels.size and final_arc_margin > 0 and not is_hold(levels[-1]):
         levels = levels.copy()
         levels[-1] = np.sign(levels[-1]) * min(abs(levels[-1]), model.fin_limit - final_arc_margin)
-    for candidate, candidate_levels in _warm_starts(remaining, levels, len(problem.constrained)):
-        refined = _refine(problem, candidate_levels, candidate)
-        nfev += refined.nfev
-        ok = (
-            np.isfinite(refined.t_f)
-            and refined.terminal_error <= problem.terminal_tolerance
-            and refined.violation <= 1e-10
-        )
-        if not ok:
-            warm_message = (
-                f'local solve missed the target (terminal error {refined.terminal_error:.3g})'
-            )
-            continue
-        kept, kept_levels = collapse_arcs(refined.x, candidate_levels, 1e-5)
-        try:
-            trajectory, error, path_ok = verify_arcs(
-                problem, kept, kept_levels, step=VERIFY_STEP_FRACTION * problem.accurate_step
-            )
-        except DivergenceError as exc:
-            warm_message = str(exc)
-            continue
-        if error <= problem.terminal_tolerance and path_ok:
-            return ReplanResult(
-                success=True,
-                message='warm-started replan',
-                method='warm',
-                arcs=kept,
-                controls=kept_levels,
-                switch_times=trajectory.switch_times,
-                t_f=float(np.sum(kept)),
-                terminal_error=float(error),
-                nfev=nfev,
-                wall_time=time.perf_counter() - started,
-                warm_message='',
-                trajectory=trajectory,
-            )
-        warm_message = f'verification failed (terminal error {error:.3g}, path ok {path_ok})'
+    found, warm_message, nfev = _warm_replan(problem, remaining, levels)
+    if found is not None:
+        return _replan_result(found, 'warm-started replan', 'warm', pitch_deg, nfev, started)
     if fallback_options is not None:
         result = solve_bangbang(problem, options=SolverOptions(**fallback_options), seed=seed)
         nfev += result.nfev
         if result.success:
-            return ReplanResult(
-                success=True,
-                message='global search (the warm start failed)',
-                method='global',
-                arcs=result.arcs,
-                controls=result.controls,
-                switch_times=result.switch_times,
-                t_f=result.t_f,
-                terminal_error=result.terminal_error,
-                nfev=nfev,
-                wall_time=time.perf_counter() - started,
-                warm_message=warm_message,
-                trajectory=result.trajectory,
+            found = (result.arcs, result.controls, result.trajectory, result.terminal_error)
+            return _replan_result(
+                found,
+                'global search (the warm start failed)',
+                'global',
+                pitch_deg,
+                nfev,
+                started,
+                warm_message,
             )
         warm_message += f'; global search: {result.message}'
+    relaxed = _nearest_reachable(
+        model,
+        start,
+        target_depth,
+        tolerance,
+        max_pitch_deg,
+        remaining,
+        levels,
+        pitch_deg,
+        pitch_relax_deg,
+    )
+    if relaxed is not None:
+        found, aim, used = relaxed
+        message = (
+            f'warm-started replan aiming at {aim:.3g} deg ({pitch_deg:g} deg is out of reach: '
+            f'{warm_message})'
+        )
+        return _replan_result(found, message, 'relaxed', aim, nfev + used, started, warm_message)
     return ReplanResult(
         success=False,
         message=f'no replan: {warm_message}',
@@ -235,10 +237,118 @@ def replan_surfacing(
         switch_times=np.empty(0),
         t_f=float('inf'),
         terminal_error=float('inf'),
+        pitch_deg=float(pitch_deg),
         nfev=nfev,
         wall_time=time.perf_counter() - started,
         warm_message=warm_message,
         trajectory=None,
+    )
+
+
+#: How far (deg) a replan whose target pitch is out of reach moves its aim, nearest first.
+RELAX_STEPS_DEG = (1.0, 2.0, 4.0, 8.0)
+
+
+def _nearest_reachable(
+    model, start, target_depth, tolerance, max_pitch_deg, remaining, levels, pitch_deg, relax_deg
+):
+    """
+    Return ``(found, aim deg, nfev)`` for the nearest arrival pitch the schedule reaches, or None.
+
+    Offsets of ``RELAX_STEPS_DEG`` (up to ``relax_deg``), above the target first; after the
+    first offset that works, two bisections towards the last one that did not.
+    """
+    if not relax_deg > 0:
+        return None
+    limit = min(60.0, float(max_pitch_deg)) if max_pitch_deg else 60.0
+    nfev = 0
+
+    def attempt(aim):
+        nonlocal nfev
+        if not abs(aim) < limit:
+            return None
+        problem = surfacing_problem(
+            model,
+            start=start,
+            pitch_deg=aim,
+            target_depth=target_depth,
+            tolerance=tolerance,
+            max_pitch_deg=max_pitch_deg,
+        )
+        found, _, used = _warm_replan(problem, remaining, levels)
+        nfev += used
+        return found
+
+    missed = 0.0
+    for offset in [d for d in RELAX_STEPS_DEG if d < relax_deg] + [float(relax_deg)]:
+        for sign in (1.0, -1.0):
+            found = attempt(pitch_deg + sign * offset)
+            if found is None:
+                continue
+            for _ in range(2):
+                middle = 0.5 * (missed + offset)
+                closer = attempt(pitch_deg + sign * middle)
+                if closer is None:
+                    missed = middle
+                else:
+                    found, offset = closer, middle
+            return found, pitch_deg + sign * offset, nfev
+        missed = offset
+    return None
+
+
+def _warm_replan(problem, remaining, levels):
+    """
+    Refine the shifted schedule on ``problem`` and check it.
+
+    Returns ``(found, message, nfev)``: ``found`` is ``(arcs, controls, trajectory,
+    terminal_error)`` or None, ``message`` why not.
+    """
+    nfev = 0
+    message = 'no schedule left to refine'
+    for candidate, candidate_levels in _warm_starts(remaining, levels, len(problem.constrained)):
+        refined = _refine(problem, candidate_levels, candidate)
+        nfev += refined.nfev
+        ok = (
+            np.isfinite(refined.t_f)
+            and refined.terminal_error <= problem.terminal_tolerance
+            and refined.violation <= 1e-10
+        )
+        if not ok:
+            message = (
+                f'local solve missed the target (terminal error {refined.terminal_error:.3g})'
+            )
+            continue
+        kept, kept_levels = collapse_arcs(refined.x, candidate_levels, 1e-5)
+        try:
+            trajectory, error, path_ok = verify_arcs(
+                problem, kept, kept_levels, step=VERIFY_STEP_FRACTION * problem.accurate_step
+            )
+        except DivergenceError as exc:
+            message = str(exc)
+            continue
+        if error <= problem.terminal_tolerance and path_ok:
+            return (kept, kept_levels, trajectory, float(error)), '', nfev
+        message = f'verification failed (terminal error {error:.3g}, path ok {path_ok})'
+    return None, message, nfev
+
+
+def _replan_result(found, message, method, pitch_deg, nfev, started, warm_message=''):
+    arcs, controls, trajectory, error = found
+    return ReplanResult(
+        success=True,
+        message=message,
+        method=method,
+        arcs=arcs,
+        controls=controls,
+        switch_times=trajectory.switch_times,
+        t_f=float(np.sum(arcs)),
+        terminal_error=float(error),
+        pitch_deg=float(pitch_deg),
+        nfev=nfev,
+        wall_time=time.perf_counter() - started,
+        warm_message=warm_message,
+        trajectory=trajectory,
     )
 
 

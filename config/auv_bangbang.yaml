@@ -30,6 +30,7 @@ planner_node:
     path_spacing: 0.1         # s between poses of the returned path
     world_frame: odom_ned
     max_pitch_deg: 0.0        # deg: |pitch| bound along plans (a hold arc rides it); 0 = none
+    replan_pitch_relax_deg: 0.0  # deg a replan may move its aim when the target is out of reach
     # IPSO-SQP (paper: swarm 30, c1 = c2 = 2.1, arcs [1e-6, 30] s, stall 1e-4 over 10 iterations)
     n_particles: 30
     c1: 2.1

@@ -2,7 +2,7 @@
 
 import math
 
-from auv_bangbang.auv_models import is_hold, make_model, surfacing_problem
+from auv_bangbang.auv_models import is_hold, make_model, simulate_schedule, surfacing_problem
 from auv_bangbang.planning import PLANNER_SEARCH, PlanWorker, ReplanRequest, SurfacingRequest
 from auv_bangbang.replanning import RecedingHorizon, replan_surfacing, shift_schedule
 from auv_bangbang.solver import solve_bangbang, SolverOptions
@@ -104,6 +104,28 @@ def test_an_unreachable_nest_fails_with_a_reason_or_falls_back(paper_plan):
     assert searched.method in ('global', 'none')
     assert searched.success == (searched.method == 'global')
     assert 'global search' in searched.message
+
+
+def test_an_out_of_reach_pitch_is_replanned_to_the_nearest_reachable_one(paper_plan):
+    model, plan = paper_plan
+    late = plan.arcs[0] + 1.0  # the nose-up arc flown 1 s too long: 37 deg at 19 m
+    state = simulate_schedule(model, [late], plan.controls[:1]).final_state
+    missed = replan_surfacing(model, state, plan.arcs, plan.controls, late)
+    assert not missed.success and missed.method == 'none'
+    replan = replan_surfacing(model, state, plan.arcs, plan.controls, late, pitch_relax_deg=8.0)
+    assert replan.success and replan.method == 'relaxed'
+    assert 10.0 < replan.pitch_deg <= 18.0 and 'out of reach' in replan.message
+    # the schedule really arrives at the surface at the pitch it says
+    problem = surfacing_problem(model, start=state, pitch_deg=replan.pitch_deg)
+    assert problem.terminal_error(replan.trajectory.final_state) <= 1e-6
+    assert math.degrees(replan.trajectory.final_state[3]) == pytest.approx(replan.pitch_deg)
+    # and no nearer pitch of the ladder below it is reachable from there
+    nearer = replan_surfacing(
+        model, state, plan.arcs, plan.controls, late, pitch_deg=replan.pitch_deg - 1.0
+    )
+    assert not nearer.success
+    with pytest.raises(ValueError, match='pitch_relax_deg'):
+        replan_surfacing(model, state, plan.arcs, plan.controls, late, pitch_relax_deg=-1.0)
 
 
 def test_receding_horizon_replans_on_period_until_the_freeze():

@@ -263,6 +263,7 @@ def _demo_guidance(args) -> dict:
         'replan_period': args.replan_period,
         'replan_freeze': args.replan_freeze,
         'disturbance_observer': args.guidance == 'replan_observer',
+        'constants_estimator': args.guidance == 'replan_estimator',
     }
 
 
@@ -641,10 +642,11 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument(
         '--guidance',
         default='open_loop',
-        choices=['open_loop', 'replan', 'replan_observer'],
+        choices=['open_loop', 'replan', 'replan_observer', 'replan_estimator'],
         help='open_loop: plan once, track (the paper, default); replan: planner_node replans '
         'from the live state every --replan-period s; replan_observer: on the model plus the '
-        'disturbance it observes',
+        'disturbance it observes; replan_estimator: on the model with the constants it '
+        'estimates',
     )
     demo.add_argument(
         '--replan-period', type=float, default=2.0, help='s of mission time (default 2)'
@@ -721,10 +723,11 @@ def build_parser() -> argparse.ArgumentParser:
         '--guidance',
         nargs='+',
         default=['open_loop'],
-        choices=['open_loop', 'replan', 'replan_observer'],  # closed_loop.GUIDANCE
+        choices=['open_loop', 'replan', 'replan_observer', 'replan_estimator'],  # GUIDANCE
         help='guidance schemes, each flown on the same draws (default open_loop): open_loop '
         '(plan once, track), replan (replan every 2 s from the measured state), '
-        'replan_observer (replan on the model plus the observed disturbance)',
+        'replan_observer (replan on the model plus the observed disturbance), '
+        'replan_estimator (replan on the model with its constants estimated)',
     )
     mc.add_argument(
         '--pitch-relax-deg',

@@ -30,13 +30,14 @@ from typing import Optional
 import numpy as np
 
 from .auv_models import make_model
-from .estimation import DisturbanceEstimator
+from .estimation import ConstantsEstimator, DisturbanceEstimator
 from .planning import (
     PLANNER_SEARCH,
     ReplanRequest,
     solve_replan,
     solve_surfacing,
     SurfacingRequest,
+    with_estimate,
 )
 from .replanning import fallback_options, final_arc_margin_deg, RecedingHorizon
 from .tracking import PitchTracker, TrackerSettings
@@ -45,7 +46,7 @@ from .vehicle import SensorModel, TruthSimulator
 
 __all__ = ['GUIDANCE', 'MissionSetup', 'fly_mission', 'truth_model', 'planner_request']
 
-GUIDANCE = ('open_loop', 'replan', 'replan_observer')
+GUIDANCE = ('open_loop', 'replan', 'replan_observer', 'replan_estimator')
 
 
 @dataclass(frozen=True)
@@ -89,6 +90,7 @@ class MissionSetup:
     final_arc_margin_deg: Optional[float] = None  # None: the model's default
     replan_pitch_relax_deg: float = 0.0  # deg a replan's aim may move when 10 deg is out of reach
     observer_window: float = 3.0
+    estimator_window: float = 30.0
     max_pitch_deg: float = 0.0  # deg, |pitch| bound of the plans; 0: none
 
     def __post_init__(self):
@@ -206,11 +208,11 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
     excursion, deepest = 0.0, float(sim.state[5])
     replanning = setup.guidance.startswith('replan')
     horizon = RecedingHorizon(setup.replan_period if replanning else 0.0, setup.replan_freeze)
-    observer = (
-        DisturbanceEstimator(_nominal(setup), setup.observer_window)
-        if setup.guidance == 'replan_observer'
-        else None
-    )
+    observer = None
+    if setup.guidance == 'replan_observer':
+        observer = DisturbanceEstimator(_nominal(setup), setup.observer_window)
+    elif setup.guidance == 'replan_estimator':
+        observer = ConstantsEstimator(_nominal(setup), setup.estimator_window)
     horizon.adopt(stamp, plan['arcs'], plan['controls'], plan['t_f'])
     replans = failures = 0
     rows = []
@@ -224,9 +226,8 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
             request = replace(
                 request, options=fallback_options(request.options, setup.replan_period)
             )
-            estimate = None if observer is None else observer.estimate()
-            if estimate is not None:
-                request = replace(request, disturbance=tuple(float(v) for v in estimate))
+            if observer is not None:
+                request = with_estimate(request, observer.estimate())
             new = solve_replan(
                 ReplanRequest(
                     request,

@@ -45,7 +45,10 @@
   with the end of the interval it was held over; ``sim_node`` publishes it), or with
   ``observer_fin_source`` ``fin_cmd`` for a vehicle without one, the latest ``auv/fin_cmd`` on
   each odometry's arrival (a command that crosses an odometry in transport is then mispaired);
-  the estimate is in each replan's diagnostics.
+  the estimate is in each replan's diagnostics.  With ``constants_estimator`` instead, a
+  :class:`~auv_bangbang.estimation.ConstantsEstimator` estimates the model's uncertain
+  constants from the last ``estimator_window`` s (the same pairing), and replans plan on the
+  model with them (``estimated_constants`` in the diagnostics).
 
 The solve runs in a worker process (:mod:`auv_bangbang.planning`), so it does not compete for
 the interpreter lock.  The node spins a single-threaded executor; requests and replans are
@@ -77,9 +80,9 @@ from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
 from .auv_models import control_label, surfacing_problem
-from .estimation import DisturbanceEstimator
+from .estimation import ConstantsEstimator, DisturbanceEstimator
 from .node_main import stop_requested
-from .planning import PLANNER_SEARCH, PlanWorker, ReplanRequest, SurfacingRequest
+from .planning import PLANNER_SEARCH, PlanWorker, ReplanRequest, SurfacingRequest, with_estimate
 from .replanning import fallback_options, final_arc_margin_deg, RecedingHorizon
 from .ros_common import (
     diagnostic_array,
@@ -136,6 +139,22 @@ PLANNER_PARAMS = MODEL_PARAMS + (
         False,
         'Replans plan on the model plus the disturbance accelerations observed in the last '
         'observer_window s of odometry and fins (observer_fin_source).',
+        read_only=True,
+    ),
+    Param(
+        'constants_estimator',
+        False,
+        'Replans plan on the model with its uncertain constants estimated from the last '
+        'estimator_window s of odometry and fins (observer_fin_source); instead of the '
+        'disturbance observer.',
+        read_only=True,
+    ),
+    Param(
+        'estimator_window',
+        30.0,
+        'Odometry the constants estimator uses (s of mission time).',
+        1.0,
+        600.0,
         read_only=True,
     ),
     Param(
@@ -302,8 +321,11 @@ class PlannerNode(Node):
         # the disturbance observer: odometry and the fin held up to it (by stamp from the fin
         # feedback, or the latest command)
         self.observer, self.fin = None, None
-        if self.params['disturbance_observer']:
+        if self.params['constants_estimator']:
+            self.observer = ConstantsEstimator(self.model, self.params['estimator_window'])
+        elif self.params['disturbance_observer']:
             self.observer = DisturbanceEstimator(self.model, self.params['observer_window'])
+        if self.observer is not None:
             if self.params['observer_fin_source'] == 'joint_states':
                 self.create_subscription(
                     JointState, 'auv/joint_states', self._on_joints, 10, callback_group=io_group
@@ -346,6 +368,8 @@ class PlannerNode(Node):
         signs = values['first_signs']
         if not signs or any(v not in (-1.0, 1.0) for v in signs) or len(set(signs)) != len(signs):
             raise ValueError(f'first_signs must list -1 and/or 1 once each, got {signs}')
+        if values['constants_estimator'] and values['disturbance_observer']:
+            raise ValueError('choose constants_estimator or disturbance_observer, not both')
 
     def _warm_up(self):
         """Start the solver process and load its kernels now, not on the first request."""
@@ -616,10 +640,8 @@ class PlannerNode(Node):
             start=tuple(float(v) for v in x0),
             options=fallback_options(self.plan_job.options, self.horizon.period),
         )
-        if self.observer is not None:
-            estimate = self.observer.estimate()
-            if estimate is not None:
-                base = replace(base, disturbance=tuple(float(v) for v in estimate))
+        estimate = None if self.observer is None else self.observer.estimate()
+        base = with_estimate(base, estimate)
         job = ReplanRequest(
             base,
             tuple(arcs),
@@ -637,6 +659,7 @@ class PlannerNode(Node):
             'start_state': x0,
             'model': self.model.name,
             'disturbance': list(base.disturbance),
+            'estimated_constants': [e for e in base.constants if e not in self.constants],
         }
         try:
             result = await self._solve(job)

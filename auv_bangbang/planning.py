@@ -27,6 +27,7 @@ __all__ = [
     'ReplanRequest',
     'solve_surfacing',
     'solve_replan',
+    'with_estimate',
     'PlanWorker',
 ]
 
@@ -89,6 +90,23 @@ class ReplanRequest:
     elapsed: float
     final_arc_margin: float = 0.0  # rad inside the fin limit on the last arc
     pitch_relax_deg: float = 0.0  # deg the aim may move when the target pitch is out of reach
+
+
+def with_estimate(request: SurfacingRequest, estimate) -> SurfacingRequest:
+    """
+    Return ``request`` planned on what an estimator found.
+
+    ``estimate`` is a disturbance [u', w', q'] (:class:`~auv_bangbang.estimation.
+    DisturbanceEstimator`), constant factors ``{name: factor}``
+    (:class:`~auv_bangbang.estimation.ConstantsEstimator`, appended to the request's constant
+    entries) or None (the request as it is).
+    """
+    if estimate is None:
+        return request
+    if isinstance(estimate, dict):
+        entries = tuple(f'{name}*{factor!r}' for name, factor in estimate.items())
+        return replace(request, constants=tuple(request.constants) + entries)
+    return replace(request, disturbance=tuple(float(v) for v in estimate))
 
 
 _MODELS: dict = {}

@@ -248,6 +248,32 @@ def test_replanning_on_the_observed_disturbance_reaches_the_truth_optimum():
     assert observed['surfacing_time'] == pytest.approx(t_f_star['t_f'], rel=0.02)
 
 
+def test_replanning_on_the_estimated_constants_reaches_the_truth_optimum():
+    # the same vehicle (c3 5 % up), replanned on the model with its uncertain constants
+    # estimated from the odometry and the fins: c3 is found, and it arrives at 10 deg on time
+    from auv_bangbang.closed_loop import _nominal
+    from auv_bangbang.estimation import ConstantsEstimator
+    from auv_bangbang.vehicle import TruthSimulator
+
+    setup = MissionSetup(tracker=PAPER_TRACKER, truth_constants=('c3*1.05',))
+    estimated = fly_mission(replace(setup, guidance='replan_estimator'))
+    assert estimated['surfaced'] and estimated['replans'] > 5
+    assert estimated['pitch_at_surface_deg'] == pytest.approx(10.0, abs=1.0)
+    assert estimated['surfacing_time'] == pytest.approx(22.243, rel=0.02)
+    # what it estimates after 8 s of the nose-up arc, odometry at 20 Hz
+    sim = TruthSimulator(truth_model(setup), 0.005, setup.sensor)
+    estimator = ConstantsEstimator(_nominal(setup))
+    sim.set_fin(-math.radians(setup.fin_limit_deg))
+    for k in range(161):
+        y = sim.measure()
+        estimator.add(y.stamp, y.state, sim.fin)
+        sim.advance((k + 1) / 20.0)
+    found = estimator.estimate()
+    assert found['c3'] == pytest.approx(1.05, abs=0.02)
+    others = [abs(f - 1.0) for n, f in found.items() if n != 'c3']
+    assert max(others) < 0.03
+
+
 def test_the_command_offers_every_guidance_the_loop_flies():
     from auv_bangbang.cli import build_parser
     from auv_bangbang.closed_loop import GUIDANCE

@@ -1,18 +1,18 @@
-"""The disturbance observer: what the vehicle does that its model does not (no ROS)."""
+"""The disturbance observer and the constants estimator: what the model misses (no ROS)."""
 
 import math
 
 from auv_bangbang.auv_models import make_model
-from auv_bangbang.estimation import DisturbanceEstimator
+from auv_bangbang.estimation import ConstantsEstimator, DisturbanceEstimator
 from auv_bangbang.vehicle import DEFAULT_NOISE, SensorModel, TruthSimulator
 import numpy as np
 import pytest
 
 
-def fly(truth, model, seconds=4.0, sensor=None, window=3.0):
+def fly(truth, model, seconds=4.0, sensor=None, window=3.0, observer=None):
     """Fly ``truth`` with a varying fin, feeding an observer of ``model`` at 20 Hz."""
     sim = TruthSimulator(truth, 0.005, sensor or SensorModel())
-    observer = DisturbanceEstimator(model, window=window)
+    observer = observer or DisturbanceEstimator(model, window=window)
     estimates = []
     for k in range(int(seconds * 20) + 1):
         y = sim.measure()
@@ -117,3 +117,45 @@ def test_the_observer_starts_again_when_time_goes_back_and_refuses_bad_samples()
         DisturbanceEstimator(model, window=0.0)
     with pytest.raises(ValueError, match='disturbance'):
         model.with_disturbance(math.nan)
+
+
+@pytest.mark.parametrize(
+    'name, changes',
+    [
+        ('paper', {'c3': 1.06, 'c7': 0.93, 'thrust': 0.96}),
+        ('remus100', {'M_uud': 0.92, 'M_uw': 1.07, 'X_prop': 1.05}),
+    ],
+)
+def test_the_constants_estimator_recovers_changed_constants(name, changes):
+    model = make_model(name)
+    truth = model.with_constants([f'{n}*{f}' for n, f in changes.items()])
+    names = tuple(changes) + (('a3', 'b7') if name == 'paper' else ('Z_uud', 'Z_ww'))
+    estimator = ConstantsEstimator(model, window=8.0, names=names)
+    estimates = fly(truth, model, seconds=8.0, observer=estimator)
+    assert estimates[10] is None  # less than 3/4 of 3 s of data
+    found = estimates[-1]
+    for n in names:  # the changed ones, and unchanged ones beside them
+        assert found[n] == pytest.approx(changes.get(n, 1.0), abs=0.01), n
+    # the model itself shows no change
+    same = fly(model, model, seconds=8.0, observer=ConstantsEstimator(model, 8.0, names))[-1]
+    assert all(abs(f - 1.0) < 3e-3 for f in same.values())  # (the trapezoid of 0.05 s)
+
+
+def test_with_the_fin_held_the_estimator_shares_what_it_cannot_tell_apart():
+    # a stronger fin and a weaker drag moment look alike while the fin is held: the prior
+    # splits the pitch acceleration the model misses between them
+    model = make_model('paper')
+    truth = model.with_constants(['c7*1.08'])
+    sim = TruthSimulator(truth, 0.005, SensorModel())
+    estimator = ConstantsEstimator(model, window=3.0, names=('c3', 'c7'))
+    sim.set_fin(math.radians(-7.0))
+    for k in range(81):
+        y = sim.measure()
+        estimator.add(y.stamp, y.state, sim.fin)
+        sim.advance((k + 1) / 20.0)
+    found = estimator.estimate()
+    assert 1.0 < found['c7'] < 1.08 and found['c3'] != pytest.approx(1.0, abs=1e-3)
+    with pytest.raises(ValueError, match='spread'):
+        ConstantsEstimator(model, spread=1.5)
+    with pytest.raises(ValueError, match='unknown constant'):
+        ConstantsEstimator(model, names=('nope',))

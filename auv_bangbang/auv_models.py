@@ -630,15 +630,15 @@ def surfacing_problem(
     w, q and x are free at the end; depth must stay >= 0 until the end; fin +-fin_limit.
     The start speed is the model's default start unless ``start`` (6 numbers) is given.
     ``arc_lower``/``arc_upper`` (s) bound each arc: upper 30 s for the paper models (the
-    paper's), 100 s for REMUS 100, which is about five times slower.  ``tolerance``: the
-    allowed terminal error (default 1e-6, REMUS 1e-4).  ``max_pitch_deg`` (None: no bound):
-    |theta| stays within it along the whole plan; the structure search then also tries
+    paper's), 100 s for REMUS 100, which is about five times slower, from 50 m or less, and in
+    proportion to the start depth below that (REMUS from 120 m needs a 145 s climb).
+    ``tolerance``: the allowed terminal error (default 1e-6, REMUS 1e-4).  ``max_pitch_deg``
+    (None: no bound): |theta| stays within it along the whole plan; the structure search then
+    also tries
     hold-bang: a hold arc (:func:`hold_control`; the nose-up fin limit until its braking
     curve, then the fin that rides the pitch bound) and the nose-down limit to arrive.
     """
     remus = model.name == 'remus100'
-    if arc_upper is None:
-        arc_upper = 100.0 if remus else 30.0
     if start is None:
         x0 = model.start.copy()
         x0[5] = depth
@@ -646,6 +646,8 @@ def surfacing_problem(
         x0 = np.asarray(start, dtype=float).reshape(-1)
     if x0.size != 6 or not np.all(np.isfinite(x0)):
         raise ValueError('surfacing: the start must be 6 finite numbers [u, w, q, theta, x, z]')
+    if arc_upper is None:  # the climb arc grows with the depth to climb
+        arc_upper = (100.0 if remus else 30.0) * max(1.0, float(x0[5]) / 50.0)
     if not np.isfinite(pitch_deg) or abs(pitch_deg) >= 60:
         raise ValueError(
             f'surfacing: target pitch must be finite and within +-60 deg, got {pitch_deg}'

@@ -213,7 +213,8 @@ PLANNER_PARAMS = MODEL_PARAMS + (
     Param(
         'arc_upper',
         0.0,
-        'Upper bound of every arc duration (s); 0 = model default (paper 30, remus100 100).',
+        'Upper bound of every arc duration (s); 0 = model default (paper 30, remus100 100, '
+        'from 50 m; in proportion to the start depth below).',
         0.0,
         1000.0,
     ),

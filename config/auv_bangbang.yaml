@@ -36,7 +36,7 @@ planner_node:
     c1: 2.1
     c2: 2.1
     arc_lower: 1.0e-6         # s
-    arc_upper: 0.0            # s; 0 = model default (paper 30, remus100 100)
+    arc_upper: 0.0            # s; 0 = model default (paper 30, remus100 100; x depth/50 m below 50 m)
     initial_switches: 1       # the paper starts at 4; 1 is the known answer's structure
     max_switches: 3
     stall_tol: 1.0e-4

@@ -60,6 +60,16 @@ def test_surfacing_plan_on_paper_model_has_one_switch():
     assert np.all(depth[:-1] > 0.0)
 
 
+def test_a_deep_start_gets_arcs_long_enough_for_its_climb():
+    # REMUS from 120 m climbs for 145 s: beyond the 100 s arcs of a 50 m start
+    problem = surfacing_problem(make_model('remus100'), depth=120.0)
+    assert problem.arc_bounds[1] == pytest.approx(240.0)
+    assert surfacing_problem(make_model('remus100')).arc_bounds[1] == 100.0
+    result = solve_bangbang(problem, seed=0, **SURFACING_SEARCH)
+    assert result.success, result.message
+    assert result.t_f == pytest.approx(148.70, abs=0.05) and result.arcs[0] > 100.0
+
+
 @pytest.mark.parametrize(
     'call, words',
     [

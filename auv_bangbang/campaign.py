@@ -60,7 +60,8 @@ class CampaignConfig:
     ``latency`` (s) of the odometry; ``guidance``: the schemes flown on every draw;
     ``tracker`` (mode, kp, ki, kd, reference_rate) flies those gains instead of tuning them;
     ``pitch_relax_deg``: replans aim at the nearest reachable pitch up to this far off when the
-    target is out of reach (``MissionSetup.replan_pitch_relax_deg``; 0: never).
+    target is out of reach (``MissionSetup.replan_pitch_relax_deg``; 0: never);
+    ``replan_period`` and ``replan_freeze`` (s) of the replanning guidances.
     """
 
     model: str = 'paper'
@@ -75,6 +76,8 @@ class CampaignConfig:
     target_pitch_deg: float = 10.0
     tracker: Optional[tuple] = None  # (mode, kp, ki, kd, reference_rate): fixed gains, no tuning
     pitch_relax_deg: float = 0.0
+    replan_period: float = 2.0
+    replan_freeze: float = 3.0
 
     def __post_init__(self):
         from .auv_models import MODELS
@@ -115,6 +118,14 @@ class CampaignConfig:
             (
                 len(self.guidance) >= 1 and all(g in GUIDANCE for g in self.guidance),
                 f'guidance must be among {GUIDANCE}, got {list(self.guidance)}',
+            ),
+            (
+                math.isfinite(self.replan_period) and 0 < self.replan_period <= 60,
+                f'replan_period must be in (0, 60] s, got {self.replan_period}',
+            ),
+            (
+                math.isfinite(self.replan_freeze) and 0 <= self.replan_freeze <= 600,
+                f'replan_freeze must be in [0, 600] s, got {self.replan_freeze}',
             ),
             (
                 math.isfinite(self.pitch_relax_deg) and 0 <= self.pitch_relax_deg <= 30,
@@ -184,6 +195,8 @@ def prepare_setup(config: CampaignConfig, seed: int = 0) -> tuple:
         depth=config.depth,
         target_pitch_deg=config.target_pitch_deg,
         replan_pitch_relax_deg=config.pitch_relax_deg,
+        replan_period=config.replan_period,
+        replan_freeze=config.replan_freeze,
     )
     nominal = truth_model(base)
     plan = solve_surfacing(planner_request(base, nominal.start))
@@ -363,6 +376,8 @@ def run_campaign(
             'latency': config.latency,
             'guidance': list(config.guidance),
             'pitch_relax_deg': config.pitch_relax_deg,
+            'replan_period': config.replan_period,
+            'replan_freeze': config.replan_freeze,
         },
         tuning=tuning,
         wall_time=time.perf_counter() - started,

@@ -459,6 +459,8 @@ def _cmd_montecarlo(args) -> int:
         guidance=tuple(args.guidance),
         tracker=_campaign_tracker(args),
         pitch_relax_deg=args.pitch_relax_deg,
+        replan_period=args.replan_period,
+        replan_freeze=args.replan_freeze,
     )
     bar = None
     if not args.quiet:
@@ -725,9 +727,21 @@ def build_parser() -> argparse.ArgumentParser:
         default=['open_loop'],
         choices=['open_loop', 'replan', 'replan_observer', 'replan_estimator'],  # GUIDANCE
         help='guidance schemes, each flown on the same draws (default open_loop): open_loop '
-        '(plan once, track), replan (replan every 2 s from the measured state), '
+        '(plan once, track), replan (replan every --replan-period s from the measured state), '
         'replan_observer (replan on the model plus the observed disturbance), '
         'replan_estimator (replan on the model with its constants estimated)',
+    )
+    mc.add_argument(
+        '--replan-period',
+        type=float,
+        default=2.0,
+        help='s of mission time between replans of the replanning guidances (default 2)',
+    )
+    mc.add_argument(
+        '--replan-freeze',
+        type=float,
+        default=3.0,
+        help='no replans in the last s before the planned surfacing (default 3)',
     )
     mc.add_argument(
         '--pitch-relax-deg',

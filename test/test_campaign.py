@@ -300,3 +300,8 @@ def test_a_campaign_can_fly_given_gains_instead_of_tuning(capsys):
         CampaignConfig(tracker=('pid', math.nan, 0.0, 0.0, True))
     assert cli_main(['montecarlo', '--gains', '-3,0', '--runs', '1']) == 2
     assert '--gains takes KP,KI,KD' in capsys.readouterr().err
+    # the replanning settings reach the missions, and bad ones are refused with the reason
+    quick, _ = prepare_setup(replace(config, replan_period=1.0, replan_freeze=0.5))
+    assert (quick.replan_period, quick.replan_freeze) == (1.0, 0.5)
+    assert cli_main(['montecarlo', '--replan-period', '0', '--runs', '1']) == 2
+    assert 'replan_period must be in (0, 60] s' in capsys.readouterr().err

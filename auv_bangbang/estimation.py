@@ -224,7 +224,7 @@ class ConstantsEstimator(DisturbanceEstimator):
             return  # rejected
         sample = self.samples[-1]
         regressors = np.zeros((3, len(self.names)))
-        if len(self.samples) > 1 and (last is not None and len(last) > 4):
+        if len(self.samples) > 1:  # (after a reset the new sample is alone)
             previous_stamp, previous_state = last[0], last[3]
             regressors = (
                 0.5
@@ -240,9 +240,7 @@ class ConstantsEstimator(DisturbanceEstimator):
             return None
         v = np.array([s[1] for s in self.samples])
         steps = np.array([s[2] for s in self.samples])
-        phis = np.array(
-            [s[4] if len(s) > 4 else np.zeros((3, len(self.names))) for s in self.samples]
-        )
+        phis = np.array([s[4] for s in self.samples])
         steps[0] = 0.0
         phis[0] = 0.0
         residual = v - np.cumsum(steps, axis=0)  # (K, 3)

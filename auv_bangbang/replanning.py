@@ -180,14 +180,18 @@ def replan_surfacing(
         raise ValueError(f'final_arc_margin must be in [0, fin limit), got {final_arc_margin}')
     if not (math.isfinite(pitch_relax_deg) and 0 <= pitch_relax_deg <= 30):
         raise ValueError(f'pitch_relax_deg must be in [0, 30] deg, got {pitch_relax_deg}')
-    problem = surfacing_problem(
-        model,
-        start=start,
-        pitch_deg=pitch_deg,
-        target_depth=target_depth,
-        tolerance=tolerance,
-        max_pitch_deg=max_pitch_deg,
-    )
+
+    def problem_for(aim_deg):
+        return surfacing_problem(
+            model,
+            start=start,
+            pitch_deg=aim_deg,
+            target_depth=target_depth,
+            tolerance=tolerance,
+            max_pitch_deg=max_pitch_deg,
+        )
+
+    problem = problem_for(pitch_deg)
     remaining, levels = shift_schedule(arcs, controls, elapsed, problem.arc_bounds[0])
     if levels.size and final_arc_margin > 0 and not is_hold(levels[-1]):
         levels = levels.copy()
@@ -211,15 +215,7 @@ def replan_surfacing(
             )
         warm_message += f'; global search: {result.message}'
     relaxed = _nearest_reachable(
-        model,
-        start,
-        target_depth,
-        tolerance,
-        max_pitch_deg,
-        remaining,
-        levels,
-        pitch_deg,
-        pitch_relax_deg,
+        problem_for, remaining, levels, pitch_deg, pitch_relax_deg, max_pitch_deg
     )
     if relaxed is not None:
         found, aim, used = relaxed
@@ -249,14 +245,13 @@ def replan_surfacing(
 RELAX_STEPS_DEG = (1.0, 2.0, 4.0, 8.0)
 
 
-def _nearest_reachable(
-    model, start, target_depth, tolerance, max_pitch_deg, remaining, levels, pitch_deg, relax_deg
-):
+def _nearest_reachable(problem_for, remaining, levels, pitch_deg, relax_deg, max_pitch_deg):
     """
     Return ``(found, aim deg, nfev)`` for the nearest arrival pitch the schedule reaches, or None.
 
-    Offsets of ``RELAX_STEPS_DEG`` (up to ``relax_deg``), above the target first; after the
-    first offset that works, two bisections towards the last one that did not.
+    ``problem_for(aim deg)`` builds the surfacing problem aiming there.  Offsets of
+    ``RELAX_STEPS_DEG`` (up to ``relax_deg``), above the target first; after the first offset
+    that works, two bisections towards the last one that did not.
     """
     if not relax_deg > 0:
         return None
@@ -267,15 +262,7 @@ def _nearest_reachable(
         nonlocal nfev
         if not abs(aim) < limit:
             return None
-        problem = surfacing_problem(
-            model,
-            start=start,
-            pitch_deg=aim,
-            target_depth=target_depth,
-            tolerance=tolerance,
-            max_pitch_deg=max_pitch_deg,
-        )
-        found, _, used = _warm_replan(problem, remaining, levels)
+        found, _, used = _warm_replan(problem_for(aim), remaining, levels)
         nfev += used
         return found
 

@@ -61,7 +61,8 @@ class CampaignConfig:
     ``tracker`` (mode, kp, ki, kd, reference_rate) flies those gains instead of tuning them;
     ``pitch_relax_deg``: replans aim at the nearest reachable pitch up to this far off when the
     target is out of reach (``MissionSetup.replan_pitch_relax_deg``; 0: never);
-    ``replan_period`` and ``replan_freeze`` (s) of the replanning guidances.
+    ``replan_period`` and ``replan_freeze`` (s) of the replanning guidances; ``state_filter``:
+    their replans start from the Kalman-filtered odometry (``MissionSetup.state_filter``).
     """
 
     model: str = 'paper'
@@ -78,6 +79,7 @@ class CampaignConfig:
     pitch_relax_deg: float = 0.0
     replan_period: float = 2.0
     replan_freeze: float = 3.0
+    state_filter: bool = False
 
     def __post_init__(self):
         from .auv_models import MODELS
@@ -197,6 +199,7 @@ def prepare_setup(config: CampaignConfig, seed: int = 0) -> tuple:
         replan_pitch_relax_deg=config.pitch_relax_deg,
         replan_period=config.replan_period,
         replan_freeze=config.replan_freeze,
+        state_filter=config.state_filter,
     )
     nominal = truth_model(base)
     plan = solve_surfacing(planner_request(base, nominal.start))

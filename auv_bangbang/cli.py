@@ -246,6 +246,17 @@ def _add_max_pitch(parser) -> None:
     )
 
 
+def _add_state_filter(parser) -> None:
+    parser.add_argument(
+        '--state-filter',
+        default='off',
+        choices=['on', 'off'],
+        help='replans of replan, replan_observer and replan_estimator start from the '
+        'Kalman-filtered odometry instead of the latest sample (default off; replan_kalman '
+        'always filters)',
+    )
+
+
 def _demo_guidance(args) -> dict:
     """Return planner_node parameters of the demo's guidance."""
     max_pitch = _max_pitch(args)
@@ -264,6 +275,8 @@ def _demo_guidance(args) -> dict:
         'replan_freeze': args.replan_freeze,
         'disturbance_observer': args.guidance == 'replan_observer',
         'constants_estimator': args.guidance == 'replan_estimator',
+        'state_filter': args.guidance == 'replan_kalman' or args.state_filter == 'on',
+        'filter_disturbance': args.guidance == 'replan_kalman',
     }
 
 
@@ -461,6 +474,7 @@ def _cmd_montecarlo(args) -> int:
         pitch_relax_deg=args.pitch_relax_deg,
         replan_period=args.replan_period,
         replan_freeze=args.replan_freeze,
+        state_filter=args.state_filter == 'on',
     )
     bar = None
     if not args.quiet:
@@ -644,12 +658,14 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument(
         '--guidance',
         default='open_loop',
-        choices=['open_loop', 'replan', 'replan_observer', 'replan_estimator'],
+        choices=['open_loop', 'replan', 'replan_observer', 'replan_estimator', 'replan_kalman'],
         help='open_loop: plan once, track (the paper, default); replan: planner_node replans '
         'from the live state every --replan-period s; replan_observer: on the model plus the '
         'disturbance it observes; replan_estimator: on the model with the constants it '
-        'estimates',
+        'estimates; replan_kalman: from the Kalman-filtered state on the model plus the '
+        'disturbance the filter estimates',
     )
+    _add_state_filter(demo)
     demo.add_argument(
         '--replan-period', type=float, default=2.0, help='s of mission time (default 2)'
     )
@@ -725,12 +741,21 @@ def build_parser() -> argparse.ArgumentParser:
         '--guidance',
         nargs='+',
         default=['open_loop'],
-        choices=['open_loop', 'replan', 'replan_observer', 'replan_estimator'],  # GUIDANCE
+        choices=[
+            'open_loop',
+            'replan',
+            'replan_observer',
+            'replan_estimator',
+            'replan_kalman',
+        ],  # GUIDANCE
         help='guidance schemes, each flown on the same draws (default open_loop): open_loop '
         '(plan once, track), replan (replan every --replan-period s from the measured state), '
         'replan_observer (replan on the model plus the observed disturbance), '
-        'replan_estimator (replan on the model with its constants estimated)',
+        'replan_estimator (replan on the model with its constants estimated), replan_kalman '
+        '(replan from the Kalman-filtered state on the model plus the disturbance the filter '
+        'estimates)',
     )
+    _add_state_filter(mc)
     mc.add_argument(
         '--replan-period',
         type=float,

@@ -18,7 +18,14 @@ replan that fails keeps the plan in force.  Guidance ``replan_observer`` replans
 the planner's model plus the disturbance accelerations a
 :class:`~auv_bangbang.estimation.DisturbanceEstimator` sees in the last ``observer_window`` s
 of odometry, each paired by stamp with the fin held up to it (the fin feedback ``sim_node``
-publishes on ``auv/joint_states``).
+publishes on ``auv/joint_states``).  Guidance ``replan_estimator`` replans on the model with
+its uncertain constants estimated (:class:`~auv_bangbang.estimation.ConstantsEstimator`, the last
+``estimator_window`` s).  Guidance ``replan_kalman`` replans from the state a
+:class:`~auv_bangbang.estimation.StateFilter` estimates from the same odometry and fins, on the
+model plus the disturbance accelerations that filter estimates with it (a random walk of
+``disturbance_walk``).  With ``state_filter`` the other replanning guidances also start their
+replans from such a filter's state (run on the model each replan plans on) instead of the
+latest noisy sample.
 """
 
 from __future__ import annotations
@@ -30,10 +37,11 @@ from typing import Optional
 import numpy as np
 
 from .auv_models import make_model
-from .estimation import ConstantsEstimator, DisturbanceEstimator
+from .estimation import ConstantsEstimator, DisturbanceEstimator, StateFilter
 from .planning import (
     PLANNER_SEARCH,
     ReplanRequest,
+    request_model,
     solve_replan,
     solve_surfacing,
     SurfacingRequest,
@@ -46,7 +54,7 @@ from .vehicle import SensorModel, TruthSimulator
 
 __all__ = ['GUIDANCE', 'MissionSetup', 'fly_mission', 'truth_model', 'planner_request']
 
-GUIDANCE = ('open_loop', 'replan', 'replan_observer', 'replan_estimator')
+GUIDANCE = ('open_loop', 'replan', 'replan_observer', 'replan_estimator', 'replan_kalman')
 
 
 @dataclass(frozen=True)
@@ -65,7 +73,10 @@ class MissionSetup:
     ends unsurfaced after that many planned durations (plus 10 s); ``max_pitch_deg`` the plans'
     pitch bound (deg, 0: none; :func:`~auv_bangbang.auv_models.surfacing_problem`);
     ``replan_pitch_relax_deg``: how far a replan may move its aim when the target pitch is out of
-    reach (:func:`~auv_bangbang.replanning.replan_surfacing`, 0: never).
+    reach (:func:`~auv_bangbang.replanning.replan_surfacing`, 0: never); ``state_filter``:
+    replans start from the filtered odometry (always with ``replan_kalman``);
+    ``disturbance_walk`` (m/s^2, m/s^2, rad/s^2 per square-root second): how fast
+    ``replan_kalman``'s disturbance may change.
     """
 
     model: str = 'paper'
@@ -92,6 +103,8 @@ class MissionSetup:
     observer_window: float = 3.0
     estimator_window: float = 30.0
     max_pitch_deg: float = 0.0  # deg, |pitch| bound of the plans; 0: none
+    state_filter: bool = False
+    disturbance_walk: float = 0.01
 
     def __post_init__(self):
         if self.guidance not in GUIDANCE:
@@ -118,6 +131,8 @@ class MissionSetup:
             raise ValueError(
                 f'replan_pitch_relax_deg must be in [0, 30] deg, got {self.replan_pitch_relax_deg}'
             )
+        if not (math.isfinite(self.disturbance_walk) and self.disturbance_walk > 0):
+            raise ValueError(f'disturbance_walk must be > 0, got {self.disturbance_walk}')
         if not (math.isfinite(self.odom_rate) and self.odom_rate > 0):
             raise ValueError(f'odom_rate must be > 0 Hz, got {self.odom_rate}')
 
@@ -213,21 +228,37 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
         observer = DisturbanceEstimator(_nominal(setup), setup.observer_window)
     elif setup.guidance == 'replan_estimator':
         observer = ConstantsEstimator(_nominal(setup), setup.estimator_window)
+    state_filter = None
+    if setup.guidance == 'replan_kalman':
+        state_filter = StateFilter(
+            _nominal(setup),
+            noise=setup.sensor.state_noise(),
+            disturbance_noise=(setup.disturbance_walk,) * 3,
+        )
+    elif replanning and setup.state_filter:
+        state_filter = StateFilter(_nominal(setup), noise=setup.sensor.state_noise())
     horizon.adopt(stamp, plan['arcs'], plan['controls'], plan['t_f'])
     replans = failures = 0
     rows = []
     for k in range(n_max + 1):
         y = sim.measure()
+        if state_filter is not None:
+            state_filter.measured(y.stamp, y.state)
         if horizon.due(y.stamp, y.state[5]):
             horizon.attempted(y.stamp)
             replans += 1
             _, arcs, controls, _ = horizon.plan
-            request = planner_request(setup, y.state)
+            start = None if state_filter is None else state_filter.state_at(y.stamp)
+            request = planner_request(setup, y.state if start is None else start)
             request = replace(
                 request, options=fallback_options(request.options, setup.replan_period)
             )
             if observer is not None:
                 request = with_estimate(request, observer.estimate())
+            if state_filter is not None and state_filter.n_disturbance:
+                request = with_estimate(request, state_filter.disturbance)
+            elif state_filter is not None:  # filter on from now with what the replan assumes
+                state_filter.set_model(request_model(request))
             new = solve_replan(
                 ReplanRequest(
                     request,
@@ -258,8 +289,9 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
         if sim.status != 'running' or k == n_max:
             break
         sim.advance((k + 1) * period)
-        if observer is not None:  # the fin held over the step (sim_node's auv/joint_states)
-            observer.fin_applied(sim.t, sim.fin)
+        for estimator in (observer, state_filter):  # the fin held over the step (joint_states)
+            if estimator is not None:
+                estimator.fin_applied(sim.t, sim.fin)
         if sim.status != 'surfaced':
             planned = float(np.interp(sim.t - stamp, plan_times, plan_depth))
             excursion = max(excursion, abs(float(sim.state[5]) - planned))

@@ -27,41 +27,32 @@ from typing import Optional
 
 import numpy as np
 
+from .integrate import rk4_steps
 
-__all__ = ['DisturbanceEstimator', 'ConstantsEstimator']
+
+__all__ = ['FinPairing', 'DisturbanceEstimator', 'ConstantsEstimator', 'StateFilter']
 
 
-class DisturbanceEstimator:
+class FinPairing:
     """
-    Estimate constant disturbance accelerations from measured states and applied fins.
+    Pair odometry with the fin held up to it, by stamp (see the module docstring).
 
-    ``window`` (s): the samples used (the latest ones); ``limit``: each component is clipped
-    to +-limit (m/s^2, m/s^2, rad/s^2), a guard against a glitch steering the plan.  Samples
-    come in time order; a sample earlier than the last one (a reset simulator) starts again.
+    :meth:`fin_applied` and :meth:`measured` may come in any interleaving; each paired sample
+    goes to :meth:`add`, which a subclass implements.  Odometry whose fin has not come within
+    ``window`` s is dropped.
     """
 
-    def __init__(
-        self,
-        model,
-        window: float = 3.0,
-        limit=(0.5, 0.5, 0.5),
-    ):
+    def __init__(self, window: float):
         if not (math.isfinite(window) and window > 0):
             raise ValueError(f'the window must be > 0 s, got {window}')
-        self.model = model.with_disturbance(0.0, 0.0, 0.0)
         self.window = float(window)
-        self.limit = np.asarray(limit, dtype=float)
-        self.samples: deque = deque()
         # stamped fin feedback, (stamps, fins) ascending, and odometry waiting for its fin
         self._fin_stamps: list = []
         self._fins: list = []
         self._pending: deque = deque()
-        # load (or compile) the model's kernels now, not on the first odometry of a mission
-        self._rates(self.model.start, 0.0)
 
     def reset(self) -> None:
-        """Forget every sample."""
-        self.samples.clear()
+        """Forget every fin and odometry sample."""
         self._fin_stamps.clear()
         self._fins.clear()
         self._pending.clear()
@@ -107,13 +98,52 @@ class DisturbanceEstimator:
             self.add(stamp, state, self._fins[bisect.bisect_left(stamps, stamp)])
         if self._pending:
             oldest = self._pending[0][0]
-        elif self.samples:
-            oldest = self.samples[-1][0]
         else:
-            return
+            oldest = self._latest_stamp()
+            if oldest is None:
+                return
         drop = bisect.bisect_left(stamps, oldest)  # no later odometry needs an earlier fin
         if drop:
             del stamps[:drop], self._fins[:drop]
+
+    def _latest_stamp(self) -> Optional[float]:
+        """Return the stamp (s) of the last sample added, or None."""
+        raise NotImplementedError
+
+    def add(self, stamp: float, state, fin: float) -> None:
+        """Take a paired sample: ``state`` at ``stamp`` (s), ``fin`` (rad) held up to it."""
+        raise NotImplementedError
+
+
+class DisturbanceEstimator(FinPairing):
+    """
+    Estimate constant disturbance accelerations from measured states and applied fins.
+
+    ``window`` (s): the samples used (the latest ones); ``limit``: each component is clipped
+    to +-limit (m/s^2, m/s^2, rad/s^2), a guard against a glitch steering the plan.  Samples
+    come in time order; a sample earlier than the last one (a reset simulator) starts again.
+    """
+
+    def __init__(
+        self,
+        model,
+        window: float = 3.0,
+        limit=(0.5, 0.5, 0.5),
+    ):
+        super().__init__(window)
+        self.model = model.with_disturbance(0.0, 0.0, 0.0)
+        self.limit = np.asarray(limit, dtype=float)
+        self.samples: deque = deque()
+        # load (or compile) the model's kernels now, not on the first odometry of a mission
+        self._rates(self.model.start, 0.0)
+
+    def reset(self) -> None:
+        """Forget every sample."""
+        super().reset()
+        self.samples.clear()
+
+    def _latest_stamp(self) -> Optional[float]:
+        return self.samples[-1][0] if self.samples else None
 
     def add(self, stamp: float, state, fin: float) -> None:
         """
@@ -257,3 +287,154 @@ class ConstantsEstimator(DisturbanceEstimator):
         change = np.linalg.solve(normal, right)
         change = np.clip(change, -1.5 * self.spread, 1.5 * self.spread)
         return {n: 1.0 + float(d) for n, d in zip(self.names, change)}
+
+
+class StateFilter(FinPairing):
+    """
+    Filter the odometry with the model: an extended Kalman filter of [u, w, q, theta, x, z].
+
+    Between two samples the estimate is integrated by RK4 on ``model`` with the fin held over
+    the interval (its Jacobian by finite differences of that step), then corrected by the
+    measurement.  ``noise``: the odometry's standard deviations in state order (u, w m/s, q
+    rad/s, theta rad, x, z m); ``process_noise``: how far the model's accelerations may be off
+    (u', w' m/s^2, q' rad/s^2, as white noise over each second), which weighs the model against
+    the odometry: the vehicle is never exactly its model.  A replan that starts from
+    :meth:`state_at` rather than one noisy sample aims from where the vehicle is: over the last
+    seconds of a REMUS surfacing, one standard deviation of w noise (0.02 m/s) moves the
+    predicted arrival pitch by 2.4 deg.
+
+    With ``disturbance_noise`` (u', w' m/s^2, q' rad/s^2 per square-root second) the filter
+    also estimates constant disturbance accelerations, a random walk of that spread, added to
+    the model's (:attr:`disturbance`; the offset-free form of model-predictive control: the
+    replans plan on ``model.with_disturbance(*disturbance)`` from :meth:`state_at`).  It starts
+    at zero with ``disturbance_spread`` (the same units) and is clipped to +-``limit``.
+
+    A gap longer than ``window`` s or a state the model cannot integrate starts again from the
+    measurement.
+    """
+
+    def __init__(
+        self,
+        model,
+        noise=(0.02, 0.02, math.radians(0.1), math.radians(0.2), 0.5, 0.05),
+        process_noise=(0.01, 0.01, math.radians(0.5)),
+        window: float = 1.0,
+        step: float = 0.01,
+        disturbance_noise=None,
+        disturbance_spread=(0.05, 0.05, 0.05),
+        limit=(0.5, 0.5, 0.5),
+    ):
+        super().__init__(window)
+        noise = np.asarray(noise, dtype=float)
+        process = np.asarray(process_noise, dtype=float)
+        if noise.shape != (6,) or not np.all(np.isfinite(noise) & (noise >= 0)):
+            raise ValueError('noise must be six standard deviations >= 0 (state order)')
+        if process.shape != (3,) or not np.all(np.isfinite(process) & (process > 0)):
+            raise ValueError("process_noise must be three numbers > 0 (u', w', q')")
+        if not (math.isfinite(step) and step > 0):
+            raise ValueError(f'the step must be > 0 s, got {step}')
+        density = [process**2, np.full(3, 1e-8)]
+        self.n_disturbance = 0
+        if disturbance_noise is not None:
+            walk = np.asarray(disturbance_noise, dtype=float)
+            spread = np.asarray(disturbance_spread, dtype=float)
+            if walk.shape != (3,) or not np.all(np.isfinite(walk) & (walk > 0)):
+                raise ValueError("disturbance_noise must be three numbers > 0 (u', w', q')")
+            if spread.shape != (3,) or not np.all(np.isfinite(spread) & (spread > 0)):
+                raise ValueError("disturbance_spread must be three numbers > 0 (u', w', q')")
+            density.append(walk**2)
+            self.n_disturbance = 3
+            self._initial_spread = spread**2
+        self.model = model
+        self.limit = np.asarray(limit, dtype=float)
+        # a noise-free channel still gets a floor: the gain stays finite
+        self.measurement_covariance = np.diag(np.maximum(noise, 1e-6) ** 2)
+        self.process_density = np.diag(np.concatenate(density))
+        self.step = float(step)
+        self.stamp = None  # s, of the estimate
+        self.x = None  # [u, w, q, theta, x, z] and the disturbance, if estimated
+        self.covariance = None
+        self.fin = 0.0
+        self._propagate(
+            np.concatenate([self.model.start, np.zeros(self.n_disturbance)]), 0.0, 0.01
+        )
+
+    def reset(self) -> None:
+        """Forget the estimate and every pending sample."""
+        super().reset()
+        self.stamp = self.x = self.covariance = None
+
+    def set_model(self, model) -> None:
+        """Predict with ``model`` from now on (e.g. the planner's model with its estimate)."""
+        self.model = model
+
+    @property
+    def disturbance(self) -> Optional[np.ndarray]:
+        """Return the estimated disturbance [u', w', q'] (SI), or None (none estimated yet)."""
+        if self.x is None or not self.n_disturbance:
+            return None
+        return np.clip(self.x[6:], -self.limit, self.limit)
+
+    def _latest_stamp(self) -> Optional[float]:
+        return self.stamp
+
+    def _propagate(self, x, fin: float, dt: float) -> np.ndarray:
+        n = max(1, int(math.ceil(dt / self.step - 1e-9)))
+        out = x.copy()
+        out[:6] = rk4_steps(self.model.dynamics, x[:6], fin, dt / n, n)[-1]
+        if self.n_disturbance:  # the disturbance acts on the velocities over the interval
+            out[:3] += x[6:] * dt
+        return out
+
+    def _restart(self, stamp: float, state) -> None:
+        self.stamp = float(stamp)
+        self.x = np.concatenate([np.array(state, dtype=float), np.zeros(self.n_disturbance)])
+        covariance = np.zeros((self.x.size, self.x.size))
+        covariance[:6, :6] = self.measurement_covariance
+        if self.n_disturbance:
+            covariance[6:, 6:] = np.diag(self._initial_spread)
+        self.covariance = covariance
+
+    def add(self, stamp: float, state, fin: float) -> None:
+        """Correct the estimate with ``state`` measured at ``stamp`` (s), ``fin`` held up to it."""
+        state = np.asarray(state, dtype=float)
+        if state.shape != (6,) or not (np.all(np.isfinite(state)) and math.isfinite(fin)):
+            return  # a bad measurement is not evidence
+        self.fin = float(fin)
+        if self.x is None or stamp < self.stamp or stamp - self.stamp > self.window:
+            self._restart(stamp, state)
+            return
+        dt = stamp - self.stamp
+        if dt <= 0.0:
+            return
+        n = self.x.size
+        predicted = self._propagate(self.x, fin, dt)
+        delta = 1e-6
+        jacobian = np.empty((n, n))
+        for j in range(n):
+            shifted = self.x.copy()
+            shifted[j] += delta
+            jacobian[:, j] = (self._propagate(shifted, fin, dt) - predicted) / delta
+        if not (np.all(np.isfinite(predicted)) and np.all(np.isfinite(jacobian))):
+            self._restart(stamp, state)
+            return
+        p = jacobian @ self.covariance @ jacobian.T + self.process_density * dt
+        r = self.measurement_covariance
+        gain = np.linalg.solve((p[:6, :6] + r).T, p[:, :6].T).T  # P H' (H P H' + R)^-1, H = [I 0]
+        keep = np.eye(n)
+        keep[:, :6] -= gain
+        self.x = predicted + gain @ (state - predicted[:6])
+        self.covariance = keep @ p @ keep.T + gain @ r @ gain.T  # Joseph form
+        self.stamp = float(stamp)
+
+    def state_at(self, stamp: float) -> Optional[np.ndarray]:
+        """Return the state estimate at ``stamp`` (s; predicted on with the last fin), or None."""
+        if self.x is None:
+            return None
+        x = self.x
+        dt = float(stamp) - self.stamp
+        if dt > 0.0:
+            x = self._propagate(self.x, self.fin, dt)
+            if not np.all(np.isfinite(x)):
+                return None
+        return x[:6].copy()

@@ -49,6 +49,12 @@
   :class:`~auv_bangbang.estimation.ConstantsEstimator` estimates the model's uncertain
   constants from the last ``estimator_window`` s (the same pairing), and replans plan on the
   model with them (``estimated_constants`` in the diagnostics).
+  With ``state_filter`` replans start from the state a
+  :class:`~auv_bangbang.estimation.StateFilter` (an extended Kalman filter on the model each
+  replan plans on, odometry noise ``filter_odom_noise``) estimates from the same odometry and
+  fins, not from the latest noisy sample; with ``filter_disturbance`` that filter also
+  estimates the disturbance accelerations (a random walk of ``disturbance_walk``) and replans
+  plan on the model plus them, instead of an observer.
 
 The solve runs in a worker process (:mod:`auv_bangbang.planning`), so it does not compete for
 the interpreter lock.  The node spins a single-threaded executor; requests and replans are
@@ -80,9 +86,16 @@ from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
 from .auv_models import control_label, surfacing_problem
-from .estimation import ConstantsEstimator, DisturbanceEstimator
+from .estimation import ConstantsEstimator, DisturbanceEstimator, StateFilter
 from .node_main import stop_requested
-from .planning import PLANNER_SEARCH, PlanWorker, ReplanRequest, SurfacingRequest, with_estimate
+from .planning import (
+    PLANNER_SEARCH,
+    PlanWorker,
+    ReplanRequest,
+    request_model,
+    SurfacingRequest,
+    with_estimate,
+)
 from .replanning import fallback_options, final_arc_margin_deg, RecedingHorizon
 from .ros_common import (
     diagnostic_array,
@@ -104,6 +117,7 @@ from .ros_convert import (
     schedule_message,
     seconds,
 )
+from .vehicle import DEFAULT_NOISE, SensorModel
 
 
 PLANNER_PARAMS = MODEL_PARAMS + (
@@ -147,6 +161,38 @@ PLANNER_PARAMS = MODEL_PARAMS + (
         'Replans plan on the model with its uncertain constants estimated from the last '
         'estimator_window s of odometry and fins (observer_fin_source); instead of the '
         'disturbance observer.',
+        read_only=True,
+    ),
+    Param(
+        'state_filter',
+        False,
+        'Replans start from the Kalman-filtered odometry and fins (observer_fin_source) '
+        'instead of the latest odometry.',
+        read_only=True,
+    ),
+    Param(
+        'filter_disturbance',
+        False,
+        'The state filter also estimates disturbance accelerations, and replans plan on the '
+        'model plus them (implies state_filter; instead of the observer or estimator).',
+        read_only=True,
+    ),
+    Param(
+        'filter_odom_noise',
+        list(DEFAULT_NOISE),
+        "The state filter's odometry noise, standard deviations [depth m, pitch rad, u m/s, "
+        "w m/s, q rad/s, x m] (sim_node's odom_noise order).",
+        0.0,
+        100.0,
+        read_only=True,
+    ),
+    Param(
+        'disturbance_walk',
+        0.01,
+        "How fast the filter's disturbance may change: random-walk spread of u', w' (m/s^2) "
+        "and q' (rad/s^2) per square-root second.",
+        1e-6,
+        10.0,
         read_only=True,
     ),
     Param(
@@ -326,7 +372,16 @@ class PlannerNode(Node):
             self.observer = ConstantsEstimator(self.model, self.params['estimator_window'])
         elif self.params['disturbance_observer']:
             self.observer = DisturbanceEstimator(self.model, self.params['observer_window'])
-        if self.observer is not None:
+        self.state_filter = None
+        if self.params['state_filter'] or self.params['filter_disturbance']:
+            sensor = SensorModel(noise=tuple(self.params['filter_odom_noise']))
+            walk = self.params['disturbance_walk']
+            self.state_filter = StateFilter(
+                self.model,
+                noise=sensor.state_noise(),
+                disturbance_noise=(walk,) * 3 if self.params['filter_disturbance'] else None,
+            )
+        if self.observer is not None or self.state_filter is not None:
             if self.params['observer_fin_source'] == 'joint_states':
                 self.create_subscription(
                     JointState, 'auv/joint_states', self._on_joints, 10, callback_group=io_group
@@ -371,6 +426,18 @@ class PlannerNode(Node):
             raise ValueError(f'first_signs must list -1 and/or 1 once each, got {signs}')
         if values['constants_estimator'] and values['disturbance_observer']:
             raise ValueError('choose constants_estimator or disturbance_observer, not both')
+        if values['filter_disturbance'] and (
+            values['constants_estimator'] or values['disturbance_observer']
+        ):
+            raise ValueError(
+                'filter_disturbance estimates the disturbance itself: not with '
+                'disturbance_observer or constants_estimator'
+            )
+        noise = values['filter_odom_noise']
+        if len(noise) != 6 or not all(math.isfinite(v) and v >= 0 for v in noise):
+            raise ValueError(
+                f'filter_odom_noise must hold 6 standard deviations >= 0, got {list(noise)}'
+            )
 
     def _warm_up(self):
         """Start the solver process and load its kernels now, not on the first request."""
@@ -404,14 +471,17 @@ class PlannerNode(Node):
         self.worker.shutdown()
         return super().destroy_node()
 
+    def _estimators(self):
+        return [e for e in (self.observer, self.state_filter) if e is not None]
+
     def _on_odom(self, msg: Odometry):
         self.odom = msg
-        if self.observer is not None:
-            stamp, state = seconds(msg.header.stamp), odometry_state(msg)
+        stamp, state = seconds(msg.header.stamp), odometry_state(msg)
+        for estimator in self._estimators():
             if self.params['observer_fin_source'] == 'joint_states':
-                self.observer.measured(stamp, state)
+                estimator.measured(stamp, state)
             elif self.fin is not None:
-                self.observer.add(stamp, state, self.fin)
+                estimator.add(stamp, state, self.fin)
         if self._replan_due(msg):
             self.replan_wake.trigger()
 
@@ -420,7 +490,8 @@ class PlannerNode(Node):
             fin = msg.position[list(msg.name).index(self.params['fin_joint'])]
         except (ValueError, IndexError):
             return  # another joint's state, or no position
-        self.observer.fin_applied(seconds(msg.header.stamp), float(fin))
+        for estimator in self._estimators():
+            estimator.fin_applied(seconds(msg.header.stamp), float(fin))
 
     def _on_fin(self, msg: Float64):
         if math.isfinite(msg.data):
@@ -636,13 +707,20 @@ class PlannerNode(Node):
         started = time.perf_counter()
         old_stamp, arcs, controls, old_t_f = self.horizon.plan
         elapsed = self.horizon.elapsed(stamp)
+        filtered = None if self.state_filter is None else self.state_filter.state_at(stamp)
+        if filtered is not None:
+            x0 = filtered
         base = replace(
             self.plan_job,
             start=tuple(float(v) for v in x0),
             options=fallback_options(self.plan_job.options, self.horizon.period),
         )
         estimate = None if self.observer is None else self.observer.estimate()
+        if self.state_filter is not None and self.state_filter.n_disturbance:
+            estimate = self.state_filter.disturbance
         base = with_estimate(base, estimate)
+        if self.state_filter is not None and not self.state_filter.n_disturbance:
+            self.state_filter.set_model(request_model(base))  # filter on with the replan's model
         job = ReplanRequest(
             base,
             tuple(arcs),
@@ -658,6 +736,7 @@ class PlannerNode(Node):
             'plan_stamp': stamp,
             'elapsed': elapsed,
             'start_state': x0,
+            'start_filtered': filtered is not None,
             'model': self.model.name,
             'disturbance': list(base.disturbance),
             'estimated_constants': [e for e in base.constants if e not in self.constants],

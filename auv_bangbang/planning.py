@@ -112,6 +112,11 @@ def with_estimate(request: SurfacingRequest, estimate) -> SurfacingRequest:
 _MODELS: dict = {}
 
 
+def request_model(request: SurfacingRequest):
+    """Return the model a request plans on (its constants, fin limit, current, disturbance)."""
+    return _model(request)
+
+
 def _model(request: SurfacingRequest):
     from .auv_models import make_model
 

@@ -82,6 +82,13 @@ class SensorModel:
     def noisy(self) -> bool:
         return any(v > 0 for v in self.noise)
 
+    def state_noise(self) -> tuple:
+        """Return the noise standard deviations in state order [u, w, q, theta, x, z]."""
+        out = [0.0] * 6
+        for channel, index in enumerate(_STATE_INDEX):
+            out[index] = self.noise[channel]
+        return tuple(out)
+
     def noise_at(self, instant: float) -> np.ndarray:
         """Return the noise (state order) added to the measurement of ``instant`` (s)."""
         out = np.zeros(6)

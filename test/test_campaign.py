@@ -16,6 +16,7 @@ from auv_bangbang.cli import main as cli_main
 from auv_bangbang.closed_loop import fly_mission, MissionSetup, planner_request, truth_model
 from auv_bangbang.planning import solve_surfacing
 from auv_bangbang.tracking import TrackerSettings
+from auv_bangbang.vehicle import DEFAULT_NOISE, SensorModel
 import numpy as np
 import pytest
 
@@ -301,7 +302,36 @@ def test_a_campaign_can_fly_given_gains_instead_of_tuning(capsys):
     assert cli_main(['montecarlo', '--gains', '-3,0', '--runs', '1']) == 2
     assert '--gains takes KP,KI,KD' in capsys.readouterr().err
     # the replanning settings reach the missions, and bad ones are refused with the reason
-    quick, _ = prepare_setup(replace(config, replan_period=1.0, replan_freeze=0.5))
-    assert (quick.replan_period, quick.replan_freeze) == (1.0, 0.5)
+    quick, _ = prepare_setup(
+        replace(config, replan_period=1.0, replan_freeze=0.5, state_filter=True)
+    )
+    assert (quick.replan_period, quick.replan_freeze, quick.state_filter) == (1.0, 0.5, True)
     assert cli_main(['montecarlo', '--replan-period', '0', '--runs', '1']) == 2
     assert 'replan_period must be in (0, 60] s' in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    'guidance, state_filter', [('replan_observer', True), ('replan_kalman', False)]
+)
+def test_replans_from_the_filtered_state_surface_a_noisy_vehicle_open_loop_loses(
+    guidance, state_filter
+):
+    # REMUS with 10 % less fin moment and the default odometry noise, flown on the schedule
+    # alone: plan once and it never surfaces; replanning every second from the Kalman-filtered
+    # state (on the observed disturbance, or on the one the filter estimates) brings it up
+    # within 2 deg of 10 deg and 1 % of the changed vehicle's own optimum (65.59 s)
+    setup = MissionSetup(
+        model='remus100',
+        tracker=TrackerSettings(mode='feedforward'),
+        truth_constants=('M_uud*0.9',),
+        sensor=SensorModel(noise=DEFAULT_NOISE, seed=0),
+        replan_period=1.0,
+        replan_freeze=1.0,
+    )
+    assert not fly_mission(setup)['surfaced']
+    flown = fly_mission(replace(setup, guidance=guidance, state_filter=state_filter))
+    assert flown['surfaced'] and flown['replans'] > 40
+    assert flown['pitch_at_surface_deg'] == pytest.approx(10.0, abs=2.0)
+    assert flown['surfacing_time'] == pytest.approx(65.59, rel=0.01)
+    with pytest.raises(ValueError, match='disturbance_walk'):
+        replace(setup, disturbance_walk=0.0)

@@ -1,9 +1,9 @@
-"""The disturbance observer and the constants estimator: what the model misses (no ROS)."""
+"""The disturbance observer, the constants estimator, the state filter: what the model misses."""
 
 import math
 
 from auv_bangbang.auv_models import make_model
-from auv_bangbang.estimation import ConstantsEstimator, DisturbanceEstimator
+from auv_bangbang.estimation import ConstantsEstimator, DisturbanceEstimator, StateFilter
 from auv_bangbang.vehicle import DEFAULT_NOISE, SensorModel, TruthSimulator
 import numpy as np
 import pytest
@@ -159,3 +159,75 @@ def test_with_the_fin_held_the_estimator_shares_what_it_cannot_tell_apart():
         ConstantsEstimator(model, spread=1.5)
     with pytest.raises(ValueError, match='unknown constant'):
         ConstantsEstimator(model, names=('nope',))
+
+
+def filter_flight(truth, model, sensor, seconds, **settings):
+    """Fly ``truth`` with a varying fin; return (true states, measured, filtered) at 20 Hz."""
+    sim = TruthSimulator(truth, 0.005, sensor)
+    state_filter = StateFilter(model, noise=sensor.state_noise(), **settings)
+    true, measured, filtered = [], [], []
+    for k in range(int(seconds * 20) + 1):
+        y = sim.measure()
+        state_filter.add(y.stamp, y.state, sim.fin)  # the fin held up to now
+        true.append(sim.state.copy())
+        measured.append(y.state)
+        filtered.append(state_filter.state_at(y.stamp))
+        sim.set_fin(math.radians(-5.0 + 4.0 * math.sin(0.8 * y.stamp)))
+        sim.advance((k + 1) / 20.0)
+    return np.array(true), np.array(measured), np.array(filtered), state_filter
+
+
+@pytest.mark.parametrize('name', ['paper', 'remus100'])
+def test_the_state_filter_takes_most_of_the_noise_out_of_the_odometry(name):
+    model = make_model(name)
+    sensor = SensorModel(noise=DEFAULT_NOISE, seed=5)
+    true, measured, filtered, _ = filter_flight(model, model, sensor, seconds=10.0)
+    settled = slice(40, None)  # after 2 s
+    raw = np.std(measured[settled] - true[settled], axis=0)
+    left = np.std(filtered[settled] - true[settled], axis=0)
+    # w, pitch and depth, the channels a replan's arrival pitch depends on most
+    for index in (1, 3, 5):
+        assert left[index] < 0.5 * raw[index]
+    assert filtered[0] == pytest.approx(measured[0])  # it starts from the first measurement
+
+
+def test_the_state_filter_estimates_a_disturbance_and_its_state_stays_unbiased():
+    model = make_model('remus100')
+    disturbance = np.array([0.0, -0.02, 0.01])  # m/s^2, m/s^2, rad/s^2
+    sensor = SensorModel(noise=DEFAULT_NOISE, seed=2)
+    true, _, filtered, state_filter = filter_flight(
+        model.with_disturbance(*disturbance),
+        model,
+        sensor,
+        seconds=30.0,
+        disturbance_noise=(0.01,) * 3,
+    )
+    np.testing.assert_allclose(state_filter.disturbance, disturbance, atol=0.004)
+    # without it, the same filter trusts its model and lags: its w error carries a bias
+    biased = filter_flight(model.with_disturbance(*disturbance), model, sensor, seconds=30.0)
+    last = slice(-200, None)
+    assert abs(np.mean(filtered[last, 1] - true[last, 1])) < 0.5 * abs(
+        np.mean(biased[2][last, 1] - biased[0][last, 1])
+    )
+
+
+def test_the_state_filter_restarts_after_a_gap_and_refuses_bad_settings():
+    model = make_model('paper')
+    state_filter = StateFilter(model, window=1.0)
+    assert state_filter.state_at(0.0) is None and state_filter.disturbance is None
+    start = model.start.copy()
+    state_filter.add(0.0, start, 0.0)
+    state_filter.add(0.05, start + [0.01, 0, 0, 0, 0, 0], 0.0)
+    state_filter.add(0.05, start, 0.0)  # a repeated stamp is ignored
+    state_filter.add(0.1, [math.nan] * 6, 0.0)  # a bad measurement is not evidence
+    moved = start + [0, 0, 0, 0, 30.0, -1.0]
+    state_filter.add(3.0, moved, 0.0)  # 2.95 s without odometry: start again from it
+    assert state_filter.state_at(3.0) == pytest.approx(moved)
+    ahead = state_filter.state_at(3.5)  # predicted on with the last fin
+    assert ahead[4] > moved[4] + 0.4 * 0.5 * model.start[0]
+    with pytest.raises(ValueError, match='six standard deviations'):
+        StateFilter(model, noise=(0.1,) * 5)
+    with pytest.raises(ValueError, match='process_noise'):
+        StateFilter(model, process_noise=(0.0, 0.1, 0.1))
+    with pytest.raises(ValueError, match='disturbance_noise'):
+        StateFilter(model, disturbance_noise=(math.inf, 0.1, 0.1))

@@ -433,3 +433,49 @@ def test_replanning_on_the_observed_disturbance_over_topics(tmp_path):
     assert v['surfaced'] and offline['surfaced']
     assert v['surfacing_time'] == pytest.approx(offline['surfacing_time'], rel=0.01)
     assert v['pitch_at_surface_deg'] == pytest.approx(offline['pitch_at_surface_deg'], abs=0.5)
+
+
+def test_replanning_on_the_kalman_filtered_state_and_disturbance_over_topics(tmp_path):
+    from auv_bangbang.closed_loop import fly_mission, MissionSetup
+    from auv_bangbang.tracking import TrackerSettings
+
+    # the same vehicle: the planner's Kalman filter estimates the state and the extra pitch
+    # acceleration together (filter_disturbance), from the odometry and the fin feedback
+    offline = fly_mission(
+        MissionSetup(
+            tracker=TrackerSettings(**CAMPAIGN_TRACKERS['paper']),
+            truth_constants=('c3*1.05',),
+            guidance='replan_kalman',
+            replan_period=2.0,
+        )
+    )
+    with Mission(
+        'paper',
+        50.0,
+        rtf=2.0,
+        mode='feedforward_pid',
+        log_dir=str(tmp_path),
+        sim_parameters={'truth_constants': ['c3*1.05']},
+        planner_parameters={
+            'replan_period': 2.0,
+            'filter_disturbance': True,
+            'filter_odom_noise': [0.0] * 6,
+        },
+        pid_parameters=CAMPAIGN_TRACKERS['paper'],
+    ) as mission:
+        mission.plan()
+        mission.go()
+        assert mission.wait_surfaced(sim_timeout=60.0)
+        summary = mission.summary()
+    replans = replan_statuses(mission)
+    done = [r for r in replans if r['level'] == DiagnosticStatus.OK]
+    assert len(done) >= 3, [r['message'] for r in replans]
+    assert all(r['start_filtered'] == 'True' for r in replans)
+    table = make_model('paper').params['table']
+    expected = 0.05 * table[2][2] * 6.9**1.86
+    estimates = [json.loads(r['disturbance'])[2] for r in done]
+    assert estimates == pytest.approx([expected] * len(estimates), rel=0.1)
+    v = summary.values
+    assert v['surfaced'] and offline['surfaced']
+    assert v['surfacing_time'] == pytest.approx(offline['surfacing_time'], rel=0.01)
+    assert v['pitch_at_surface_deg'] == pytest.approx(offline['pitch_at_surface_deg'], abs=0.5)

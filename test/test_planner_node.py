@@ -187,7 +187,8 @@ def test_parameters_out_of_range_are_rejected(launch, probe):
     assert not results[0].successful and 'c1' in results[0].reason
     results = probe.set_parameters('planner_node', {'initial_switches': 5})
     assert not results[0].successful and 'max_switches' in results[0].reason
-    results = probe.set_parameters('planner_node', {'n_particles': 20})
+    # a large swarm: the solve below outlasts the parameter request made during it
+    results = probe.set_parameters('planner_node', {'n_particles': 400})
     assert results[0].successful
     # while a solve runs, the node still answers parameter requests
     client = probe.node.create_client(GetPlan, '/auv/plan_surfacing')

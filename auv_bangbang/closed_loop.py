@@ -244,12 +244,13 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
         y = sim.measure()
         if state_filter is not None:
             state_filter.measured(y.stamp, y.state)
-        if horizon.due(y.stamp, y.state[5]):
+        start = y.state if state_filter is None else state_filter.state_at(y.stamp)
+        start = y.state if start is None else start
+        if horizon.due(y.stamp, start[5]):  # (a filtered state at the surface: no replan)
             horizon.attempted(y.stamp)
             replans += 1
             _, arcs, controls, _ = horizon.plan
-            start = None if state_filter is None else state_filter.state_at(y.stamp)
-            request = planner_request(setup, y.state if start is None else start)
+            request = planner_request(setup, start)
             request = replace(
                 request, options=fallback_options(request.options, setup.replan_period)
             )

@@ -678,15 +678,24 @@ class PlannerNode(Node):
         plan = horizon.plan
         if plan is None or horizon.period <= 0:
             return False
-        x0, stamp = odometry_state(odom), seconds(odom.header.stamp)
+        x0, stamp = self._replan_start(odom)
         return bool(np.all(np.isfinite(x0)) and stamp > plan[0] and horizon.due(stamp, x0[5]))
+
+    def _replan_start(self, odom):
+        """Return (state, stamp) a replan from ``odom`` starts at: filtered, if filtering."""
+        x0, stamp = odometry_state(odom), seconds(odom.header.stamp)
+        if self.state_filter is not None:
+            filtered = self.state_filter.state_at(stamp)
+            if filtered is not None:
+                x0 = filtered
+        return x0, stamp
 
     async def _on_replan_due(self):
         odom = self.odom
         if odom is None or not self._replan_due(odom):
             return  # (woken twice for one replan, or the plan changed meanwhile)
         horizon = self.horizon
-        x0, stamp = odometry_state(odom), seconds(odom.header.stamp)
+        x0, stamp = self._replan_start(odom)
         horizon.attempted(stamp)
         try:
             await self._replan(x0, stamp)
@@ -702,14 +711,11 @@ class PlannerNode(Node):
         return stop_requested() or not rclpy.ok(context=self.context)
 
     async def _replan(self, x0, stamp: float):
-        """Replan the plan in force from odometry ``x0`` stamped ``stamp``; publish or keep."""
+        """Replan the plan in force from ``x0`` (odometry, or filtered) at ``stamp``."""
         self.replans += 1
         started = time.perf_counter()
         old_stamp, arcs, controls, old_t_f = self.horizon.plan
         elapsed = self.horizon.elapsed(stamp)
-        filtered = None if self.state_filter is None else self.state_filter.state_at(stamp)
-        if filtered is not None:
-            x0 = filtered
         base = replace(
             self.plan_job,
             start=tuple(float(v) for v in x0),
@@ -736,7 +742,7 @@ class PlannerNode(Node):
             'plan_stamp': stamp,
             'elapsed': elapsed,
             'start_state': x0,
-            'start_filtered': filtered is not None,
+            'start_filtered': self.state_filter is not None and self.state_filter.x is not None,
             'model': self.model.name,
             'disturbance': list(base.disturbance),
             'estimated_constants': [e for e in base.constants if e not in self.constants],

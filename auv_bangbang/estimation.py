@@ -299,9 +299,10 @@ class StateFilter(FinPairing):
     rad/s, theta rad, x, z m); ``process_noise``: how far the model's accelerations may be off
     (u', w' m/s^2, q' rad/s^2, as white noise over each second), which weighs the model against
     the odometry: the vehicle is never exactly its model.  A replan that starts from
-    :meth:`state_at` rather than one noisy sample aims from where the vehicle is: over the last
-    seconds of a REMUS surfacing, one standard deviation of w noise (0.02 m/s) moves the
-    predicted arrival pitch by 2.4 deg.
+    :meth:`state_at` rather than one noisy sample aims from where the vehicle is, as far as the
+    model is right (over the last seconds of a REMUS surfacing, one standard deviation of w
+    noise, 0.02 m/s, moves the predicted arrival pitch by 2.4 deg); on a model that is off, the
+    estimate carries the model's error, which can weigh more than the noise it removes.
 
     With ``disturbance_noise`` (u', w' m/s^2, q' rad/s^2 per square-root second) the filter
     also estimates constant disturbance accelerations, a random walk of that spread, added to

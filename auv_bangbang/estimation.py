@@ -298,7 +298,10 @@ class StateFilter(FinPairing):
     measurement.  ``noise``: the odometry's standard deviations in state order (u, w m/s, q
     rad/s, theta rad, x, z m); ``process_noise``: how far the model's accelerations may be off
     (u', w' m/s^2, q' rad/s^2, as white noise over each second), which weighs the model against
-    the odometry: the vehicle is never exactly its model.  A replan that starts from
+    the odometry: the vehicle is never exactly its model; ``kinematic_noise`` the same for
+    theta' (rad/s), x' and z' (m/s), where an unknown water current goes (a filter whose depth
+    trusts a model without the current lags behind the measured depth by decimetres).  A
+    replan that starts from
     :meth:`state_at` rather than one noisy sample aims from where the vehicle is, as far as the
     model is right (over the last seconds of a REMUS surfacing, one standard deviation of w
     noise, 0.02 m/s, moves the predicted arrival pitch by 2.4 deg); on a model that is off, the
@@ -319,6 +322,7 @@ class StateFilter(FinPairing):
         model,
         noise=(0.02, 0.02, math.radians(0.1), math.radians(0.2), 0.5, 0.05),
         process_noise=(0.01, 0.01, math.radians(0.5)),
+        kinematic_noise=(1e-4, 0.05, 0.05),
         window: float = 1.0,
         step: float = 0.01,
         disturbance_noise=None,
@@ -330,11 +334,14 @@ class StateFilter(FinPairing):
         process = np.asarray(process_noise, dtype=float)
         if noise.shape != (6,) or not np.all(np.isfinite(noise) & (noise >= 0)):
             raise ValueError('noise must be six standard deviations >= 0 (state order)')
+        kinematic = np.asarray(kinematic_noise, dtype=float)
         if process.shape != (3,) or not np.all(np.isfinite(process) & (process > 0)):
             raise ValueError("process_noise must be three numbers > 0 (u', w', q')")
+        if kinematic.shape != (3,) or not np.all(np.isfinite(kinematic) & (kinematic > 0)):
+            raise ValueError("kinematic_noise must be three numbers > 0 (theta', x', z')")
         if not (math.isfinite(step) and step > 0):
             raise ValueError(f'the step must be > 0 s, got {step}')
-        density = [process**2, np.full(3, 1e-8)]
+        density = [process**2, kinematic**2]
         self.n_disturbance = 0
         if disturbance_noise is not None:
             walk = np.asarray(disturbance_noise, dtype=float)

@@ -202,7 +202,11 @@ def test_the_state_filter_estimates_a_disturbance_and_its_state_stays_unbiased()
         seconds=30.0,
         disturbance_noise=(0.01,) * 3,
     )
-    np.testing.assert_allclose(state_filter.disturbance, disturbance, atol=0.004)
+    found = state_filter.disturbance
+    np.testing.assert_allclose(found[:2], disturbance[:2], atol=0.004)
+    # q' shows through q and the pitch alone (the depth is left loose for an unknown current):
+    # slower, a third of it after 30 s
+    assert 0.2 * disturbance[2] < found[2] < 1.5 * disturbance[2]
     # without it, the same filter trusts its model and lags: its w error carries a bias
     biased = filter_flight(model.with_disturbance(*disturbance), model, sensor, seconds=30.0)
     last = slice(-200, None)
@@ -229,5 +233,7 @@ def test_the_state_filter_restarts_after_a_gap_and_refuses_bad_settings():
         StateFilter(model, noise=(0.1,) * 5)
     with pytest.raises(ValueError, match='process_noise'):
         StateFilter(model, process_noise=(0.0, 0.1, 0.1))
+    with pytest.raises(ValueError, match='kinematic_noise'):
+        StateFilter(model, kinematic_noise=(0.1, 0.1))
     with pytest.raises(ValueError, match='disturbance_noise'):
         StateFilter(model, disturbance_noise=(math.inf, 0.1, 0.1))

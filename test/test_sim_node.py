@@ -82,7 +82,9 @@ def test_constant_fin_matches_the_offline_model(launch, probe):
 
 
 def test_paper_schedule_surfaces(launch, probe):
-    launch('sim_node', odom_rate=50.0, real_time_factor=5.0)
+    # real-time factor 2: the switch goes out on a state message's stamp, and 0.2 s of wall-clock
+    # latency at a factor of 5 was a second of mission time late (11.3 deg at the surface)
+    launch('sim_node', odom_rate=50.0, real_time_factor=2.0)
     states = probe.subscribe('/auv/state', Float64MultiArray)
     diagnostics = probe.subscribe('/diagnostics', DiagnosticArray)
     assert probe.spin_until(lambda: len(states) > 0, STARTUP)

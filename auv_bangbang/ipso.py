@@ -13,6 +13,12 @@ The swarm state (:class:`SwarmState`) is kept apart from the update rules
   ``stall_iterations`` iterations, at ``max_iterations``, or when the callback
   returns True.
 
+With ``ceiling_objective`` the objective is called as ``objective(positions, ceiling)``,
+``ceiling`` each particle's personal-best cost: it may stop evaluating a particle whose cost is
+known to exceed its ceiling and return any value above it.  A new cost is only ever compared
+with the personal best (Eq. 3 weighs personal bests), so the swarm moves exactly as with full
+evaluations; only ``state.cost`` then holds such lower bounds.
+
 Additions to the paper (documented, configurable): velocities are clamped to
 ``velocity_clamp * (upper - lower)`` per dimension (with c1 = c2 = 2.1 and
 w >= 0.73 an unclamped swarm diverges), and a particle that hits a bound stops
@@ -99,9 +105,9 @@ def update_position(state: SwarmState, lower: np.ndarray, upper: np.ndarray):
     state.velocity = np.where(out, 0.0, state.velocity)
 
 
-def _evaluate(objective, positions, lower, upper):
+def _evaluate(objective, positions, lower, upper, ceiling=None):
     """Costs (non-finite -> inf) and positions, repaired if the objective returns them."""
-    out = objective(positions)
+    out = objective(positions) if ceiling is None else objective(positions, ceiling)
     if isinstance(out, tuple):
         costs, positions = out
         positions = np.clip(np.asarray(positions, dtype=float), lower, upper)
@@ -126,6 +132,7 @@ def ipso_minimize(
     initial_positions: Optional[np.ndarray] = None,
     rng=None,
     callback: Optional[Callable[[int, SwarmState], bool]] = None,
+    ceiling_objective: bool = False,
 ) -> IPSOResult:
     """
     Minimise a vectorised objective over a box with IPSO.
@@ -140,6 +147,8 @@ def ipso_minimize(
         ``m`` random particles (clipped to the box).
     rng: seed or ``numpy.random.Generator``.
     callback: ``callback(iteration, state) -> bool``; True stops the swarm.
+    ceiling_objective: call ``objective(positions, ceiling)`` with the personal-best costs
+        (inf at the first evaluation); see the module docstring.
     """
     lower = np.asarray(lower, dtype=float).reshape(-1)
     upper = np.asarray(upper, dtype=float).reshape(-1)
@@ -169,7 +178,8 @@ def ipso_minimize(
             raise ValueError(f'ipso: initial positions need {dims} columns, got {init.shape[1]}')
         position[: init.shape[0]] = np.clip(init, lower, upper)
     velocity = (2.0 * rng.random((n_particles, dims)) - 1.0) * vmax
-    cost, position = _evaluate(objective, position, lower, upper)
+    first_ceiling = np.full(n_particles, np.inf) if ceiling_objective else None
+    cost, position = _evaluate(objective, position, lower, upper, first_ceiling)
     nfev = n_particles
     best = int(np.argmin(cost))
     state = SwarmState(
@@ -190,7 +200,13 @@ def ipso_minimize(
     for nit in range(1, max_iterations + 1):
         state.velocity = update_velocity(state, c1, c2, vmax, rng)
         update_position(state, lower, upper)
-        state.cost, state.position = _evaluate(objective, state.position, lower, upper)
+        state.cost, state.position = _evaluate(
+            objective,
+            state.position,
+            lower,
+            upper,
+            state.pbest_cost.copy() if ceiling_objective else None,
+        )
         nfev += n_particles
         improved = state.cost < state.pbest_cost
         state.pbest_position[improved] = state.position[improved]

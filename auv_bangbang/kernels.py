@@ -73,9 +73,9 @@ def batch(p, x, u):
 
 @numba.njit(cache={cache}, nogil=True)
 def closed_loop(p, x0, ref_pitch, ref_rate, ref_fin, n_plan, gains, limit, period, substeps,
-                tau, mode, record, delayed):
+                tau, mode, record, delayed, ceiling):
     return closed_loop_inline(rhs, p, x0, ref_pitch, ref_rate, ref_fin, n_plan, gains, limit,
-                              period, substeps, tau, mode, record, delayed)
+                              period, substeps, tau, mode, record, delayed, ceiling)
 '''
 
 #: Files whose code is compiled into every kernel module (the generic implementations).

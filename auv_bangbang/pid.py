@@ -210,12 +210,15 @@ def _closed_loop(
     mode,
     record,
     delayed,
+    ceiling,
 ):
     """
     Batched closed-loop RK4: returns (ise, max |e|, trajectory of member 0 (n+1, 9) or empty).
 
     Control instants 0..n_plan track the plan (ISE over them); later ones hold the fin neutral.
     With ``delayed`` the controller sees the pitch measured one period earlier (a networked loop).
+    A member whose ISE so far exceeds its ``ceiling`` stops there: its ISE and max |e| are then
+    partial, lower bounds of the whole run's (still above the ceiling).
     """
     n_batch = gains.shape[0]
     n_ctrl = ref_pitch.shape[0] - 1
@@ -262,7 +265,7 @@ def _closed_loop(
                 ise[b] += e * e * period
             if i <= n_plan and abs(e) > worst[b]:
                 worst[b] = abs(e)
-            if i == n_ctrl:
+            if i == n_ctrl or ise[b] > ceiling[b]:
                 break
             for _ in range(substeps):
                 rk4_inplace(rhs, p, x, fin, h, xs, k1, k2, k3, k4)
@@ -327,6 +330,7 @@ def _run(
     extra_time=0.0,
     delayed=False,
     reference_rate=True,
+    ceiling=None,
 ):
     if mode not in MODES:
         raise ValueError(f'PID mode must be one of {MODES}, got {mode!r}')
@@ -343,6 +347,9 @@ def _run(
     x0 = np.ascontiguousarray(model.start if start is None else start, dtype=float)
     substeps = max(1, int(np.ceil(period / step - 1e-9)))
     gains = np.ascontiguousarray(np.atleast_2d(gains), dtype=float)
+    ceiling = np.ascontiguousarray(
+        np.broadcast_to(np.inf if ceiling is None else ceiling, gains.shape[:1]), dtype=float
+    )
     with np.errstate(all='ignore'):
         return kernels_for(model.dynamics.pointwise).closed_loop(
             model.dynamics.params,
@@ -359,6 +366,7 @@ def _run(
             _MODE_CODE[mode],
             record,
             bool(delayed),
+            ceiling,
         )
 
 
@@ -374,8 +382,15 @@ def tracking_cost(
     derivative_tau: float = 0.0,
     delayed: bool = False,
     reference_rate: bool = True,
+    ceiling=None,
 ):
-    """ISE (rad^2 s) and max |e| (rad) for a batch of gains ``(B, 3)``; inf if the run diverges."""
+    """
+    Return ISE (rad^2 s) and max |e| (rad) for a batch of gains ``(B, 3)``; inf if a run diverges.
+
+    ``ceiling`` (rad^2 s, scalar or ``(B,)``): a run stops as soon as its ISE exceeds it, and
+    then reports the partial ISE (above the ceiling) and max |e|; None runs every gain set to
+    the end.
+    """
     ise, worst, _ = _run(
         model,
         reference,
@@ -388,6 +403,7 @@ def tracking_cost(
         False,
         delayed=delayed,
         reference_rate=reference_rate,
+        ceiling=ceiling,
     )
     return ise, worst
 
@@ -498,10 +514,12 @@ def tune_pid(
     }
     nfev = 0
 
-    def objective(gains, step=step):
+    def objective(gains, step=step, ceiling=None):
         nonlocal nfev
         nfev += len(gains)
-        return tracking_cost(model, reference, gains, **{**kwargs, 'step': step})[0]
+        return tracking_cost(model, reference, gains, **{**kwargs, 'step': step}, ceiling=ceiling)[
+            0
+        ]
 
     generator = as_generator(rng if rng is not None else seed)
     coarse = step
@@ -512,7 +530,7 @@ def tune_pid(
     def run_swarm(integration_step):
         generator.bit_generator.state = seed_state  # the same swarm for either step
         return ipso_minimize(
-            lambda gains: objective(gains, integration_step),
+            lambda gains, ceiling: objective(gains, integration_step, ceiling),
             lower,
             upper,
             n_particles=n_particles,
@@ -522,6 +540,7 @@ def tune_pid(
             stall_tol=stall_tol,
             stall_iterations=stall_iterations,
             rng=generator,
+            ceiling_objective=True,  # a run stops once it is worse than its particle's best
         )
 
     swarm = run_swarm(coarse)

@@ -59,6 +59,27 @@ def test_same_seed_same_result_and_generator_accepted():
     assert not np.array_equal(a.history, c.history)
 
 
+def test_a_ceiling_objective_moves_the_swarm_exactly_as_full_evaluations():
+    seen = []
+
+    def pruned(x, ceiling):
+        # stands for an objective that stops early: any value above the ceiling where the true
+        # cost exceeds it
+        seen.append(ceiling.copy())
+        cost = sphere(x)
+        return np.where(cost > ceiling, ceiling + 1e9, cost)
+
+    full = ipso_minimize(sphere, [-1, -1, -1], [1, 1, 1], rng=5)
+    lazy = ipso_minimize(pruned, [-1, -1, -1], [1, 1, 1], rng=5, ceiling_objective=True)
+    np.testing.assert_array_equal(full.x, lazy.x)
+    np.testing.assert_array_equal(full.history, lazy.history)
+    np.testing.assert_array_equal(full.weight_history, lazy.weight_history)
+    np.testing.assert_array_equal(full.state.pbest_cost, lazy.state.pbest_cost)
+    assert np.all(np.isinf(seen[0])) and np.all(np.isfinite(seen[-1]))
+    # the ceilings are the personal bests before each evaluation
+    assert np.all(seen[-1] >= lazy.state.pbest_cost)
+
+
 def test_stall_rule_and_callback_stop():
     res = ipso_minimize(lambda x: np.ones(len(x)), [0, 0], [1, 1], rng=0, stall_iterations=10)
     assert res.nit == 10 and 'changed less' in res.message

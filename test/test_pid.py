@@ -80,6 +80,16 @@ def test_tuning_beats_the_start_and_the_paper_gains_and_is_reproducible(paper_pl
     assert again.gains == tuned.gains and again.ise == tuned.ise
 
 
+def test_a_run_stops_once_its_ise_exceeds_its_ceiling(paper_plan):
+    model, reference, _ = paper_plan
+    gains = np.array([PAPER_GAINS, (-1000.0, 0.0, -54.37), (-10.0, -500.0, 0.0)])
+    full, _ = tracking_cost(model, reference, gains, reference_rate=False)
+    ceiling = np.array([np.inf, full[1] * 1.01, full[2] * 0.1])
+    pruned, _ = tracking_cost(model, reference, gains, reference_rate=False, ceiling=ceiling)
+    assert pruned[0] == full[0] and pruned[1] == full[1]  # under the ceiling: the whole run
+    assert ceiling[2] < pruned[2] < full[2]  # stopped early: a partial ISE, above the ceiling
+
+
 def test_tracking_runs_surface_near_the_plan(paper_plan):
     model, reference, result = paper_plan
     for mode in ('pid', 'feedforward', 'feedforward_pid'):

@@ -383,17 +383,28 @@ def test_a_request_storm_during_replanning_keeps_plans_in_order(tmp_path):
     assert len(stamps) >= 8 and np.all(np.diff(stamps) > 0), stamps
 
 
-def test_replanning_on_the_observed_disturbance_over_topics(tmp_path):
+@pytest.mark.parametrize(
+    'guidance, estimator_parameters',
+    [
+        # a disturbance observer on the raw odometry
+        ('replan_observer', {'disturbance_observer': True}),
+        # the planner's Kalman filter: the state and the disturbance together
+        ('replan_kalman', {'filter_disturbance': True, 'filter_odom_noise': [0.0] * 6}),
+    ],
+)
+def test_replanning_on_the_estimated_disturbance_over_topics(
+    tmp_path, guidance, estimator_parameters
+):
     from auv_bangbang.closed_loop import fly_mission, MissionSetup
     from auv_bangbang.tracking import TrackerSettings
 
     # paper with 5 % more drag-induced pitch moment (c3 u|u|^0.86): offline, replanning on the
-    # observed disturbance surfaces at 10.5 deg within 1.1 % of the vehicle's optimum
+    # estimated disturbance surfaces near 10 deg within about 1 % of the vehicle's optimum
     offline = fly_mission(
         MissionSetup(
             tracker=TrackerSettings(**CAMPAIGN_TRACKERS['paper']),
             truth_constants=('c3*1.05',),
-            guidance='replan_observer',
+            guidance=guidance,
             replan_period=2.0,
         )
     )
@@ -404,7 +415,7 @@ def test_replanning_on_the_observed_disturbance_over_topics(tmp_path):
         mode='feedforward_pid',
         log_dir=str(tmp_path),
         sim_parameters={'truth_constants': ['c3*1.05']},
-        planner_parameters={'replan_period': 2.0, 'disturbance_observer': True},
+        planner_parameters={'replan_period': 2.0, **estimator_parameters},
         pid_parameters=CAMPAIGN_TRACKERS['paper'],
     ) as mission:
         mission.plan()
@@ -418,7 +429,9 @@ def test_replanning_on_the_observed_disturbance_over_topics(tmp_path):
     levels = [r['level'] for r in replans] + [DiagnosticStatus.WARN]
     stamps = stamps[: levels.index(DiagnosticStatus.WARN) + 1]
     assert len(stamps) >= 5 and np.diff(stamps) == pytest.approx(2.0, abs=0.11), stamps
-    # replans once the observer's window has filled (the first one plans on the bare model)
+    filtered = str(guidance == 'replan_kalman')
+    assert all(r['start_filtered'] == filtered for r in replans)
+    # replans once the estimate has formed (the observer's first one plans on the bare model)
     done = [r for r in replans if r['level'] == DiagnosticStatus.OK]
     estimates = [json.loads(r['disturbance']) for r in done]
     estimates = [d for d in estimates if any(d)]
@@ -429,52 +442,6 @@ def test_replanning_on_the_observed_disturbance_over_topics(tmp_path):
     expected = 0.05 * table[2][2] * 6.9**1.86
     assert [d[2] for d in estimates] == pytest.approx([expected] * len(estimates), rel=0.1)
     # and the mission over topics flies as the offline loop does
-    v = summary.values
-    assert v['surfaced'] and offline['surfaced']
-    assert v['surfacing_time'] == pytest.approx(offline['surfacing_time'], rel=0.01)
-    assert v['pitch_at_surface_deg'] == pytest.approx(offline['pitch_at_surface_deg'], abs=0.5)
-
-
-def test_replanning_on_the_kalman_filtered_state_and_disturbance_over_topics(tmp_path):
-    from auv_bangbang.closed_loop import fly_mission, MissionSetup
-    from auv_bangbang.tracking import TrackerSettings
-
-    # the same vehicle: the planner's Kalman filter estimates the state and the extra pitch
-    # acceleration together (filter_disturbance), from the odometry and the fin feedback
-    offline = fly_mission(
-        MissionSetup(
-            tracker=TrackerSettings(**CAMPAIGN_TRACKERS['paper']),
-            truth_constants=('c3*1.05',),
-            guidance='replan_kalman',
-            replan_period=2.0,
-        )
-    )
-    with Mission(
-        'paper',
-        50.0,
-        rtf=2.0,
-        mode='feedforward_pid',
-        log_dir=str(tmp_path),
-        sim_parameters={'truth_constants': ['c3*1.05']},
-        planner_parameters={
-            'replan_period': 2.0,
-            'filter_disturbance': True,
-            'filter_odom_noise': [0.0] * 6,
-        },
-        pid_parameters=CAMPAIGN_TRACKERS['paper'],
-    ) as mission:
-        mission.plan()
-        mission.go()
-        assert mission.wait_surfaced(sim_timeout=60.0)
-        summary = mission.summary()
-    replans = replan_statuses(mission)
-    done = [r for r in replans if r['level'] == DiagnosticStatus.OK]
-    assert len(done) >= 3, [r['message'] for r in replans]
-    assert all(r['start_filtered'] == 'True' for r in replans)
-    table = make_model('paper').params['table']
-    expected = 0.05 * table[2][2] * 6.9**1.86
-    estimates = [json.loads(r['disturbance'])[2] for r in done]
-    assert estimates == pytest.approx([expected] * len(estimates), rel=0.1)
     v = summary.values
     assert v['surfaced'] and offline['surfaced']
     assert v['surfacing_time'] == pytest.approx(offline['surfacing_time'], rel=0.01)

@@ -33,6 +33,7 @@ except ImportError:  # pragma: no cover - exercised only without numba
 
 __all__ = [
     'propagate_batch',
+    'propagate_segments',
     'rk4_steps',
     'simulate_arcs',
     'simulate_arcs_fixed',
@@ -263,6 +264,59 @@ def _rk4_steps_pointwise(rhs, p, x0, u, h, n_steps):
 
 
 rk4_steps_inline = numba.njit(inline='always')(_rk4_steps_pointwise) if numba else None
+
+
+def _segment_ends_pointwise(rhs, p, starts, durations, controls, steps):
+    """RK4 of each row of ``starts`` over its duration in ``steps`` equal steps; ends (B, n)."""
+    n_batch, n = starts.shape
+    ends = np.empty((n_batch, n))
+    x = np.empty(n)
+    xs = np.empty(n)
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    for b in range(n_batch):
+        for j in range(n):
+            x[j] = starts[b, j]
+        m = steps[b]
+        h = durations[b] / m
+        for _ in range(m):
+            rk4_inplace(rhs, p, x, controls[b], h, xs, k1, k2, k3, k4)
+        for j in range(n):
+            ends[b, j] = x[j]
+    return ends
+
+
+segment_ends_inline = numba.njit(inline='always')(_segment_ends_pointwise) if numba else None
+
+
+def propagate_segments(dynamics, starts, durations, controls, steps) -> np.ndarray:
+    """
+    Return the end states of many independent RK4 segments, shape ``(B, n)``.
+
+    Row ``b`` starts at ``starts[b]`` and holds ``controls[b]`` for ``durations[b]`` s in
+    ``steps[b]`` equal steps (a fixed count keeps the ends smooth in the durations); a
+    diverging segment comes back non-finite.
+    """
+    starts = np.ascontiguousarray(np.atleast_2d(starts), dtype=float)
+    durations = np.ascontiguousarray(durations, dtype=float).reshape(-1)
+    controls = np.ascontiguousarray(controls, dtype=float).reshape(-1)
+    steps = np.ascontiguousarray(steps, dtype=np.int64).reshape(-1)
+    if not starts.shape[0] == durations.size == controls.size == steps.size:
+        raise ValueError('propagate_segments: one duration, control and step count per start')
+    if np.any(steps < 1):
+        raise ValueError('propagate_segments: step counts must be >= 1')
+    with np.errstate(all='ignore'):
+        if is_compiled(dynamics):
+            kernel = kernels_for(dynamics.pointwise).segments
+            return kernel(dynamics.params, starts, durations, controls, steps)
+        return np.array(
+            [
+                rk4_steps(dynamics, x, u, d / m, m)[-1]
+                for x, d, u, m in zip(starts, durations, controls, steps)
+            ]
+        ).reshape(starts.shape)
 
 
 def rk4_steps(dynamics, x0, u: float, step: float, n_steps: int) -> np.ndarray:

@@ -70,6 +70,10 @@ class BangBangProblem:
         control value per arc.  A value other than the two levels is passed to ``dynamics``
         as it is, so a model can read it as a feedback law (e.g. a boundary arc that holds a
         state on its path bound); the arc durations stay the decision variables.
+    shooting_segment:
+        Longest segment (s) of the multiple-shooting polish of the answer
+        (:mod:`.shooting`), for dynamics so unstable open loop that single shooting stalls
+        on long arcs; None (default): no polish.
 
     """
 
@@ -93,6 +97,7 @@ class BangBangProblem:
     swarm_step: float = 0.05
     accurate_step: float = 2e-3
     extra_structures: tuple = ()
+    shooting_segment: Optional[float] = None
     description: str = ''
 
     def __post_init__(self):
@@ -133,6 +138,11 @@ class BangBangProblem:
             v = float(getattr(self, label))
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f'{self.name}: {label} must be positive, got {v}')
+        if self.shooting_segment is not None:
+            segment = float(self.shooting_segment)
+            if not (np.isfinite(segment) and segment > 0):
+                raise ValueError(f'{self.name}: shooting_segment must be > 0 s, got {segment}')
+            set_(self, 'shooting_segment', segment)
         extra = tuple(tuple(float(u) for u in seq) for seq in self.extra_structures)
         if any(not seq or not all(np.isfinite(seq)) for seq in extra):
             raise ValueError(f'{self.name}: extra structures must be non-empty and finite')

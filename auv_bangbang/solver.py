@@ -133,7 +133,9 @@ class BangBangResult(OptimizeResult):
     level), ``n_switches``, ``terminal_state``,
     ``terminal_error`` (Euclidean, constrained components, by the adaptive
     DOP853 integrator), ``structures`` (list of dicts, one per structure tried),
-    ``nfev`` (trajectory integrations), ``wall_time`` (s), ``seed``, ``problem``.
+    ``nfev`` (trajectory integrations), ``wall_time`` (s), ``seed``, ``problem``,
+    ``shooting`` (None, or the multiple-shooting polish's report: ``t_f_before``,
+    ``t_f_shooting``, ``used``, ``nfev``, ``message``; see ``BangBangProblem.shooting_segment``).
     ``sample(t)`` gives states at times ``t``; ``control_at(t)`` the control (the one held
     from ``t`` on at a switch); ``sample_times()`` a grid with every switch instant on it.
     """
@@ -175,6 +177,7 @@ class BangBangResult(OptimizeResult):
             'nfev': int(self.nfev),
             'wall_time': float(self.wall_time),
             'seed': self.seed,
+            'shooting': self.get('shooting'),
             'structures': [
                 {k: (num(v) if isinstance(v, float) else v) for k, v in s.items()}
                 for s in self.structures
@@ -558,6 +561,10 @@ def solve_bangbang(
         nfev += polished.nfev
         if _feasible(problem, polished) and polished.t_f <= winner['t_f'] + 1e-9:
             arcs = polished.x
+    shooting = None
+    if problem.shooting_segment is not None and exact:
+        arcs, shooting = _shooting_polish(problem, arcs, controls, options.improve_tol)
+        nfev += shooting['nfev']
     try:
         traj, err, path_ok = verify_arcs(problem, arcs, controls)
     except DivergenceError as exc:
@@ -603,7 +610,42 @@ def solve_bangbang(
         problem=problem,
         trajectory=traj,
         options=options,
+        shooting=shooting,
     )
+
+
+def _shooting_polish(problem, arcs, controls, improve_tol):
+    """
+    Polish ``arcs`` by multiple shooting; return (arcs, report).
+
+    The polished schedule replaces the single-shooting one only where it is faster by more
+    than ``improve_tol`` and, once its last arcs are corrected on the verification
+    integrator, passes the same check (terminal error and path bounds).
+    """
+    from .shooting import correct_final_arcs, refine_multiple_shooting
+
+    report = {'t_f_before': float(np.sum(arcs)), 'used': False, 'nfev': 0, 'message': ''}
+    try:
+        shot = refine_multiple_shooting(problem, controls, arcs, segment=problem.shooting_segment)
+    except (ArithmeticError, ValueError) as exc:
+        report['message'] = str(exc)
+        return arcs, report
+    report.update(nfev=shot.nfev, message=shot.message, t_f_shooting=shot.t_f)
+    if not (shot.success and shot.t_f < report['t_f_before'] - improve_tol):
+        return arcs, report
+    fixed = correct_final_arcs(problem, controls, shot.x)
+    if fixed is None or not np.sum(fixed) < report['t_f_before'] - improve_tol:
+        report['message'] = 'the polished schedule did not pass the verification integrator'
+        return arcs, report
+    try:
+        _, err, path_ok = verify_arcs(problem, fixed, controls)
+    except DivergenceError:
+        return arcs, report
+    if not (err <= problem.terminal_tolerance and path_ok):
+        report['message'] = 'the polished schedule did not pass the verification check'
+        return arcs, report
+    report['used'] = True
+    return fixed, report
 
 
 def _failure(problem, reason, structures, nfev, started, seed) -> BangBangResult:

@@ -1,0 +1,78 @@
+"""Multiple-shooting polish of arc durations on the open-loop unstable REMUS 100."""
+
+from dataclasses import fields
+
+from auv_bangbang.auv_models import make_model, surfacing_problem
+from auv_bangbang.benchmarks import KNOWN_OPTIMA, make_problem
+from auv_bangbang.integrate import propagate_segments, rk4_steps
+from auv_bangbang.problem import BangBangProblem
+from auv_bangbang.shooting import correct_final_arcs, refine_multiple_shooting
+from auv_bangbang.solver import _shooting_polish, solve_bangbang, verify_arcs
+import numpy as np
+import pytest
+
+
+#: A schedule single shooting converged to (SLSQP from the full search's swarm): -7, +7, -7,
+#: +7 deg.  Its basin holds the continuous-fin optimum's 56.11 s (CasADi + IPOPT).
+REMUS_STALLED = (5.312, 0.515, 50.973, 1.211)
+
+
+@pytest.fixture(scope='module')
+def remus():
+    return surfacing_problem(make_model('remus100'))
+
+
+def test_segments_are_independent_rk4_runs(remus):
+    dynamics = remus.dynamics
+    starts = np.array([remus.x0, remus.x0 + 0.01])
+    ends = propagate_segments(dynamics, starts, [1.0, 2.0], [-0.12, 0.05], [100, 400])
+    assert ends[0] == pytest.approx(rk4_steps(dynamics, starts[0], -0.12, 0.01, 100)[-1])
+    assert ends[1] == pytest.approx(rk4_steps(dynamics, starts[1], 0.05, 0.005, 400)[-1])
+    with pytest.raises(ValueError, match='one duration'):
+        propagate_segments(dynamics, starts, [1.0], [0.0, 0.0], [1, 1])
+
+
+def test_multiple_shooting_reaches_the_optimum_single_shooting_stalls_short_of(remus):
+    controls = remus.controls(3, -1)
+    shot = refine_multiple_shooting(remus, controls, np.array(REMUS_STALLED), segment=5.0)
+    assert shot.success and shot.max_defect < 1e-8
+    # within 0.1 % of the continuous-fin optimum, and not below it
+    assert 56.11 <= shot.t_f <= 56.11 * 1.001
+    # the schedule is flown from the start: its last arcs are corrected so that the adaptive
+    # integrator's trajectory reaches the nest too, at the cost of well under a millisecond...
+    fixed = correct_final_arcs(remus, controls, shot.x)
+    assert fixed is not None and fixed[:2] == pytest.approx(shot.x[:2], abs=0)
+    _, err, path_ok = verify_arcs(remus, fixed, controls)
+    assert err <= remus.terminal_tolerance and path_ok
+    assert np.sum(fixed) == pytest.approx(shot.t_f, abs=0.01)
+    # ... while single shooting from the same start point stops seconds later, on a
+    # schedule whose pitch 30 s on hinges on 1e-4 s of the second arc
+    _, err, _ = verify_arcs(remus, np.array(REMUS_STALLED), controls)
+    assert err > remus.terminal_tolerance
+
+
+def test_the_polish_keeps_an_answer_it_cannot_improve(remus):
+    one_switch = np.array([59.5416, 4.0536])
+    arcs, report = _shooting_polish(remus, one_switch, remus.controls(1, -1), 1e-6)
+    assert not report['used'] and arcs is one_switch
+    assert report['t_f_shooting'] == pytest.approx(63.5952, abs=1e-3)
+    stalled = np.array(REMUS_STALLED)
+    arcs, report = _shooting_polish(remus, stalled, remus.controls(3, -1), 1e-6)
+    assert report['used'] and 56.11 <= np.sum(arcs) <= 56.11 * 1.001
+
+
+def test_only_problems_that_ask_for_it_are_polished():
+    problem = make_problem('vanderpol')
+    assert problem.shooting_segment is None
+    result = solve_bangbang(problem, seed=0)
+    assert result.shooting is None
+    assert result.t_f == pytest.approx(KNOWN_OPTIMA['vanderpol']['t_f'], abs=1e-4)
+    assert surfacing_problem(make_model('paper')).shooting_segment is None
+    with pytest.raises(ValueError, match='shooting_segment'):
+        BangBangProblem(**{**_fields(problem), 'shooting_segment': -1.0})
+    with pytest.raises(ValueError, match='segment'):
+        refine_multiple_shooting(problem, [1.0], [1.0], segment=0.0)
+
+
+def _fields(problem):
+    return {f.name: getattr(problem, f.name) for f in fields(problem)}

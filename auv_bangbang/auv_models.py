@@ -607,6 +607,7 @@ SURFACING_SEARCH = {
     'n_screen': 4,
     'n_cuts': 0,
     'first_signs': (-1, 1),
+    'pulse_insertion': False,  # seconds on remus100: the planner stays fast
 }
 
 

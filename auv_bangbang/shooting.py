@@ -24,7 +24,7 @@ from scipy.optimize import least_squares, minimize, OptimizeResult
 from .integrate import propagate_segments, simulate_arcs
 
 
-__all__ = ['refine_multiple_shooting', 'correct_final_arcs']
+__all__ = ['refine_multiple_shooting', 'correct_final_arcs', 'insert_pulse']
 
 
 def refine_multiple_shooting(
@@ -37,6 +37,7 @@ def refine_multiple_shooting(
     max_iterations: int = 300,
     ftol: float = 1e-12,
     fd_step: float = 1e-7,
+    keep_arc=None,
 ) -> OptimizeResult:
     """
     Minimise ``t_f = sum(zeta)`` from ``zeta0`` by multiple shooting (SLSQP).
@@ -49,6 +50,8 @@ def refine_multiple_shooting(
     with ``x`` (arc durations, s), ``t_f`` (s), ``nodes`` (boundary states), ``max_defect``,
     ``terminal_error`` (of the last segment's end), ``nit``, ``nfev`` (segment integrations
     divided by the segment count: trajectories' worth), ``success``, ``message``.
+    ``keep_arc`` (an arc index): stop, unsuccessful, once that arc is shorter than 1 ms (a
+    pulse the optimum does not want).
     """
     if not segment > 0:
         raise ValueError(f'multiple shooting: segment must be > 0 s, got {segment}')
@@ -154,6 +157,13 @@ def refine_multiple_shooting(
         for i in range(n)
     ]
     ones = np.concatenate([np.ones(n_arcs), np.zeros(n_var - n_arcs)])
+    collapsed = []
+
+    def callback(intermediate_result):
+        if keep_arc is not None and intermediate_result.x[keep_arc] < 1e-3:
+            collapsed.append(True)
+            raise StopIteration
+
     with np.errstate(all='ignore'):
         res = minimize(
             lambda v: float(np.sum(v[:n_arcs])),
@@ -163,6 +173,7 @@ def refine_multiple_shooting(
             bounds=[(lo, hi)] * n_arcs + node_bounds,
             constraints=[{'type': 'eq', 'fun': constraints, 'jac': constraints_jacobian}],
             options={'maxiter': max_iterations, 'ftol': ftol},
+            callback=callback,
         )
     zeta, nodes = split(res.x)
     residual = constraints(res.x)
@@ -170,7 +181,8 @@ def refine_multiple_shooting(
     defects, terminal = residual[:n_defects], float(np.linalg.norm(residual[n_defects:]))
     max_defect = float(np.max(np.abs(defects))) if defects.size else 0.0
     ok = bool(
-        np.all(np.isfinite(residual))
+        not collapsed
+        and np.all(np.isfinite(residual))
         and terminal <= problem.terminal_tolerance
         and max_defect <= problem.terminal_tolerance
     )
@@ -183,8 +195,46 @@ def refine_multiple_shooting(
         nit=int(res.nit),
         nfev=int(np.ceil(counter['segments'] / n_seg)),
         success=ok,
-        message=res.message if ok else f'multiple shooting did not converge: {res.message}',
+        message=(
+            res.message
+            if ok
+            else f'arc {keep_arc} collapsed'
+            if collapsed
+            else f'multiple shooting did not converge: {res.message}'
+        ),
     )
+
+
+def insert_pulse(problem, controls, zeta, *, segment: float, spacing=None, pulse=None):
+    """
+    Search for a better schedule with one more pulse; return the best (result, controls) or None.
+
+    Into every bang arc longer than two segments, a pulse of the opposite level (``pulse`` s,
+    default a tenth of a segment) is inserted at instants ``spacing`` s apart (default half a
+    segment), and each candidate is polished by :func:`refine_multiple_shooting` (stopped once
+    the pulse collapses).  This is how the parked-pitch optimum of ``remus100`` is reached
+    from its one-switch plan: a swarm over arc durations cannot land on that knife edge.
+    """
+    zeta = np.asarray(zeta, dtype=float)
+    controls = np.asarray(controls, dtype=float)
+    spacing = 0.5 * segment if spacing is None else float(spacing)
+    pulse = 0.1 * segment if pulse is None else float(pulse)
+    levels = (problem.u_min, problem.u_max)
+    best = None
+    for k, (length, u) in enumerate(zip(zeta, controls)):
+        if length <= 2.0 * segment or u not in levels:
+            continue
+        other = levels[0] if u == levels[1] else levels[1]
+        before, after = slice(None, k), slice(k + 1, None)
+        for tau in np.arange(spacing, length - spacing, spacing):
+            arcs = np.concatenate([zeta[before], [tau, pulse, length - tau - pulse], zeta[after]])
+            trial = np.concatenate([controls[before], [u, other, u], controls[after]])
+            shot = refine_multiple_shooting(
+                problem, trial, arcs, segment=segment, max_iterations=150, keep_arc=k + 1
+            )
+            if shot.success and (best is None or shot.t_f < best[0].t_f):
+                best = (shot, trial)
+    return best
 
 
 def correct_final_arcs(problem, controls, zeta, tolerance=None):

@@ -57,6 +57,8 @@ class SolverOptions:
     ``free_last_arc`` (an addition to the paper): the swarm scores each particle
     at the best point along its last arc (the last duration becomes a horizon)
     and moves the particle there, which removes one dimension from the search.
+    ``pulse_insertion``: for a problem with a ``shooting_segment``, the multiple-shooting
+    polish also tries the answer with one more pulse (:func:`~.shooting.insert_pulse`; seconds).
     """
 
     n_particles: int = 30
@@ -83,6 +85,7 @@ class SolverOptions:
     n_cuts: int = 2
     cut_fraction: float = 1e-3
     time_budget: Optional[float] = None
+    pulse_insertion: bool = True
 
     def __post_init__(self):
         checks = [
@@ -135,7 +138,8 @@ class BangBangResult(OptimizeResult):
     DOP853 integrator), ``structures`` (list of dicts, one per structure tried),
     ``nfev`` (trajectory integrations), ``wall_time`` (s), ``seed``, ``problem``,
     ``shooting`` (None, or the multiple-shooting polish's report: ``t_f_before``,
-    ``t_f_shooting``, ``used``, ``nfev``, ``message``; see ``BangBangProblem.shooting_segment``).
+    ``t_f_shooting``, ``t_f_pulse``, ``used``, ``pulse``, ``message``; see
+    ``BangBangProblem.shooting_segment``).
     ``sample(t)`` gives states at times ``t``; ``control_at(t)`` the control (the one held
     from ``t`` on at a switch); ``sample_times()`` a grid with every switch instant on it.
     """
@@ -563,8 +567,7 @@ def solve_bangbang(
             arcs = polished.x
     shooting = None
     if problem.shooting_segment is not None and exact:
-        arcs, shooting = _shooting_polish(problem, arcs, controls, options.improve_tol)
-        nfev += shooting['nfev']
+        arcs, controls, shooting = _shooting_polish(problem, arcs, controls, options)
     try:
         traj, err, path_ok = verify_arcs(problem, arcs, controls)
     except DivergenceError as exc:
@@ -614,38 +617,50 @@ def solve_bangbang(
     )
 
 
-def _shooting_polish(problem, arcs, controls, improve_tol):
+def _shooting_polish(problem, arcs, controls, options):
     """
-    Polish ``arcs`` by multiple shooting; return (arcs, report).
+    Polish ``arcs`` by multiple shooting; return (arcs, controls, report).
 
-    The polished schedule replaces the single-shooting one only where it is faster by more
-    than ``improve_tol`` and, once its last arcs are corrected on the verification
-    integrator, passes the same check (terminal error and path bounds).
+    The answer is polished as it is and, with ``options.pulse_insertion``, with one more
+    pulse (:func:`~.shooting.insert_pulse`).  A polished schedule replaces the given one only
+    where it is faster by more than ``options.improve_tol`` and, once its last arcs are
+    corrected on the verification integrator, passes the same check (terminal error and path
+    bounds).
     """
-    from .shooting import correct_final_arcs, refine_multiple_shooting
+    from .shooting import correct_final_arcs, insert_pulse, refine_multiple_shooting
 
-    report = {'t_f_before': float(np.sum(arcs)), 'used': False, 'nfev': 0, 'message': ''}
+    t_before = float(np.sum(arcs))
+    report = {'t_f_before': t_before, 'used': False, 'pulse': False, 'message': ''}
+    segment = problem.shooting_segment
+    candidates = []
     try:
-        shot = refine_multiple_shooting(problem, controls, arcs, segment=problem.shooting_segment)
+        shot = refine_multiple_shooting(problem, controls, arcs, segment=segment)
+        report.update(message=shot.message, t_f_shooting=shot.t_f)
+        candidates.append((shot, controls, False))
+        if options.pulse_insertion:
+            found = insert_pulse(problem, controls, arcs, segment=segment)
+            if found is not None:
+                report['t_f_pulse'] = found[0].t_f
+                candidates.append((found[0], found[1], True))
     except (ArithmeticError, ValueError) as exc:
         report['message'] = str(exc)
-        return arcs, report
-    report.update(nfev=shot.nfev, message=shot.message, t_f_shooting=shot.t_f)
-    if not (shot.success and shot.t_f < report['t_f_before'] - improve_tol):
-        return arcs, report
-    fixed = correct_final_arcs(problem, controls, shot.x)
-    if fixed is None or not np.sum(fixed) < report['t_f_before'] - improve_tol:
-        report['message'] = 'the polished schedule did not pass the verification integrator'
-        return arcs, report
-    try:
-        _, err, path_ok = verify_arcs(problem, fixed, controls)
-    except DivergenceError:
-        return arcs, report
-    if not (err <= problem.terminal_tolerance and path_ok):
+    for shot, trial, pulse in sorted(candidates, key=lambda c: c[0].t_f):
+        if not (shot.success and shot.t_f < t_before - options.improve_tol):
+            break
+        polished, polished_controls = collapse_arcs(shot.x, trial, options.collapse_tol)
+        fixed = correct_final_arcs(problem, polished_controls, polished)
+        if fixed is None or not np.sum(fixed) < t_before - options.improve_tol:
+            report['message'] = 'the polished schedule did not reach the target from the start'
+            continue
+        try:
+            _, err, path_ok = verify_arcs(problem, fixed, polished_controls)
+        except DivergenceError:
+            continue
+        if err <= problem.terminal_tolerance and path_ok:
+            report.update(used=True, pulse=pulse)
+            return fixed, polished_controls, report
         report['message'] = 'the polished schedule did not pass the verification check'
-        return arcs, report
-    report['used'] = True
-    return fixed, report
+    return arcs, controls, report
 
 
 def _failure(problem, reason, structures, nfev, started, seed) -> BangBangResult:

@@ -2,12 +2,12 @@
 
 from dataclasses import fields
 
-from auv_bangbang.auv_models import make_model, surfacing_problem
+from auv_bangbang.auv_models import make_model, surfacing_problem, SURFACING_SEARCH
 from auv_bangbang.benchmarks import KNOWN_OPTIMA, make_problem
 from auv_bangbang.integrate import propagate_segments, rk4_steps
 from auv_bangbang.problem import BangBangProblem
 from auv_bangbang.shooting import correct_final_arcs, refine_multiple_shooting
-from auv_bangbang.solver import _shooting_polish, solve_bangbang, verify_arcs
+from auv_bangbang.solver import _shooting_polish, solve_bangbang, SolverOptions, verify_arcs
 import numpy as np
 import pytest
 
@@ -53,12 +53,31 @@ def test_multiple_shooting_reaches_the_optimum_single_shooting_stalls_short_of(r
 
 def test_the_polish_keeps_an_answer_it_cannot_improve(remus):
     one_switch = np.array([59.5416, 4.0536])
-    arcs, report = _shooting_polish(remus, one_switch, remus.controls(1, -1), 1e-6)
-    assert not report['used'] and arcs is one_switch
+    controls = remus.controls(1, -1)
+    options = SolverOptions(pulse_insertion=False)
+    arcs, kept, report = _shooting_polish(remus, one_switch, controls, options)
+    assert not report['used'] and arcs is one_switch and kept is controls
     assert report['t_f_shooting'] == pytest.approx(63.5952, abs=1e-3)
     stalled = np.array(REMUS_STALLED)
-    arcs, report = _shooting_polish(remus, stalled, remus.controls(3, -1), 1e-6)
-    assert report['used'] and 56.11 <= np.sum(arcs) <= 56.11 * 1.001
+    arcs, _, report = _shooting_polish(remus, stalled, remus.controls(3, -1), options)
+    assert report['used'] and not report['pulse']
+    assert 56.11 <= np.sum(arcs) <= 56.11 * 1.001
+
+
+def test_the_full_search_reaches_the_parked_pitch_optimum_by_inserting_a_pulse(remus):
+    # the full search's own answer is a 61.17 s schedule; a +7 deg pulse inserted early in its
+    # nose-up arc and polished parks the pitch near 40 deg: within 0.5 % of 56.11 s
+    result = solve_bangbang(remus, seed=1)
+    assert result.success, result.message
+    assert result.shooting['used'] and result.shooting['pulse']
+    assert result.shooting['t_f_before'] == pytest.approx(61.174, abs=1e-3)
+    assert 56.11 <= result.t_f <= 56.11 * 1.005
+    assert result.terminal_error <= remus.terminal_tolerance
+    assert list(np.sign(result.controls)) == [-1, 1, -1, 1]  # fin -7, +7, -7, +7 deg
+    # the planner's search stays without it (seconds on this model): its one-switch plan
+    fast = solve_bangbang(remus, seed=0, options=SolverOptions(**SURFACING_SEARCH))
+    assert not fast.shooting['used'] and 't_f_pulse' not in fast.shooting
+    assert fast.t_f == pytest.approx(63.595, abs=1e-3)
 
 
 def test_only_problems_that_ask_for_it_are_polished():

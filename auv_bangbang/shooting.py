@@ -207,20 +207,23 @@ def refine_multiple_shooting(
 
 def insert_pulse(problem, controls, zeta, *, segment: float, spacing=None, pulse=None):
     """
-    Search for a better schedule with one more pulse; return the best (result, controls) or None.
+    Search for a better schedule with one more pulse.
 
     Into every bang arc longer than two segments, a pulse of the opposite level (``pulse`` s,
     default a tenth of a segment) is inserted at instants ``spacing`` s apart (default half a
     segment), and each candidate is polished by :func:`refine_multiple_shooting` (stopped once
     the pulse collapses).  This is how the parked-pitch optimum of ``remus100`` is reached
     from its one-switch plan: a swarm over arc durations cannot land on that knife edge.
+    Returns an ``OptimizeResult``: ``success`` (a candidate converged), ``x`` and ``t_f`` of
+    the fastest, ``controls`` (its arcs' levels), ``tried`` (candidates), ``nfev`` (all of
+    their integrations).
     """
     zeta = np.asarray(zeta, dtype=float)
     controls = np.asarray(controls, dtype=float)
     spacing = 0.5 * segment if spacing is None else float(spacing)
     pulse = 0.1 * segment if pulse is None else float(pulse)
     levels = (problem.u_min, problem.u_max)
-    best = None
+    best = OptimizeResult(success=False, x=None, t_f=float('inf'), controls=None, tried=0, nfev=0)
     for k, (length, u) in enumerate(zip(zeta, controls)):
         if length <= 2.0 * segment or u not in levels:
             continue
@@ -232,8 +235,10 @@ def insert_pulse(problem, controls, zeta, *, segment: float, spacing=None, pulse
             shot = refine_multiple_shooting(
                 problem, trial, arcs, segment=segment, max_iterations=150, keep_arc=k + 1
             )
-            if shot.success and (best is None or shot.t_f < best[0].t_f):
-                best = (shot, trial)
+            best.tried += 1
+            best.nfev += shot.nfev
+            if shot.success and shot.t_f < best.t_f:
+                best.update(success=True, x=shot.x, t_f=shot.t_f, controls=trial)
     return best
 
 

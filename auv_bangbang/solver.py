@@ -138,7 +138,7 @@ class BangBangResult(OptimizeResult):
     DOP853 integrator), ``structures`` (list of dicts, one per structure tried),
     ``nfev`` (trajectory integrations), ``wall_time`` (s), ``seed``, ``problem``,
     ``shooting`` (None, or the multiple-shooting polish's report: ``t_f_before``,
-    ``t_f_shooting``, ``t_f_pulse``, ``used``, ``pulse``, ``message``; see
+    ``t_f_shooting``, ``t_f_pulse``, ``used``, ``pulse``, ``nfev``, ``message``; see
     ``BangBangProblem.shooting_segment``).
     ``sample(t)`` gives states at times ``t``; ``control_at(t)`` the control (the one held
     from ``t`` on at a switch); ``sample_times()`` a grid with every switch instant on it.
@@ -568,6 +568,7 @@ def solve_bangbang(
     shooting = None
     if problem.shooting_segment is not None and exact:
         arcs, controls, shooting = _shooting_polish(problem, arcs, controls, options)
+        nfev += shooting['nfev']
     try:
         traj, err, path_ok = verify_arcs(problem, arcs, controls)
     except DivergenceError as exc:
@@ -630,18 +631,19 @@ def _shooting_polish(problem, arcs, controls, options):
     from .shooting import correct_final_arcs, insert_pulse, refine_multiple_shooting
 
     t_before = float(np.sum(arcs))
-    report = {'t_f_before': t_before, 'used': False, 'pulse': False, 'message': ''}
+    report = {'t_f_before': t_before, 'used': False, 'pulse': False, 'message': '', 'nfev': 0}
     segment = problem.shooting_segment
     candidates = []
     try:
         shot = refine_multiple_shooting(problem, controls, arcs, segment=segment)
-        report.update(message=shot.message, t_f_shooting=shot.t_f)
+        report.update(message=shot.message, t_f_shooting=shot.t_f, nfev=shot.nfev)
         candidates.append((shot, controls, False))
         if options.pulse_insertion:
             found = insert_pulse(problem, controls, arcs, segment=segment)
-            if found is not None:
-                report['t_f_pulse'] = found[0].t_f
-                candidates.append((found[0], found[1], True))
+            report['nfev'] += found.nfev
+            if found.success:
+                report['t_f_pulse'] = found.t_f
+                candidates.append((found, found.controls, True))
     except (ArithmeticError, ValueError) as exc:
         report['message'] = str(exc)
     for shot, trial, pulse in sorted(candidates, key=lambda c: c[0].t_f):

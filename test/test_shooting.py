@@ -74,6 +74,9 @@ def test_the_full_search_reaches_the_parked_pitch_optimum_by_inserting_a_pulse(r
     assert 56.11 <= result.t_f <= 56.11 * 1.005
     assert result.terminal_error <= remus.terminal_tolerance
     assert list(np.sign(result.controls)) == [-1, 1, -1, 1]  # fin -7, +7, -7, +7 deg
+    # the polish's integrations are counted (trajectories' worth of segments)
+    searched = sum(s['nfev'] for s in result.structures)
+    assert result.shooting['nfev'] > 0 and result.nfev >= searched + result.shooting['nfev']
     # the planner's search stays without it (seconds on this model): its one-switch plan
     fast = solve_bangbang(remus, seed=0, options=SolverOptions(**SURFACING_SEARCH))
     assert not fast.shooting['used'] and 't_f_pulse' not in fast.shooting

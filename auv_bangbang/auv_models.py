@@ -607,7 +607,9 @@ SURFACING_SEARCH = {
     'n_screen': 4,
     'n_cuts': 0,
     'first_signs': (-1, 1),
-    'pulse_insertion': False,  # seconds on remus100: the planner stays fast
+    # no multiple-shooting polish: it never improves the planner's one-switch REMUS plan and
+    # its pulse search takes seconds
+    'shooting_polish': 'off',
 }
 
 

@@ -512,7 +512,7 @@ class PlannerNode(Node):
             'n_cuts': p['n_cuts'],
             'time_budget': p['time_budget'],
             'first_signs': tuple(int(v) for v in p['first_signs']),
-            'pulse_insertion': PLANNER_SEARCH['pulse_insertion'],
+            'shooting_polish': PLANNER_SEARCH['shooting_polish'],
         }
         return SurfacingRequest(
             model=self.model.name,

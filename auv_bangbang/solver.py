@@ -33,6 +33,10 @@ __all__ = [
 ]
 
 
+#: Values of ``SolverOptions.shooting_polish``.
+SHOOTING_POLISH = ('off', 'polish', 'pulse')
+
+
 @dataclass(frozen=True)
 class SolverOptions:
     """
@@ -57,8 +61,9 @@ class SolverOptions:
     ``free_last_arc`` (an addition to the paper): the swarm scores each particle
     at the best point along its last arc (the last duration becomes a horizon)
     and moves the particle there, which removes one dimension from the search.
-    ``pulse_insertion``: for a problem with a ``shooting_segment``, the multiple-shooting
-    polish also tries the answer with one more pulse (:func:`~.shooting.insert_pulse`; seconds).
+    ``shooting_polish``, for a problem with a ``shooting_segment``: ``"pulse"`` (default)
+    polishes the answer by multiple shooting and also tries it with one more pulse
+    (:func:`~.shooting.insert_pulse`; seconds), ``"polish"`` only the former, ``"off"`` none.
     """
 
     n_particles: int = 30
@@ -85,7 +90,7 @@ class SolverOptions:
     n_cuts: int = 2
     cut_fraction: float = 1e-3
     time_budget: Optional[float] = None
-    pulse_insertion: bool = True
+    shooting_polish: str = 'pulse'
 
     def __post_init__(self):
         checks = [
@@ -120,6 +125,10 @@ class SolverOptions:
                 'n_cuts >= 0 and 0 < cut_fraction < 1',
             ),
             (self.time_budget is None or self.time_budget > 0, 'time_budget must be > 0'),
+            (
+                self.shooting_polish in SHOOTING_POLISH,
+                f'shooting_polish must be one of {SHOOTING_POLISH}',
+            ),
         ]
         for ok, message in checks:
             if not ok:
@@ -566,7 +575,7 @@ def solve_bangbang(
         if _feasible(problem, polished) and polished.t_f <= winner['t_f'] + 1e-9:
             arcs = polished.x
     shooting = None
-    if problem.shooting_segment is not None and exact:
+    if problem.shooting_segment is not None and exact and options.shooting_polish != 'off':
         arcs, controls, shooting = _shooting_polish(problem, arcs, controls, options)
         nfev += shooting['nfev']
     try:
@@ -622,7 +631,7 @@ def _shooting_polish(problem, arcs, controls, options):
     """
     Polish ``arcs`` by multiple shooting; return (arcs, controls, report).
 
-    The answer is polished as it is and, with ``options.pulse_insertion``, with one more
+    The answer is polished as it is and, with ``options.shooting_polish`` "pulse", with one more
     pulse (:func:`~.shooting.insert_pulse`).  A polished schedule replaces the given one only
     where it is faster by more than ``options.improve_tol`` and, once its last arcs are
     corrected on the verification integrator, passes the same check (terminal error and path
@@ -638,7 +647,7 @@ def _shooting_polish(problem, arcs, controls, options):
         shot = refine_multiple_shooting(problem, controls, arcs, segment=segment)
         report.update(message=shot.message, t_f_shooting=shot.t_f, nfev=shot.nfev)
         candidates.append((shot, controls, False))
-        if options.pulse_insertion:
+        if options.shooting_polish == 'pulse':
             found = insert_pulse(problem, controls, arcs, segment=segment)
             report['nfev'] += found.nfev
             if found.success:

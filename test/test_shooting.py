@@ -54,7 +54,7 @@ def test_multiple_shooting_reaches_the_optimum_single_shooting_stalls_short_of(r
 def test_the_polish_keeps_an_answer_it_cannot_improve(remus):
     one_switch = np.array([59.5416, 4.0536])
     controls = remus.controls(1, -1)
-    options = SolverOptions(pulse_insertion=False)
+    options = SolverOptions(shooting_polish='polish')
     arcs, kept, report = _shooting_polish(remus, one_switch, controls, options)
     assert not report['used'] and arcs is one_switch and kept is controls
     assert report['t_f_shooting'] == pytest.approx(63.5952, abs=1e-3)
@@ -79,8 +79,9 @@ def test_the_full_search_reaches_the_parked_pitch_optimum_by_inserting_a_pulse(r
     assert result.shooting['nfev'] > 0 and result.nfev >= searched + result.shooting['nfev']
     # the planner's search stays without it (seconds on this model): its one-switch plan
     fast = solve_bangbang(remus, seed=0, options=SolverOptions(**SURFACING_SEARCH))
-    assert not fast.shooting['used'] and 't_f_pulse' not in fast.shooting
-    assert fast.t_f == pytest.approx(63.595, abs=1e-3)
+    assert fast.shooting is None and fast.t_f == pytest.approx(63.595, abs=1e-3)
+    with pytest.raises(ValueError, match='shooting_polish'):
+        SolverOptions(shooting_polish='on')
 
 
 def test_only_problems_that_ask_for_it_are_polished():

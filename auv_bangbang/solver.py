@@ -190,7 +190,11 @@ class BangBangResult(OptimizeResult):
             'nfev': int(self.nfev),
             'wall_time': float(self.wall_time),
             'seed': self.seed,
-            'shooting': self.get('shooting'),
+            'shooting': (
+                None
+                if self.get('shooting') is None
+                else {k: (num(v) if isinstance(v, float) else v) for k, v in self.shooting.items()}
+            ),
             'structures': [
                 {k: (num(v) if isinstance(v, float) else v) for k, v in s.items()}
                 for s in self.structures

@@ -1,6 +1,7 @@
 """Multiple-shooting polish of arc durations on the open-loop unstable REMUS 100."""
 
 from dataclasses import fields
+import json
 
 from auv_bangbang.auv_models import make_model, surfacing_problem, SURFACING_SEARCH
 from auv_bangbang.benchmarks import KNOWN_OPTIMA, make_problem
@@ -74,6 +75,8 @@ def test_the_full_search_reaches_the_parked_pitch_optimum_by_inserting_a_pulse(r
     assert 56.11 <= result.t_f <= 56.11 * 1.005
     assert result.terminal_error <= remus.terminal_tolerance
     assert list(np.sign(result.controls)) == [-1, 1, -1, 1]  # fin -7, +7, -7, +7 deg
+    report = result.to_dict()['shooting']  # plain JSON: no inf or NaN
+    assert report['used'] and json.loads(json.dumps(report, allow_nan=False)) == report
     # the polish's integrations are counted (trajectories' worth of segments)
     searched = sum(s['nfev'] for s in result.structures)
     assert result.shooting['nfev'] > 0 and result.nfev >= searched + result.shooting['nfev']

@@ -8,6 +8,10 @@ Prints the planner's search (IPSO-SQP, a hold arc on the bound) for three seeds,
 CasADi + IPOPT multiple-shooting solve (RK4, ``--intervals`` intervals, the fin anywhere within
 its limit, |theta| <= the bound at every node) of the same problem: a lower bound for any fin
 schedule up to the discretisation, and the profile of the fin on the bound.
+
+``--max-pitch-deg 0`` drops the bound: IPSO-SQP then runs the full search (with its
+multiple-shooting polish), and IPOPT starts from the best IPSO-SQP plan (from the naive guess
+it does not converge within 15 minutes on ``remus100``).
 """
 
 import argparse
@@ -88,8 +92,13 @@ def casadi_rhs(model):
     return f
 
 
-def casadi_solve(model, depth, bound_deg, pitch_deg, intervals, guess_t_f):
-    """Return (t_f s, times, fin rad, pitch rad, wall s) of the continuous-fin optimum."""
+def casadi_solve(model, depth, bound_deg, pitch_deg, intervals, guess_t_f, guess=None):
+    """
+    Return (t_f s, times, fin rad, pitch rad, wall s) of the continuous-fin optimum.
+
+    ``bound_deg`` None: no pitch bound.  ``guess``: a solved plan (``BangBangResult``) whose
+    trajectory and fins start IPOPT, instead of the naive guess.
+    """
     import casadi as ca
 
     f = casadi_rhs(model)
@@ -107,19 +116,25 @@ def casadi_solve(model, depth, bound_deg, pitch_deg, intervals, guess_t_f):
         opti.subject_to(X[:, k + 1] == xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
     start = model.start.copy()
     start[5] = depth
-    bound = np.deg2rad(bound_deg)
+    bound = None if bound_deg is None else np.deg2rad(bound_deg)
     opti.subject_to(X[:, 0] == start)
     opti.subject_to(X[5, intervals] == 0.0)
     opti.subject_to(X[3, intervals] == np.deg2rad(pitch_deg))
     opti.subject_to(X[5, :] >= 0.0)
     opti.subject_to(opti.bounded(-model.fin_limit, U, model.fin_limit))
-    opti.subject_to(opti.bounded(-bound, X[3, :], bound))
+    if bound_deg is not None:
+        opti.subject_to(opti.bounded(-bound, X[3, :], bound))
     opti.subject_to(opti.bounded(1.0, T, 10.0 * guess_t_f))
     opti.set_initial(T, guess_t_f)
-    opti.set_initial(X[0, :], start[0])
-    opti.set_initial(X[5, :], np.linspace(depth, 0.0, intervals + 1))
-    opti.set_initial(X[3, :], 0.8 * bound)
-    opti.set_initial(U, -0.4 * model.fin_limit)
+    if guess is None:
+        opti.set_initial(X[0, :], start[0])
+        opti.set_initial(X[5, :], np.linspace(depth, 0.0, intervals + 1))
+        opti.set_initial(X[3, :], 0.8 * bound)
+        opti.set_initial(U, -0.4 * model.fin_limit)
+    else:
+        grid = np.linspace(0.0, guess.t_f, intervals + 1)
+        opti.set_initial(X, guess.sample(grid).T)
+        opti.set_initial(U, [float(np.ravel(guess.control_at(t))[0]) for t in grid[:-1]])
     opti.minimize(T)
     opti.solver('ipopt', {'print_time': False}, {'print_level': 0, 'max_iter': 3000})
     started = time.perf_counter()
@@ -140,13 +155,13 @@ def main():
     parser.add_argument('--seeds', type=int, default=3)
     args = parser.parse_args()
     model = make_model(args.model)
-    problem = surfacing_problem(
-        model, depth=args.depth, pitch_deg=args.pitch, max_pitch_deg=args.max_pitch_deg
-    )
+    bound = args.max_pitch_deg or None
+    problem = surfacing_problem(model, depth=args.depth, pitch_deg=args.pitch, max_pitch_deg=bound)
+    search = SURFACING_SEARCH if bound is not None else {}  # unbounded: the full search
     best = None
     for seed in range(args.seeds):
         started = time.perf_counter()
-        plan = solve_bangbang(problem, seed=seed, **SURFACING_SEARCH)
+        plan = solve_bangbang(problem, seed=seed, **search)
         wall = time.perf_counter() - started
         labels = ', '.join(control_label(u) for u in plan.controls)
         print(
@@ -159,10 +174,11 @@ def main():
         t_f, times, fins, pitch, wall = casadi_solve(
             model,
             args.depth,
-            args.max_pitch_deg,
+            bound,
             args.pitch,
             args.intervals,
             best.t_f if best is not None else 60.0,
+            guess=best if bound is None else None,
         )
     except ImportError:
         print('CasADi is not installed: pip install -r requirements-bench.txt')
@@ -172,7 +188,7 @@ def main():
         f'{wall:.1f} s'
     )
     on_bound = np.abs(np.rad2deg(pitch) - args.max_pitch_deg) < 0.01
-    if np.any(on_bound):
+    if bound is not None and np.any(on_bound):
         ride = np.rad2deg(fins[on_bound])
         print(
             f'  on the bound from {times[on_bound][0]:.2f} to {times[on_bound][-1]:.2f} s, '

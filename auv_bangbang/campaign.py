@@ -207,13 +207,7 @@ def prepare_setup(config: CampaignConfig, seed: int = 0) -> tuple:
         raise ValueError(
             f'no nominal plan for {config.model} from {config.depth:g} m: {plan["message"]}'
         )
-    states = np.asarray(plan['states'])
-    reference = Reference(
-        times=np.asarray(plan['times']),
-        pitch=states[:, 3],
-        switch_times=np.asarray(plan['fin_times']),
-        fins=np.asarray(plan['fins']),
-    )
+    reference = Reference.from_plan(plan)
     if config.tracker is not None:
         mode, kp, ki, kd, rate = config.tracker
         tracker = TrackerSettings(

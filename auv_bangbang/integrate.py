@@ -143,6 +143,14 @@ def _rk4_inplace(rhs, p, x, u, h, xs, k1, k2, k3, k4):
 rk4_inplace = numba.njit(inline='always')(_rk4_inplace) if numba else _rk4_inplace
 
 
+def _rk4_scratch(n):
+    """Return the scratch arrays of :func:`_rk4_inplace` for ``n`` states: xs, k1..k4."""
+    return np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+
+
+rk4_scratch = numba.njit(inline='always')(_rk4_scratch) if numba else _rk4_scratch
+
+
 def _propagate_pointwise(
     rhs,
     p,
@@ -175,11 +183,7 @@ def _propagate_pointwise(
     violation = np.zeros(n_batch)
     last = np.empty(n_batch)
     x = np.empty(n)
-    xs = np.empty(n)
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
+    xs, k1, k2, k3, k4 = rk4_scratch(n)
     shared = np.zeros(n_arcs, dtype=np.int64)
     for k in range(n_arcs):
         longest = 0.0
@@ -251,11 +255,7 @@ def _rk4_steps_pointwise(rhs, p, x0, u, h, n_steps):
     n = x0.shape[0]
     out = np.empty((n_steps + 1, n))
     x = x0.copy()
-    xs = np.empty(n)
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
+    xs, k1, k2, k3, k4 = rk4_scratch(n)
     out[0] = x
     for i in range(n_steps):
         rk4_inplace(rhs, p, x, u, h, xs, k1, k2, k3, k4)
@@ -271,11 +271,7 @@ def _segment_ends_pointwise(rhs, p, starts, durations, controls, steps):
     n_batch, n = starts.shape
     ends = np.empty((n_batch, n))
     x = np.empty(n)
-    xs = np.empty(n)
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
+    xs, k1, k2, k3, k4 = rk4_scratch(n)
     for b in range(n_batch):
         for j in range(n):
             x[j] = starts[b, j]

@@ -32,7 +32,7 @@ from typing import Optional
 import numpy as np
 from scipy.optimize import minimize, OptimizeResult
 
-from .integrate import is_compiled, rk4_inplace
+from .integrate import is_compiled, rk4_inplace, rk4_scratch
 from .ipso import as_generator, ipso_minimize
 
 
@@ -178,6 +178,16 @@ class Reference:
             times=times, pitch=result.sample(times)[:, 3], switch_times=fin_times, fins=fins
         )
 
+    @classmethod
+    def from_plan(cls, plan: dict) -> 'Reference':
+        """Return the reference of a plan as plain data (:func:`~.planning.solve_surfacing`)."""
+        return cls(
+            times=np.asarray(plan['times']),
+            pitch=np.asarray(plan['states'])[:, 3],
+            switch_times=np.asarray(plan['fin_times']),
+            fins=np.asarray(plan['fins']),
+        )
+
     @property
     def final_time(self) -> float:
         return float(self.times[-1])
@@ -228,11 +238,7 @@ def _closed_loop(
     worst = np.zeros(n_batch)
     traj = np.zeros((n_ctrl + 1 if record else 0, 9))
     x = np.empty(n)
-    xs = np.empty(n)
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
+    xs, k1, k2, k3, k4 = rk4_scratch(n)
     mem = np.zeros(4)
     for b in range(n_batch):
         kp, ki, kd = gains[b, 0], gains[b, 1], gains[b, 2]

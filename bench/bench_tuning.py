@@ -18,20 +18,12 @@ from auv_bangbang.campaign import planner_request
 from auv_bangbang.closed_loop import MissionSetup
 from auv_bangbang.pid import choose_controller, Reference, tune_pid
 from auv_bangbang.planning import solve_surfacing
-import numpy as np
 
 
 def reference_for(name):
     model = make_model(name)
     plan = solve_surfacing(planner_request(MissionSetup(model=name), model.start))
-    states = np.asarray(plan['states'])
-    reference = Reference(
-        times=np.asarray(plan['times']),
-        pitch=states[:, 3],
-        switch_times=np.asarray(plan['fin_times']),
-        fins=np.asarray(plan['fins']),
-    )
-    return model, reference
+    return model, Reference.from_plan(plan)
 
 
 def main(argv=None) -> int:

@@ -18,6 +18,8 @@ since a schedule is flown from the start, not from the nodes.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from scipy.optimize import least_squares, minimize, OptimizeResult
 
@@ -205,7 +207,9 @@ def refine_multiple_shooting(
     )
 
 
-def insert_pulse(problem, controls, zeta, *, segment: float, spacing=None, pulse=None):
+def insert_pulse(
+    problem, controls, zeta, *, segment: float, spacing=None, pulse=None, deadline=None
+):
     """
     Search for a better schedule with one more pulse.
 
@@ -214,22 +218,28 @@ def insert_pulse(problem, controls, zeta, *, segment: float, spacing=None, pulse
     segment), and each candidate is polished by :func:`refine_multiple_shooting` (stopped once
     the pulse collapses).  This is how the parked-pitch optimum of ``remus100`` is reached
     from its one-switch plan: a swarm over arc durations cannot land on that knife edge.
-    Returns an ``OptimizeResult``: ``success`` (a candidate converged), ``x`` and ``t_f`` of
-    the fastest, ``controls`` (its arcs' levels), ``tried`` (candidates), ``nfev`` (all of
-    their integrations).
+    ``deadline`` (a ``time.perf_counter()`` instant, None: none): no candidate is started after
+    it.  Returns an ``OptimizeResult``: ``success`` (a candidate converged), ``x`` and ``t_f``
+    of the fastest, ``controls`` (its arcs' levels), ``tried`` (candidates), ``nfev`` (all of
+    their integrations), ``stopped`` (candidates were left untried at the deadline).
     """
     zeta = np.asarray(zeta, dtype=float)
     controls = np.asarray(controls, dtype=float)
     spacing = 0.5 * segment if spacing is None else float(spacing)
     pulse = 0.1 * segment if pulse is None else float(pulse)
     levels = (problem.u_min, problem.u_max)
-    best = OptimizeResult(success=False, x=None, t_f=float('inf'), controls=None, tried=0, nfev=0)
+    best = OptimizeResult(
+        success=False, x=None, t_f=float('inf'), controls=None, tried=0, nfev=0, stopped=False
+    )
     for k, (length, u) in enumerate(zip(zeta, controls)):
         if length <= 2.0 * segment or u not in levels:
             continue
         other = levels[0] if u == levels[1] else levels[1]
         before, after = slice(None, k), slice(k + 1, None)
         for tau in np.arange(spacing, length - spacing, spacing):
+            if deadline is not None and time.perf_counter() > deadline:
+                best.stopped = True
+                return best
             arcs = np.concatenate([zeta[before], [tau, pulse, length - tau - pulse], zeta[after]])
             trial = np.concatenate([controls[before], [u, other, u], controls[after]])
             shot = refine_multiple_shooting(

@@ -147,7 +147,8 @@ class BangBangResult(OptimizeResult):
     DOP853 integrator), ``structures`` (list of dicts, one per structure tried),
     ``nfev`` (trajectory integrations), ``wall_time`` (s), ``seed``, ``problem``,
     ``shooting`` (None, or the multiple-shooting polish's report: ``t_f_before``,
-    ``t_f_shooting``, ``t_f_pulse``, ``used``, ``pulse``, ``nfev``, ``message``; see
+    ``t_f_shooting``, ``t_f_pulse``, ``used``, ``pulse``, ``pulse_stopped`` (the time budget
+    ended the pulse search), ``nfev``, ``message``; see
     ``BangBangProblem.shooting_segment``).
     ``sample(t)`` gives states at times ``t``; ``control_at(t)`` the control (the one held
     from ``t`` on at a switch); ``sample_times()`` a grid with every switch instant on it.
@@ -580,7 +581,8 @@ def solve_bangbang(
             arcs = polished.x
     shooting = None
     if problem.shooting_segment is not None and exact and options.shooting_polish != 'off':
-        arcs, controls, shooting = _shooting_polish(problem, arcs, controls, options)
+        deadline = None if options.time_budget is None else started + options.time_budget
+        arcs, controls, shooting = _shooting_polish(problem, arcs, controls, options, deadline)
         nfev += shooting['nfev']
     try:
         traj, err, path_ok = verify_arcs(problem, arcs, controls)
@@ -607,6 +609,8 @@ def solve_bangbang(
         )
     if budget_hit:
         message += ' (time budget reached: structure search stopped early)'
+    elif shooting is not None and shooting.get('pulse_stopped'):
+        message += ' (time budget reached: pulse search stopped early)'
     first = _first_control(problem, controls)
     return BangBangResult(
         success=success,
@@ -631,7 +635,7 @@ def solve_bangbang(
     )
 
 
-def _shooting_polish(problem, arcs, controls, options):
+def _shooting_polish(problem, arcs, controls, options, deadline=None):
     """
     Polish ``arcs`` by multiple shooting; return (arcs, controls, report).
 
@@ -652,8 +656,9 @@ def _shooting_polish(problem, arcs, controls, options):
         report.update(message=shot.message, t_f_shooting=shot.t_f, nfev=shot.nfev)
         candidates.append((shot, controls, False))
         if options.shooting_polish == 'pulse':
-            found = insert_pulse(problem, controls, arcs, segment=segment)
+            found = insert_pulse(problem, controls, arcs, segment=segment, deadline=deadline)
             report['nfev'] += found.nfev
+            report['pulse_stopped'] = bool(found.stopped)
             if found.success:
                 report['t_f_pulse'] = found.t_f
                 candidates.append((found, found.controls, True))

@@ -2,12 +2,13 @@
 
 from dataclasses import fields
 import json
+import time
 
 from auv_bangbang.auv_models import make_model, surfacing_problem, SURFACING_SEARCH
 from auv_bangbang.benchmarks import KNOWN_OPTIMA, make_problem
 from auv_bangbang.integrate import propagate_segments, rk4_steps
 from auv_bangbang.problem import BangBangProblem
-from auv_bangbang.shooting import correct_final_arcs, refine_multiple_shooting
+from auv_bangbang.shooting import correct_final_arcs, insert_pulse, refine_multiple_shooting
 from auv_bangbang.solver import _shooting_polish, solve_bangbang, SolverOptions, verify_arcs
 import numpy as np
 import pytest
@@ -63,6 +64,19 @@ def test_the_polish_keeps_an_answer_it_cannot_improve(remus):
     arcs, _, report = _shooting_polish(remus, stalled, remus.controls(3, -1), options)
     assert report['used'] and not report['pulse']
     assert 56.11 <= np.sum(arcs) <= 56.11 * 1.001
+
+
+def test_the_pulse_search_stops_at_its_deadline(remus):
+    one_switch = np.array([59.5416, 4.0536])
+    controls = remus.controls(1, -1)
+    found = insert_pulse(remus, controls, one_switch, segment=5.0, deadline=time.perf_counter())
+    assert found.stopped and found.tried == 0 and not found.success
+    # the polish of the answer as it is still runs; the report says the pulses were cut short
+    options = SolverOptions(shooting_polish='pulse')
+    past = time.perf_counter() - 1.0
+    arcs, _, report = _shooting_polish(remus, one_switch, controls, options, deadline=past)
+    assert report['pulse_stopped'] and not report['used'] and arcs is one_switch
+    assert report['t_f_shooting'] == pytest.approx(63.5952, abs=1e-3)
 
 
 def test_the_full_search_reaches_the_parked_pitch_optimum_by_inserting_a_pulse(remus):

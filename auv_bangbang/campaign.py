@@ -62,7 +62,8 @@ class CampaignConfig:
     ``pitch_relax_deg``: replans aim at the nearest reachable pitch up to this far off when the
     target is out of reach (``MissionSetup.replan_pitch_relax_deg``; 0: never);
     ``replan_period`` and ``replan_freeze`` (s) of the replanning guidances; ``state_filter``:
-    their replans start from the Kalman-filtered odometry (``MissionSetup.state_filter``).
+    their replans start from the Kalman-filtered odometry (``MissionSetup.state_filter``);
+    ``max_pitch_deg``: |pitch| bound of every plan and of the truth optimum (0: none).
     """
 
     model: str = 'paper'
@@ -80,6 +81,7 @@ class CampaignConfig:
     replan_period: float = 2.0
     replan_freeze: float = 3.0
     state_filter: bool = False
+    max_pitch_deg: float = 0.0
 
     def __post_init__(self):
         from .auv_models import MODELS
@@ -132,6 +134,10 @@ class CampaignConfig:
             (
                 math.isfinite(self.pitch_relax_deg) and 0 <= self.pitch_relax_deg <= 30,
                 f'pitch_relax_deg must be in [0, 30] deg, got {self.pitch_relax_deg}',
+            ),
+            (
+                math.isfinite(self.max_pitch_deg) and 0 <= self.max_pitch_deg < 90,
+                f'max_pitch_deg must be in [0, 90) deg (0: none), got {self.max_pitch_deg}',
             ),
             (
                 self.tracker is None
@@ -200,6 +206,7 @@ def prepare_setup(config: CampaignConfig, seed: int = 0) -> tuple:
         replan_period=config.replan_period,
         replan_freeze=config.replan_freeze,
         state_filter=config.state_filter,
+        max_pitch_deg=config.max_pitch_deg,
     )
     nominal = truth_model(base)
     plan = solve_surfacing(planner_request(base, nominal.start))

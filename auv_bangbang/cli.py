@@ -475,6 +475,7 @@ def _cmd_montecarlo(args) -> int:
         replan_period=args.replan_period,
         replan_freeze=args.replan_freeze,
         state_filter=args.state_filter == 'on',
+        max_pitch_deg=_max_pitch(args) or 0.0,
     )
     bar = None
     if not args.quiet:
@@ -775,6 +776,7 @@ def build_parser() -> argparse.ArgumentParser:
         help='replans aim at the nearest reachable pitch, up to this far off (deg), when the '
         'target pitch is out of reach (default 0: keep the plan in force)',
     )
+    _add_max_pitch(mc)
     mc.add_argument(
         '--gains',
         metavar='KP,KI,KD',

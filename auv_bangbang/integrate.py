@@ -15,7 +15,9 @@ Two integrators serve two purposes:
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 import math
+import threading
 from typing import Callable
 
 import numpy as np
@@ -397,6 +399,26 @@ def is_compiled(dynamics: Callable) -> bool:
     return numba is not None and isinstance(dynamics, CompiledDynamics)
 
 
+#: Fewest batch members a thread of :func:`propagate_batch` is given (below, one thread).
+_MIN_CHUNK = 4
+_pool = {'executor': None, 'size': 0}
+_pool_lock = threading.Lock()
+
+
+def _thread_pool(threads: int) -> ThreadPoolExecutor:
+    """Return the process's propagation thread pool, with at least ``threads`` workers."""
+    with _pool_lock:
+        if _pool['size'] < threads:
+            old = _pool['executor']
+            _pool.update(
+                executor=ThreadPoolExecutor(threads, thread_name_prefix='propagate'),
+                size=threads,
+            )
+            if old is not None:
+                old.shutdown(wait=False)
+        return _pool['executor']
+
+
 def propagate_batch(
     problem,
     zeta: np.ndarray,
@@ -406,6 +428,7 @@ def propagate_batch(
     free_last: bool = False,
     penalty: float = 1.0,
     penalty_form: str = 'squared',
+    threads: int = 1,
 ):
     """
     Return final states and path violations for a batch of arc-duration vectors.
@@ -417,7 +440,9 @@ def propagate_batch(
     ``elapsed + penalty * (|x - x_T|^2 + violation)`` (``penalty_form``
     "squared") or ``elapsed + penalty * (|x - x_T| + sqrt(violation))``
     ("norm"), and ``last`` is that arc's duration; otherwise ``last`` is
-    ``zeta[:, -1]``.
+    ``zeta[:, -1]``.  ``threads`` > 1 splits a compiled batch without ``shared_steps`` (each
+    member its own steps) over that many threads (the kernels run without the interpreter
+    lock); the result is the same, member for member.
     """
     zeta = np.ascontiguousarray(np.atleast_2d(zeta), dtype=float)
     controls = np.ascontiguousarray(controls, dtype=float)
@@ -443,7 +468,24 @@ def propagate_batch(
     )
     if is_compiled(problem.dynamics):  # (compiled code raises no floating-point warnings)
         kernel = kernels_for(problem.dynamics.pointwise).propagate
-        return kernel(problem.dynamics.params, *args)
+        params = problem.dynamics.params
+        threads = min(int(threads), zeta.shape[0] // _MIN_CHUNK)
+        if threads <= 1 or shared_steps:
+            return kernel(params, *args)
+        # interleaved rows balance the load (neighbouring particles are alike); this thread
+        # integrates the first share itself
+        shares = [np.ascontiguousarray(zeta[i::threads]) for i in range(threads)]
+        pool = _thread_pool(threads - 1)
+        futures = [pool.submit(kernel, params, args[0], share, *args[2:]) for share in shares[1:]]
+        parts = [kernel(params, args[0], shares[0], *args[2:])]
+        parts += [future.result() for future in futures]
+        merged = []
+        for column in zip(*parts):
+            out = np.empty((zeta.shape[0],) + column[0].shape[1:])
+            for i, part in enumerate(column):
+                out[i::threads] = part
+            merged.append(out)
+        return tuple(merged)
     with np.errstate(all='ignore'):
         return _propagate_batched(problem.dynamics, *args)
 

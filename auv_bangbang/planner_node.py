@@ -70,6 +70,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 import math
+import os
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -319,6 +320,13 @@ PLANNER_PARAMS = MODEL_PARAMS + (
         10,
     ),
     Param(
+        'solver_threads',
+        2,
+        "Threads the swarm's integrations are split over (the same plans; capped at the cores).",
+        1,
+        64,
+    ),
+    Param(
         'seed', 0, 'Random seed of every solve (same request and seed -> same plan).', 0, 2**31 - 1
     ),
     Param(
@@ -513,6 +521,7 @@ class PlannerNode(Node):
             'time_budget': p['time_budget'],
             'first_signs': tuple(int(v) for v in p['first_signs']),
             'shooting_polish': PLANNER_SEARCH['shooting_polish'],
+            'threads': min(p['solver_threads'], os.cpu_count() or 1),
         }
         return SurfacingRequest(
             model=self.model.name,

@@ -64,6 +64,8 @@ class SolverOptions:
     ``shooting_polish``, for a problem with a ``shooting_segment``: ``"pulse"`` (default)
     polishes the answer by multiple shooting and also tries it with one more pulse
     (:func:`~.shooting.insert_pulse`; seconds), ``"polish"`` only the former, ``"off"`` none.
+    ``threads``: the swarm's integrations are split over this many threads (the same answer;
+    1 where processes already share the cores, as in a campaign).
     """
 
     n_particles: int = 30
@@ -91,6 +93,7 @@ class SolverOptions:
     cut_fraction: float = 1e-3
     time_budget: Optional[float] = None
     shooting_polish: str = 'pulse'
+    threads: int = 1
 
     def __post_init__(self):
         checks = [
@@ -125,6 +128,10 @@ class SolverOptions:
                 'n_cuts >= 0 and 0 < cut_fraction < 1',
             ),
             (self.time_budget is None or self.time_budget > 0, 'time_budget must be > 0'),
+            (
+                int(self.threads) == self.threads and 1 <= self.threads <= 64,
+                'threads must be a whole number in [1, 64]',
+            ),
             (
                 self.shooting_polish in SHOOTING_POLISH,
                 f'shooting_polish must be one of {SHOOTING_POLISH}',
@@ -332,6 +339,7 @@ def _structure_pass(problem, controls, options, rng, t_max):
             free_last=options.free_last_arc,
             penalty=options.swarm_penalty_weight,
             penalty_form=options.swarm_penalty,
+            threads=options.threads,
         )
         if options.free_last_arc:
             positions[:, -1] = np.maximum(last, lo)

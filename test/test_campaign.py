@@ -308,6 +308,14 @@ def test_a_campaign_can_fly_given_gains_instead_of_tuning(capsys):
     assert (quick.replan_period, quick.replan_freeze, quick.state_filter) == (1.0, 0.5, True)
     assert cli_main(['montecarlo', '--replan-period', '0', '--runs', '1']) == 2
     assert 'replan_period must be in (0, 60] s' in capsys.readouterr().err
+    # a pitch bound reaches the plans: the paper's plan held within 30 deg is 23.113 s
+    bounded, report = prepare_setup(replace(config, max_pitch_deg=30.0))
+    assert bounded.max_pitch_deg == 30.0
+    assert report['nominal_t_f'] == pytest.approx(23.113, abs=2e-3)
+    assert cli_main(['montecarlo', '--max-pitch-deg', '95', '--runs', '1']) == 2
+    assert '--max-pitch-deg must be in [0, 90)' in capsys.readouterr().err
+    with pytest.raises(ValueError, match='max_pitch_deg'):
+        CampaignConfig(max_pitch_deg=-1.0)
 
 
 @pytest.mark.parametrize(

@@ -130,6 +130,22 @@ def test_path_bounds_are_penalised():
     assert free[0] == 0.0
 
 
+def test_threads_split_the_swarm_without_changing_a_digit():
+    p = make_problem('f8')
+    rng = np.random.default_rng(3)
+    zeta = rng.uniform(0.0, 2.0, size=(37, 4))
+    controls = p.controls(3, 1)
+    kwargs = {'shared_steps': False, 'free_last': True, 'penalty': 10.0, 'penalty_form': 'norm'}
+    one = propagate_batch(p, zeta, controls, p.swarm_step, **kwargs)
+    split = propagate_batch(p, zeta, controls, p.swarm_step, threads=3, **kwargs)
+    for a, b in zip(one, split):
+        np.testing.assert_array_equal(a, b)
+    a = solve_bangbang(p, seed=2)
+    b = solve_bangbang(p, seed=2, threads=2)
+    np.testing.assert_array_equal(a.arcs, b.arcs)
+    assert a.nfev == b.nfev and a.t_f == pytest.approx(KNOWN_OPTIMA['f8']['t_f'], abs=1e-4)
+
+
 def test_same_seed_same_answer_and_start_override():
     a = solve_bangbang(make_problem('rayleigh'), seed=7)
     b = solve_bangbang(make_problem('rayleigh'), seed=7)
@@ -160,6 +176,7 @@ def test_same_seed_same_answer_and_start_override():
         ),
         (lambda: make_problem('rayleigh').controls(-1, 1), 'rayleigh'),
         (lambda: SolverOptions(sqp_mode='newton'), 'sqp_mode'),
+        (lambda: SolverOptions(threads=0), 'threads'),
         (lambda: SolverOptions(initial_switches=9, max_switches=8), 'initial_switches'),
     ],
 )

@@ -63,7 +63,9 @@ class CampaignConfig:
     target is out of reach (``MissionSetup.replan_pitch_relax_deg``; 0: never);
     ``replan_period`` and ``replan_freeze`` (s) of the replanning guidances; ``state_filter``:
     their replans start from the Kalman-filtered odometry (``MissionSetup.state_filter``);
-    ``max_pitch_deg``: |pitch| bound of every plan and of the truth optimum (0: none).
+    ``max_pitch_deg``: |pitch| bound of every plan and of the truth optimum (0: none);
+    ``final_arc_margin_deg``: replans plan their last arc this far inside the fin limit
+    (``MissionSetup.final_arc_margin_deg``; None: the model's default).
     """
 
     model: str = 'paper'
@@ -82,6 +84,7 @@ class CampaignConfig:
     replan_freeze: float = 3.0
     state_filter: bool = False
     max_pitch_deg: float = 0.0
+    final_arc_margin_deg: Optional[float] = None
 
     def __post_init__(self):
         from .auv_models import MODELS
@@ -138,6 +141,11 @@ class CampaignConfig:
             (
                 math.isfinite(self.max_pitch_deg) and 0 <= self.max_pitch_deg < 90,
                 f'max_pitch_deg must be in [0, 90) deg (0: none), got {self.max_pitch_deg}',
+            ),
+            (
+                self.final_arc_margin_deg is None
+                or (math.isfinite(self.final_arc_margin_deg) and self.final_arc_margin_deg >= 0),
+                f'final_arc_margin_deg must be >= 0 deg, got {self.final_arc_margin_deg}',
             ),
             (
                 self.tracker is None
@@ -207,6 +215,7 @@ def prepare_setup(config: CampaignConfig, seed: int = 0) -> tuple:
         replan_freeze=config.replan_freeze,
         state_filter=config.state_filter,
         max_pitch_deg=config.max_pitch_deg,
+        final_arc_margin_deg=config.final_arc_margin_deg,
     )
     nominal = truth_model(base)
     plan = solve_surfacing(planner_request(base, nominal.start))
@@ -382,6 +391,9 @@ def run_campaign(
             'pitch_relax_deg': config.pitch_relax_deg,
             'replan_period': config.replan_period,
             'replan_freeze': config.replan_freeze,
+            'state_filter': config.state_filter,
+            'max_pitch_deg': config.max_pitch_deg,
+            'final_arc_margin_deg': config.final_arc_margin_deg,
         },
         tuning=tuning,
         wall_time=time.perf_counter() - started,

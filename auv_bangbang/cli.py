@@ -476,6 +476,7 @@ def _cmd_montecarlo(args) -> int:
         replan_freeze=args.replan_freeze,
         state_filter=args.state_filter == 'on',
         max_pitch_deg=_max_pitch(args) or 0.0,
+        final_arc_margin_deg=None if args.final_arc_margin_deg < 0 else args.final_arc_margin_deg,
     )
     bar = None
     if not args.quiet:
@@ -664,7 +665,7 @@ def build_parser() -> argparse.ArgumentParser:
         'from the live state every --replan-period s; replan_observer: on the model plus the '
         'disturbance it observes; replan_estimator: on the model with the constants it '
         'estimates; replan_kalman: from the Kalman-filtered state on the model plus the '
-        'disturbance the filter estimates',
+        'disturbance, in the water current, the filter estimates',
     )
     _add_state_filter(demo)
     demo.add_argument(
@@ -753,8 +754,8 @@ def build_parser() -> argparse.ArgumentParser:
         '(plan once, track), replan (replan every --replan-period s from the measured state), '
         'replan_observer (replan on the model plus the observed disturbance), '
         'replan_estimator (replan on the model with its constants estimated), replan_kalman '
-        '(replan from the Kalman-filtered state on the model plus the disturbance the filter '
-        'estimates)',
+        '(replan from the Kalman-filtered state on the model plus the disturbance, in the water '
+        'current, the filter estimates)',
     )
     _add_state_filter(mc)
     mc.add_argument(
@@ -777,6 +778,13 @@ def build_parser() -> argparse.ArgumentParser:
         'target pitch is out of reach (default 0: keep the plan in force)',
     )
     _add_max_pitch(mc)
+    mc.add_argument(
+        '--final-arc-margin-deg',
+        type=float,
+        default=-1.0,
+        help='replans plan their last arc this far inside the fin limit (deg; default -1: the '
+        "model's, remus100 3, paper 0)",
+    )
     mc.add_argument(
         '--gains',
         metavar='KP,KI,KD',

@@ -76,7 +76,8 @@ class MissionSetup:
     reach (:func:`~auv_bangbang.replanning.replan_surfacing`, 0: never); ``state_filter``:
     replans start from the filtered odometry (always with ``replan_kalman``);
     ``disturbance_walk`` (m/s^2, m/s^2, rad/s^2 per square-root second): how fast
-    ``replan_kalman``'s disturbance may change.
+    ``replan_kalman``'s disturbance may change; ``current_walk`` (m/s per square-root second):
+    the same for the water current it estimates (replans plan in it; 0: none estimated).
     """
 
     model: str = 'paper'
@@ -105,6 +106,7 @@ class MissionSetup:
     max_pitch_deg: float = 0.0  # deg, |pitch| bound of the plans; 0: none
     state_filter: bool = False
     disturbance_walk: float = 0.01
+    current_walk: float = 1e-2
 
     def __post_init__(self):
         if self.guidance not in GUIDANCE:
@@ -133,6 +135,8 @@ class MissionSetup:
             )
         if not (math.isfinite(self.disturbance_walk) and self.disturbance_walk > 0):
             raise ValueError(f'disturbance_walk must be > 0, got {self.disturbance_walk}')
+        if not (math.isfinite(self.current_walk) and self.current_walk >= 0):
+            raise ValueError(f'current_walk must be >= 0, got {self.current_walk}')
         if not (math.isfinite(self.odom_rate) and self.odom_rate > 0):
             raise ValueError(f'odom_rate must be > 0 Hz, got {self.odom_rate}')
 
@@ -234,6 +238,7 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
             _nominal(setup),
             noise=setup.sensor.state_noise(),
             disturbance_noise=(setup.disturbance_walk,) * 3,
+            current_noise=setup.current_walk or None,
         )
     elif replanning and setup.state_filter:
         state_filter = StateFilter(_nominal(setup), noise=setup.sensor.state_noise())
@@ -257,7 +262,9 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
             if observer is not None:
                 request = with_estimate(request, observer.estimate())
             if state_filter is not None and state_filter.n_disturbance:
-                request = with_estimate(request, state_filter.disturbance)
+                request = with_estimate(
+                    request, state_filter.disturbance, current=state_filter.current
+                )
             elif state_filter is not None:  # filter on from now with what the replan assumes
                 state_filter.set_model(request_model(request))
             new = solve_replan(

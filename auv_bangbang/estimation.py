@@ -313,6 +313,13 @@ class StateFilter(FinPairing):
     replans plan on ``model.with_disturbance(*disturbance)`` from :meth:`state_at`).  It starts
     at zero with ``disturbance_spread`` (the same units) and is clipped to +-``limit``.
 
+    With ``current_noise`` (m/s per square-root second) it also estimates the water current
+    [north, down] (m/s) as a random walk of that spread added to x' and z' (:attr:`current`;
+    replans then plan in that current: the kinematics are exact, so a depth that runs ahead of
+    u, w and theta is the current).  It starts at zero with ``current_spread`` (m/s) and is
+    clipped to +-``current_limit``; ``kinematic_noise`` then stands for the kinematics' own
+    error only (default 0.005 m/s on x' and z').
+
     A gap longer than ``window`` s or a state the model cannot integrate starts again from the
     measurement.
     """
@@ -322,18 +329,23 @@ class StateFilter(FinPairing):
         model,
         noise=(0.02, 0.02, math.radians(0.1), math.radians(0.2), 0.5, 0.05),
         process_noise=(0.01, 0.01, math.radians(0.5)),
-        kinematic_noise=(1e-4, 0.05, 0.05),
+        kinematic_noise=None,
         window: float = 1.0,
         step: float = 0.01,
         disturbance_noise=None,
         disturbance_spread=(0.05, 0.05, 0.05),
         limit=(0.5, 0.5, 0.5),
+        current_noise=None,
+        current_spread=0.05,
+        current_limit=2.0,
     ):
         super().__init__(window)
         noise = np.asarray(noise, dtype=float)
         process = np.asarray(process_noise, dtype=float)
         if noise.shape != (6,) or not np.all(np.isfinite(noise) & (noise >= 0)):
             raise ValueError('noise must be six standard deviations >= 0 (state order)')
+        if kinematic_noise is None:
+            kinematic_noise = (1e-4, 0.05, 0.05) if current_noise is None else (1e-4, 5e-3, 5e-3)
         kinematic = np.asarray(kinematic_noise, dtype=float)
         if process.shape != (3,) or not np.all(np.isfinite(process) & (process > 0)):
             raise ValueError("process_noise must be three numbers > 0 (u', w', q')")
@@ -353,6 +365,17 @@ class StateFilter(FinPairing):
             density.append(walk**2)
             self.n_disturbance = 3
             self._initial_spread = spread**2
+        self.n_current = 0
+        if current_noise is not None:
+            values = (current_noise, current_spread, current_limit)
+            if not all(math.isfinite(v) and v > 0 for v in values):
+                raise ValueError(
+                    'current_noise, current_spread and current_limit must be numbers > 0 (m/s)'
+                )
+            density.append(np.full(2, float(current_noise) ** 2))
+            self.n_current = 2
+            self._current_spread = float(current_spread) ** 2
+            self.current_limit = float(current_limit)
         self.model = model
         self.limit = np.asarray(limit, dtype=float)
         # a noise-free channel still gets a floor: the gain stays finite
@@ -360,12 +383,22 @@ class StateFilter(FinPairing):
         self.process_density = np.diag(np.concatenate(density))
         self.step = float(step)
         self.stamp = None  # s, of the estimate
-        self.x = None  # [u, w, q, theta, x, z] and the disturbance, if estimated
+        self.x = None  # [u, w, q, theta, x, z], then the disturbance and current, if estimated
         self.covariance = None
         self.fin = 0.0
-        self._propagate(
-            np.concatenate([self.model.start, np.zeros(self.n_disturbance)]), 0.0, 0.01
-        )
+        self._propagate(np.concatenate([self.model.start, np.zeros(self._extra)]), 0.0, 0.01)
+
+    @property
+    def _extra(self) -> int:
+        return self.n_disturbance + self.n_current
+
+    @property
+    def _walk(self) -> slice:  # the disturbance's entries of the state
+        return slice(6, 6 + self.n_disturbance)
+
+    @property
+    def _carried(self) -> slice:  # the current's
+        return slice(6 + self.n_disturbance, 6 + self._extra)
 
     def reset(self) -> None:
         """Forget the estimate and every pending sample."""
@@ -381,7 +414,15 @@ class StateFilter(FinPairing):
         """Return the estimated disturbance [u', w', q'] (SI), or None (none estimated yet)."""
         if self.x is None or not self.n_disturbance:
             return None
-        return np.clip(self.x[6:], -self.limit, self.limit)
+        return np.clip(self.x[self._walk], -self.limit, self.limit)
+
+    @property
+    def current(self) -> Optional[tuple]:
+        """Return the estimated water current [north, down] in m/s, or None (none estimated)."""
+        if self.x is None or not self.n_current:
+            return None
+        c = np.clip(self.x[self._carried], -self.current_limit, self.current_limit)
+        return (float(c[0]), float(c[1]))
 
     def _latest_stamp(self) -> Optional[float]:
         return self.stamp
@@ -391,16 +432,20 @@ class StateFilter(FinPairing):
         out = x.copy()
         out[:6] = rk4_steps(self.model.dynamics, x[:6], fin, dt / n, n)[-1]
         if self.n_disturbance:  # the disturbance acts on the velocities over the interval
-            out[:3] += x[6:] * dt
+            out[:3] += x[self._walk] * dt
+        if self.n_current:  # the current carries the vehicle
+            out[4:6] += x[self._carried] * dt
         return out
 
     def _restart(self, stamp: float, state) -> None:
         self.stamp = float(stamp)
-        self.x = np.concatenate([np.array(state, dtype=float), np.zeros(self.n_disturbance)])
+        self.x = np.concatenate([np.array(state, dtype=float), np.zeros(self._extra)])
         covariance = np.zeros((self.x.size, self.x.size))
         covariance[:6, :6] = self.measurement_covariance
         if self.n_disturbance:
-            covariance[6:, 6:] = np.diag(self._initial_spread)
+            covariance[self._walk, self._walk] = np.diag(self._initial_spread)
+        if self.n_current:
+            covariance[self._carried, self._carried] = np.eye(2) * self._current_spread
         self.covariance = covariance
 
     def add(self, stamp: float, state, fin: float) -> None:

@@ -197,6 +197,16 @@ PLANNER_PARAMS = MODEL_PARAMS + (
         read_only=True,
     ),
     Param(
+        'current_walk',
+        1e-2,
+        'With filter_disturbance the filter also estimates the water current [north, down] '
+        '(m/s), a random walk of this spread (m/s per square-root second), and replans plan '
+        'in it; 0 = no current estimate.',
+        0.0,
+        1.0,
+        read_only=True,
+    ),
+    Param(
         'estimator_window',
         30.0,
         'Odometry the constants estimator uses (s of mission time).',
@@ -226,7 +236,7 @@ PLANNER_PARAMS = MODEL_PARAMS + (
         'final_arc_margin_deg',
         -1.0,
         'Replans plan the last arc this far inside the fin limit (deg), so the PID keeps '
-        'authority in the final approach; -1 = model default (paper 0, remus100 1).',
+        'authority in the final approach; -1 = model default (paper 0, remus100 3).',
         -1.0,
         10.0,
     ),
@@ -388,6 +398,11 @@ class PlannerNode(Node):
                 self.model,
                 noise=sensor.state_noise(),
                 disturbance_noise=(walk,) * 3 if self.params['filter_disturbance'] else None,
+                current_noise=(
+                    (self.params['current_walk'] or None)
+                    if self.params['filter_disturbance']
+                    else None
+                ),
             )
         if self.observer is not None or self.state_filter is not None:
             if self.params['observer_fin_source'] == 'joint_states':
@@ -732,9 +747,10 @@ class PlannerNode(Node):
             options=fallback_options(self.plan_job.options, self.horizon.period),
         )
         estimate = None if self.observer is None else self.observer.estimate()
+        current = None
         if self.state_filter is not None and self.state_filter.n_disturbance:
-            estimate = self.state_filter.disturbance
-        base = with_estimate(base, estimate)
+            estimate, current = self.state_filter.disturbance, self.state_filter.current
+        base = with_estimate(base, estimate, current=current)
         if self.state_filter is not None and not self.state_filter.n_disturbance:
             self.state_filter.set_model(request_model(base))  # filter on with the replan's model
         job = ReplanRequest(
@@ -755,6 +771,7 @@ class PlannerNode(Node):
             'start_filtered': self.state_filter is not None and self.state_filter.x is not None,
             'model': self.model.name,
             'disturbance': list(base.disturbance),
+            'current': list(base.current),
             'estimated_constants': [e for e in base.constants if e not in self.constants],
         }
         try:

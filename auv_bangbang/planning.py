@@ -92,15 +92,18 @@ class ReplanRequest:
     pitch_relax_deg: float = 0.0  # deg the aim may move when the target pitch is out of reach
 
 
-def with_estimate(request: SurfacingRequest, estimate) -> SurfacingRequest:
+def with_estimate(request: SurfacingRequest, estimate, current=None) -> SurfacingRequest:
     """
     Return ``request`` planned on what an estimator found.
 
     ``estimate`` is a disturbance [u', w', q'] (:class:`~auv_bangbang.estimation.
     DisturbanceEstimator`), constant factors ``{name: factor}``
     (:class:`~auv_bangbang.estimation.ConstantsEstimator`, appended to the request's constant
-    entries) or None (the request as it is).
+    entries) or None (the request as it is); ``current`` (north, down) m/s, the water current
+    estimated (:attr:`~auv_bangbang.estimation.StateFilter.current`), or None.
     """
+    if current is not None:
+        request = replace(request, current=tuple(float(v) for v in current))
     if estimate is None:
         return request
     if isinstance(estimate, dict):

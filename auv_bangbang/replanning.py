@@ -37,9 +37,11 @@ __all__ = [
 
 #: the final-arc margin each model replans with by default (deg).  Measured on nominal missions
 #: with replanning every 1-2 s: REMUS arrives 1.9 deg too steep with none (its last arc is
-#: 4 s of full fin) and within 0.1 deg with 1 deg, for 0.1 % in time; the paper's last arc is
-#: 15 s long, so the same margin costs it 3.5 % in time, and it arrives within 0.1 deg without.
-FINAL_ARC_MARGIN_DEG = {'paper': 0.0, 'remus100': 1.0}
+#: 4 s of full fin) and within 0.3 deg with 1-3 deg, for 0.1 % in time; on vehicles that are not
+#: the model (Monte-Carlo, 50 draws) 3 deg succeeds in 76 % of them against 62 % with 1 deg.
+#: The paper's last arc is 15 s long, so a 1 deg margin costs it 3.5 % in time, and it arrives
+#: within 0.1 deg without.
+FINAL_ARC_MARGIN_DEG = {'paper': 0.0, 'remus100': 3.0}
 
 #: a warm replan is checked by compiled RK4 at this fraction of the step it was refined with (the
 #: global search's plans by the adaptive DOP853, which costs a REMUS replan 90 ms of its 170)
@@ -167,6 +169,8 @@ def replan_surfacing(
     ``final_arc_margin`` (rad): the last arc is planned that much inside the fin limit, so the
     tracking controller keeps authority in the final approach, where the arrival pitch is most
     sensitive (a REMUS pitches down about 12 deg/s there: 0.1 s early is 1.2 deg too high).
+    Where no schedule reaches the target with the margin, the shifted schedule is refined again
+    with the whole fin on the last arc (the margin is authority in reserve) before the fallback.
     ``max_pitch_deg``: the plan's pitch bound (:func:`~auv_bangbang.auv_models.surfacing_problem`).
 
     ``pitch_relax_deg`` (deg, 0: off): when no schedule reaches ``pitch_deg`` on the model, the
@@ -192,13 +196,20 @@ def replan_surfacing(
         )
 
     problem = problem_for(pitch_deg)
-    remaining, levels = shift_schedule(arcs, controls, elapsed, problem.arc_bounds[0])
+    remaining, shifted = shift_schedule(arcs, controls, elapsed, problem.arc_bounds[0])
+    levels = shifted
     if levels.size and final_arc_margin > 0 and not is_hold(levels[-1]):
         levels = levels.copy()
         levels[-1] = np.sign(levels[-1]) * min(abs(levels[-1]), model.fin_limit - final_arc_margin)
     found, warm_message, nfev = _warm_replan(problem, remaining, levels)
     if found is not None:
         return _replan_result(found, 'warm-started replan', 'warm', pitch_deg, nfev, started)
+    if levels is not shifted:  # the margin is authority in reserve: use it rather than fail
+        found, _, used = _warm_replan(problem, remaining, shifted)
+        nfev += used
+        if found is not None:
+            message = f'warm-started replan with the whole fin on the last arc ({warm_message})'
+            return _replan_result(found, message, 'warm', pitch_deg, nfev, started, warm_message)
     if fallback_options is not None:
         result = solve_bangbang(problem, options=SolverOptions(**fallback_options), seed=seed)
         nfev += result.nfev

@@ -327,7 +327,9 @@ def test_replans_from_the_filtered_state_surface_a_noisy_vehicle_open_loop_loses
     # REMUS with 10 % less fin moment and the default odometry noise, flown on the schedule
     # alone: plan once and it never surfaces; replanning every second from the Kalman-filtered
     # state (on the observed disturbance, or on the one the filter estimates) brings it up
-    # within 2 deg of 10 deg and 1 % of the changed vehicle's own optimum (65.59 s)
+    # within 2 deg of 10 deg and 3 % of the changed vehicle's own optimum (65.59 s; the
+    # 3-deg last-arc margin costs this vehicle, whose fin is weaker than the draws', up to
+    # 1.6 %: a campaign counts 5 % a success)
     setup = MissionSetup(
         model='remus100',
         tracker=TrackerSettings(mode='feedforward'),
@@ -340,6 +342,8 @@ def test_replans_from_the_filtered_state_surface_a_noisy_vehicle_open_loop_loses
     flown = fly_mission(replace(setup, guidance=guidance, state_filter=state_filter))
     assert flown['surfaced'] and flown['replans'] > 40
     assert flown['pitch_at_surface_deg'] == pytest.approx(10.0, abs=2.0)
-    assert flown['surfacing_time'] == pytest.approx(65.59, rel=0.01)
+    assert 0.99 * 65.59 <= flown['surfacing_time'] <= 1.03 * 65.59
     with pytest.raises(ValueError, match='disturbance_walk'):
         replace(setup, disturbance_walk=0.0)
+    with pytest.raises(ValueError, match='current_walk'):
+        replace(setup, current_walk=-1.0)

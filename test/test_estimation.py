@@ -215,6 +215,31 @@ def test_the_state_filter_estimates_a_disturbance_and_its_state_stays_unbiased()
     )
 
 
+def test_the_state_filter_estimates_the_water_current_alongside_the_disturbance():
+    # a vertical current of 4 cm/s carries the vehicle; the kinematics are exact, so the depth
+    # running ahead of u, w and the pitch is the current, and the filter finds it through the
+    # default noise (5 cm of depth) while the disturbance estimate stays near zero
+    model = make_model('remus100')
+    sensor = SensorModel(noise=DEFAULT_NOISE, seed=3)
+    true, _, filtered, state_filter = filter_flight(
+        model.with_current(0.0, 0.04),
+        model,
+        sensor,
+        seconds=30.0,
+        disturbance_noise=(0.01,) * 3,
+        current_noise=1e-3,
+    )
+    north, down = state_filter.current
+    assert down == pytest.approx(0.04, abs=0.01) and abs(north) < 0.1
+    assert np.all(np.abs(state_filter.disturbance[:2]) < 0.005)
+    last = slice(-200, None)
+    assert abs(np.mean(filtered[last, 5] - true[last, 5])) < 0.02  # m of depth, unbiased
+    # without a current estimate nothing is reported, and bad settings are refused
+    assert StateFilter(model).current is None
+    with pytest.raises(ValueError, match='current_noise'):
+        StateFilter(model, current_noise=0.0)
+
+
 def test_the_state_filter_restarts_after_a_gap_and_refuses_bad_settings():
     model = make_model('paper')
     state_filter = StateFilter(model, window=1.0)

@@ -186,6 +186,15 @@ def test_a_final_arc_margin_leaves_fin_authority_on_the_last_arc(paper_plan):
     assert np.all(np.abs(inside.controls[:-1]) == pytest.approx(model.fin_limit))
     assert inside.terminal_error <= 1e-6
     assert inside.t_f > full.t_f  # authority kept costs time
+    # on the last arc, where the margin leaves no schedule to the nest, the fin in reserve is
+    # used: the replan keeps the whole fin rather than fail
+    late = plan.sample([18.0])[0]
+    reserve = replan_surfacing(
+        model, late, plan.arcs, plan.controls, 18.0, final_arc_margin=math.radians(2.0)
+    )
+    assert reserve.success and reserve.method == 'warm' and 'whole fin' in reserve.message
+    assert abs(reserve.controls[-1]) == pytest.approx(model.fin_limit)
+    assert reserve.t_f == pytest.approx(plan.t_f - 18.0, abs=1e-6)
     with pytest.raises(ValueError, match='final_arc_margin'):
         replan_surfacing(model, state, plan.arcs, plan.controls, 10.0, final_arc_margin=1.0)
 

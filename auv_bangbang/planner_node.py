@@ -53,17 +53,18 @@
   :class:`~auv_bangbang.estimation.StateFilter` (an extended Kalman filter on the model each
   replan plans on, odometry noise ``filter_odom_noise``) estimates from the same odometry and
   fins, not from the latest noisy sample; with ``filter_disturbance`` that filter also
-  estimates the disturbance accelerations (a random walk of ``disturbance_walk``) and replans
-  plan on the model plus them, instead of an observer.
+  estimates the disturbance accelerations (a random walk of ``disturbance_walk``) and the
+  water current (``current_walk``), and replans plan on the model plus them, in that current,
+  instead of an observer.
 
 The solve runs in a worker process (:mod:`auv_bangbang.planning`), so it does not compete for
-the interpreter lock.  The node spins a single-threaded executor; requests and replans are
-coroutines that await the worker, so odometry, parameter requests and diagnostics keep being
-served meanwhile.  (rclpy's multi-threaded executor kept a core busy re-building its wait set
-and dropped odometry at 40 messages/s.)  Requests and replans share one mutually exclusive
-callback group, so they are served one at a time: a request that arrives during a solve waits
-and is answered after it.  A solve that exceeds ``time_budget`` + 30 s is abandoned (the worker
-is restarted) with a reason.
+the interpreter lock; the swarm's integrations run on ``solver_threads`` threads there. The
+node spins a single-threaded executor; requests and replans are coroutines that await the
+worker, so odometry, parameter requests and diagnostics keep being served meanwhile. (rclpy's
+multi-threaded executor kept a core busy re-building its wait set and dropped odometry at 40
+messages/s.) Requests and replans share one mutually exclusive callback group, so they are
+served one at a time: a request that arrives during a solve waits and is answered after it. A
+solve that exceeds ``time_budget`` + 30 s is abandoned (the worker is restarted) with a reason.
 """
 
 from __future__ import annotations

@@ -234,11 +234,11 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
         observer = ConstantsEstimator(_nominal(setup), setup.estimator_window)
     state_filter = None
     if setup.guidance == 'replan_kalman':
-        state_filter = StateFilter(
+        state_filter = StateFilter.offset_free(
             _nominal(setup),
-            noise=setup.sensor.state_noise(),
-            disturbance_noise=(setup.disturbance_walk,) * 3,
-            current_noise=setup.current_walk or None,
+            setup.sensor.state_noise(),
+            setup.disturbance_walk,
+            setup.current_walk,
         )
     elif replanning and setup.state_filter:
         state_filter = StateFilter(_nominal(setup), noise=setup.sensor.state_noise())
@@ -262,9 +262,7 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
             if observer is not None:
                 request = with_estimate(request, observer.estimate())
             if state_filter is not None and state_filter.n_disturbance:
-                request = with_estimate(
-                    request, state_filter.disturbance, current=state_filter.current
-                )
+                request = with_estimate(request, *state_filter.offsets())
             elif state_filter is not None:  # filter on from now with what the replan assumes
                 state_filter.set_model(request_model(request))
             new = solve_replan(

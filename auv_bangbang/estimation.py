@@ -400,6 +400,26 @@ class StateFilter(FinPairing):
     def _carried(self) -> slice:  # the current's
         return slice(6 + self.n_disturbance, 6 + self._extra)
 
+    @classmethod
+    def offset_free(cls, model, noise, disturbance_walk: float, current_walk: float = 0.0):
+        """
+        Return the filter of offset-free replanning (guidance ``replan_kalman``).
+
+        It estimates constant disturbance accelerations (a random walk of ``disturbance_walk``
+        on u', w' and q') and, with ``current_walk`` > 0 (m/s per square-root second), the
+        water current; replans plan on what :meth:`offsets` returns.
+        """
+        return cls(
+            model,
+            noise=noise,
+            disturbance_noise=(disturbance_walk,) * 3,
+            current_noise=current_walk or None,
+        )
+
+    def offsets(self) -> tuple:
+        """Return (:attr:`disturbance`, :attr:`current`): what a replan plans with."""
+        return self.disturbance, self.current
+
     def reset(self) -> None:
         """Forget the estimate and every pending sample."""
         super().reset()

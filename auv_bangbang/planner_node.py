@@ -393,18 +393,16 @@ class PlannerNode(Node):
             self.observer = DisturbanceEstimator(self.model, self.params['observer_window'])
         self.state_filter = None
         if self.params['state_filter'] or self.params['filter_disturbance']:
-            sensor = SensorModel(noise=tuple(self.params['filter_odom_noise']))
-            walk = self.params['disturbance_walk']
-            self.state_filter = StateFilter(
-                self.model,
-                noise=sensor.state_noise(),
-                disturbance_noise=(walk,) * 3 if self.params['filter_disturbance'] else None,
-                current_noise=(
-                    (self.params['current_walk'] or None)
-                    if self.params['filter_disturbance']
-                    else None
-                ),
-            )
+            noise = SensorModel(noise=tuple(self.params['filter_odom_noise'])).state_noise()
+            if self.params['filter_disturbance']:
+                self.state_filter = StateFilter.offset_free(
+                    self.model,
+                    noise,
+                    self.params['disturbance_walk'],
+                    self.params['current_walk'],
+                )
+            else:
+                self.state_filter = StateFilter(self.model, noise=noise)
         if self.observer is not None or self.state_filter is not None:
             if self.params['observer_fin_source'] == 'joint_states':
                 self.create_subscription(
@@ -750,8 +748,8 @@ class PlannerNode(Node):
         estimate = None if self.observer is None else self.observer.estimate()
         current = None
         if self.state_filter is not None and self.state_filter.n_disturbance:
-            estimate, current = self.state_filter.disturbance, self.state_filter.current
-        base = with_estimate(base, estimate, current=current)
+            estimate, current = self.state_filter.offsets()
+        base = with_estimate(base, estimate, current)
         if self.state_filter is not None and not self.state_filter.n_disturbance:
             self.state_filter.set_model(request_model(base))  # filter on with the replan's model
         job = ReplanRequest(

@@ -9,8 +9,8 @@ The swarm state (:class:`SwarmState`) is kept apart from the update rules
 * Velocity and position updates: Eq. 1-2.
 * Per-particle inertia weight, Eq. 3: ``w_i = 1 / (1 + exp(-alpha F(pbest_i)))``
   with ``alpha = 1 / F(gbest)``.
-* Stop when the global best cost changed less than ``stall_tol`` over the last
-  ``stall_iterations`` iterations, at ``max_iterations``, or when the callback
+* Stop when the global best cost changed less than ``stall_tol + stall_rtol * |best|`` over
+  the last ``stall_iterations`` iterations, at ``max_iterations``, or when the callback
   returns True.
 
 With ``ceiling_objective`` the objective is called as ``objective(positions, ceiling)``,
@@ -128,6 +128,7 @@ def ipso_minimize(
     max_iterations: int = 200,
     stall_tol: float = 1e-4,
     stall_iterations: int = 10,
+    stall_rtol: float = 0.0,
     velocity_clamp: float = 0.2,
     initial_positions: Optional[np.ndarray] = None,
     rng=None,
@@ -164,6 +165,8 @@ def ipso_minimize(
         raise ValueError(f'ipso: n_particles must be >= 2, got {n_particles}')
     if max_iterations < 1 or stall_iterations < 1:
         raise ValueError('ipso: max_iterations and stall_iterations must be >= 1')
+    if not (stall_tol >= 0 and 0 <= stall_rtol < 1):
+        raise ValueError('ipso: stall_tol must be >= 0 and stall_rtol in [0, 1)')
     if not (c1 >= 0 and c2 >= 0 and velocity_clamp > 0):
         raise ValueError('ipso: c1, c2 must be >= 0 and velocity_clamp > 0')
     rng = as_generator(rng)
@@ -224,11 +227,11 @@ def ipso_minimize(
         if (
             len(history) > stall_iterations
             and np.isfinite(state.gbest_cost)
-            and history[-1 - stall_iterations] - history[-1] < stall_tol
+            and history[-1 - stall_iterations] - history[-1]
+            < stall_tol + stall_rtol * abs(history[-1])
         ):
-            message = (
-                f'best cost changed less than {stall_tol:g} over {stall_iterations} iterations'
-            )
+            tolerance = f'{stall_tol:g}' + (f' + {stall_rtol:g} |best|' if stall_rtol else '')
+            message = f'best cost changed less than {tolerance} over {stall_iterations} iterations'
             break
     return IPSOResult(
         x=state.gbest_position.copy(),

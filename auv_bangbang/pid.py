@@ -54,6 +54,7 @@ __all__ = [
     'tracking_cost',
     'tune_pid',
     'choose_controller',
+    'CONTROLLER_SWARM',
 ]
 
 #: The paper's gains (Kp, Ki, Kd) for the paper model.
@@ -485,6 +486,9 @@ def tune_pid(
     max_iterations: int = 100,
     stall_tol: float = 1e-9,
     stall_iterations: int = 15,
+    stall_rtol: float = 0.0,
+    polish_ftol: float = 1e-4,
+    polish_eps: float = 1e-4,
     control_period: float = 0.05,
     step: float = 0.005,
     derivative_tau: float = 0.0,
@@ -503,7 +507,10 @@ def tune_pid(
     much: five times cheaper than ``step``, and on ``paper`` the same ISE within the spread
     between seeds; where its best ISE differs from the one at ``step`` by more than 5 % (a stiff
     loop, as on ``remus100``) the swarm runs again at ``step``.  SLSQP and the reported ISE use
-    ``step``.  The default (None) tunes at ``step`` throughout.
+    ``step``.  The default (None) tunes at ``step`` throughout.  The swarm stops when its best
+    ISE fell by less than ``stall_tol + stall_rtol * ISE`` (rad^2 s) over ``stall_iterations``.
+    SLSQP then polishes on the gains scaled to the box: ``polish_ftol`` is relative to the
+    swarm's ISE, ``polish_eps`` the finite-difference step as a fraction of the box.
     """
     lower = np.array([b[0] for b in bounds], dtype=float)
     upper = np.array([b[1] for b in bounds], dtype=float)
@@ -545,6 +552,7 @@ def tune_pid(
             max_iterations=max_iterations,
             stall_tol=stall_tol,
             stall_iterations=stall_iterations,
+            stall_rtol=stall_rtol,
             rng=generator,
             ceiling_objective=True,  # a run stops once it is worse than its particle's best
         )
@@ -559,19 +567,26 @@ def tune_pid(
             swarm = run_swarm(step)
             swarm_step_used = step
     scale = upper - lower
+    # SLSQP on the gains scaled to [0, 1] (the box is 1000 wide) and on the ISE relative to the
+    # swarm's best, so that ``polish_ftol`` is relative.  Where the fin saturates (a relay at
+    # these gains) the ISE is rough at every scale: on remus100 a change of 1e-4 in each gain
+    # moves it by 15-65 % (medians), so a finite-difference gradient means something only where
+    # the loop is smooth (paper, feedforward_pid: 4 % for a change of 0.1).  A step of 1e-4 of
+    # the box and a relative ftol stop SLSQP within a few iterations where it is not
+    unit = float(swarm.fun) if np.isfinite(swarm.fun) and swarm.fun > 0 else 1.0
 
-    def scaled(z):  # SLSQP on gains scaled to [0, 1]: the box is 1000 wide
-        return float(objective((lower + z * scale)[None, :])[0])
+    def scaled(z):
+        return float(objective((lower + z * scale)[None, :])[0]) / unit
 
     local = minimize(
         scaled,
         (swarm.x - lower) / scale,
         method='SLSQP',
         bounds=[(0.0, 1.0)] * 3,
-        options={'maxiter': 100, 'ftol': 1e-12, 'eps': 1e-7},
+        options={'maxiter': 100, 'ftol': polish_ftol, 'eps': polish_eps},
     )
     best = lower + np.clip(local.x, 0.0, 1.0) * scale
-    best_ise = scaled(np.clip(local.x, 0.0, 1.0))
+    best_ise = scaled(np.clip(local.x, 0.0, 1.0)) * unit
     if not best_ise <= swarm.fun:  # SLSQP never makes it worse
         best, best_ise = swarm.x, float(swarm.fun)
     ise, worst = tracking_cost(model, reference, best[None, :], **kwargs)
@@ -594,6 +609,16 @@ def tune_pid(
     )
 
 
+#: The swarm :func:`choose_controller` tunes each variant with (keyword arguments of
+#: :func:`tune_pid`).
+CONTROLLER_SWARM = {
+    'n_particles': 15,
+    'max_iterations': 30,
+    'stall_iterations': 6,
+    'stall_rtol': 0.01,
+}
+
+
 def choose_controller(
     model,
     reference: Reference,
@@ -603,16 +628,25 @@ def choose_controller(
     seed=0,
     control_period: float = 0.05,
     delayed: bool = False,
-    max_iterations: int = 60,
+    swarm: Optional[dict] = None,
+    miss_tolerance: float = 0.25,
 ) -> PIDTuningResult:
     """
     Tune every controller variant and keep the best.
 
     Tune every mode in ``modes``, with and without the plan's pitch rate in the derivative, and
-    keep the one whose simulated closed loop surfaces closest to the plan's final pitch and time
-    (``miss`` = |pitch error| deg + 10 |time error| / t_f; ties: the lower ISE).  The result is
+    keep the one that tracks the plan best (the lowest ISE) among those whose simulated closed
+    loop surfaces about as close to the plan's final pitch and time as the closest one
+    (``miss`` = |pitch error| deg + 10 |time error| / t_f, within ``miss_tolerance`` of the
+    smallest: a quarter of a degree, or 2.5 % of t_f, tells no variant apart).  The result is
     the winner's :class:`PIDTuningResult` with ``miss`` and ``candidates`` (mode, rate, miss, ISE).
+    Each variant is tuned with :data:`CONTROLLER_SWARM`, updated by ``swarm`` (keyword
+    arguments of :func:`tune_pid`): a smaller swarm than the paper's (15 particles, not 30)
+    that stops once its best ISE fell by less than 1 % in 6 iterations.  On the demo's plans the
+    winners' ISE is the same as with the paper's swarm within the spread between seeds, in a
+    fifth of the closed-loop runs.
     """
+    options = {**CONTROLLER_SWARM, **(swarm or {})}
     target_pitch = math.degrees(float(reference.pitch[-1]))
     t_f = reference.final_time
 
@@ -626,7 +660,7 @@ def choose_controller(
             control_period=control_period,
             delayed=delayed,
             reference_rate=rate,
-            max_iterations=max_iterations,
+            **options,
         )
         run = simulate_tracking(
             model,
@@ -652,7 +686,10 @@ def choose_controller(
     variants = [(mode, rate) for mode in modes for rate in (True, False)]
     with ThreadPoolExecutor(max_workers=max(1, min(len(variants), os.cpu_count() or 1))) as pool:
         candidates = list(pool.map(lambda v: candidate(*v), variants))
-    miss, _, best = min(candidates, key=lambda c: (c[0], c[1]))
+    closest = min(c[0] for c in candidates)
+    miss, _, best = min(
+        (c for c in candidates if c[0] <= closest + miss_tolerance), key=lambda c: (c[1], c[0])
+    )
     best.miss = miss
     best.candidates = [(c[2].mode, c[2].reference_rate, c[0], c[1]) for c in candidates]
     return best

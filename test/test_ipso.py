@@ -87,6 +87,24 @@ def test_stall_rule_and_callback_stop():
     assert res.nit == 3 and 'callback' in res.message
 
 
+def test_a_relative_stall_tolerance_scales_with_the_cost():
+    # the same landscape a million times smaller: an absolute tolerance never stalls on it,
+    # a relative one stops it after the same iterations as the unscaled one
+    def scaled(x):
+        return 1e-6 * (1.0 + sphere(x))
+
+    def unscaled(x):
+        return 1.0 + sphere(x)
+
+    options = {'rng': 3, 'stall_iterations': 5, 'max_iterations': 200}
+    absolute = ipso_minimize(scaled, [-1, -1], [1, 1], stall_tol=1e-3, **options)
+    relative = ipso_minimize(scaled, [-1, -1], [1, 1], stall_tol=0.0, stall_rtol=1e-3, **options)
+    reference = ipso_minimize(unscaled, [-1, -1], [1, 1], stall_tol=1e-3, **options)
+    assert absolute.nit == 5  # 1e-3 absolute is far above every change of the small cost
+    assert relative.nit == reference.nit > 5 and 'best|' in relative.message
+    assert np.array_equal(relative.x, reference.x)
+
+
 def test_non_finite_costs_are_never_best():
     def f(x):
         out = sphere(x)
@@ -103,6 +121,8 @@ def test_non_finite_costs_are_never_best():
         {'lower': [0, 1], 'upper': [1, 0]},
         {'lower': [0], 'upper': [1, 2]},
         {'lower': [0, 0], 'upper': [1, 1], 'n_particles': 1},
+        {'lower': [0, 0], 'upper': [1, 1], 'stall_rtol': 1.0},
+        {'lower': [0, 0], 'upper': [1, 1], 'stall_tol': -1.0},
     ],
 )
 def test_bad_arguments_raise(kwargs):

@@ -6,6 +6,7 @@ import math
 from auv_bangbang.auv_models import make_model, surfacing_problem, SURFACING_SEARCH
 from auv_bangbang.cli import main as cli_main
 from auv_bangbang.pid import (
+    choose_controller,
     PAPER_GAINS,
     PitchPID,
     Reference,
@@ -78,6 +79,33 @@ def test_tuning_beats_the_start_and_the_paper_gains_and_is_reproducible(paper_pl
     assert all(-1000.0 <= g <= 0.0 for g in tuned.x)
     again = tune_pid(model, reference, seed=4, max_iterations=40)
     assert again.gains == tuned.gains and again.ise == tuned.ise
+
+
+def test_choose_controller_keeps_the_best_tracking_of_the_closest_arrivals(paper_plan):
+    model, reference, result = paper_plan
+    chosen = choose_controller(model, reference, seed=0)
+    variants = {(mode, rate) for mode, rate, _, _ in chosen.candidates}
+    assert variants == {(m, r) for m in ('pid', 'feedforward_pid') for r in (True, False)}
+    closest = min(miss for _, _, miss, _ in chosen.candidates)
+    near = [ise for _, _, miss, ise in chosen.candidates if miss <= closest + 0.25]
+    assert chosen.miss <= closest + 0.25 and chosen.ise == min(near)
+    # without the pitch rate the loops arrive a quarter degree or more off on this plan
+    assert chosen.reference_rate and len(near) < len(chosen.candidates)
+    # the winner surfaces with the plan's pitch and time (miss: deg + 10 x relative time)
+    assert chosen.success and chosen.miss < 0.05
+    run = simulate_tracking(
+        model,
+        reference,
+        chosen.x,
+        mode=chosen.mode,
+        reference_rate=chosen.reference_rate,
+        extra_time=10.0,
+    )
+    when, state = run.surfacing()
+    assert when == pytest.approx(result.t_f, rel=0.005)
+    assert math.degrees(state[3]) == pytest.approx(10.0, abs=0.05)
+    # far better than the paper's gains on the same plan (1.67e-6 rad^2 s)
+    assert chosen.ise < 0.2 * tracking_cost(model, reference, np.array([PAPER_GAINS]))[0][0]
 
 
 def test_a_run_stops_once_its_ise_exceeds_its_ceiling(paper_plan):

@@ -65,7 +65,8 @@ class CampaignConfig:
     their replans start from the Kalman-filtered odometry (``MissionSetup.state_filter``);
     ``max_pitch_deg``: |pitch| bound of every plan and of the truth optimum (0: none);
     ``final_arc_margin_deg``: replans plan their last arc this far inside the fin limit
-    (``MissionSetup.final_arc_margin_deg``; None: the model's default).
+    (``MissionSetup.final_arc_margin_deg``; None: the model's default);
+    ``attribute_disturbance``: ``MissionSetup.attribute_disturbance``.
     """
 
     model: str = 'paper'
@@ -85,6 +86,7 @@ class CampaignConfig:
     state_filter: bool = False
     max_pitch_deg: float = 0.0
     final_arc_margin_deg: Optional[float] = None
+    attribute_disturbance: bool = True
 
     def __post_init__(self):
         from .auv_models import MODELS
@@ -216,6 +218,7 @@ def prepare_setup(config: CampaignConfig, seed: int = 0) -> tuple:
         state_filter=config.state_filter,
         max_pitch_deg=config.max_pitch_deg,
         final_arc_margin_deg=config.final_arc_margin_deg,
+        attribute_disturbance=config.attribute_disturbance,
     )
     nominal = truth_model(base)
     plan = solve_surfacing(planner_request(base, nominal.start))
@@ -394,6 +397,7 @@ def run_campaign(
             'state_filter': config.state_filter,
             'max_pitch_deg': config.max_pitch_deg,
             'final_arc_margin_deg': config.final_arc_margin_deg,
+            'attribute_disturbance': config.attribute_disturbance,
         },
         tuning=tuning,
         wall_time=time.perf_counter() - started,

@@ -257,6 +257,17 @@ def _add_state_filter(parser) -> None:
     )
 
 
+def _add_attribution(parser) -> None:
+    parser.add_argument(
+        '--attribute-disturbance',
+        default='on',
+        choices=['on', 'off'],
+        help="replan_kalman's replans explain the filter's disturbance by changes of the "
+        "model's uncertain constants, so the fin's share turns with the fin (default on; off: "
+        'plan it as a constant acceleration)',
+    )
+
+
 def _demo_guidance(args) -> dict:
     """Return planner_node parameters of the demo's guidance."""
     max_pitch = _max_pitch(args)
@@ -277,6 +288,7 @@ def _demo_guidance(args) -> dict:
         'constants_estimator': args.guidance == 'replan_estimator',
         'state_filter': args.guidance == 'replan_kalman' or args.state_filter == 'on',
         'filter_disturbance': args.guidance == 'replan_kalman',
+        'attribute_disturbance': args.attribute_disturbance == 'on',
     }
 
 
@@ -477,6 +489,7 @@ def _cmd_montecarlo(args) -> int:
         state_filter=args.state_filter == 'on',
         max_pitch_deg=_max_pitch(args) or 0.0,
         final_arc_margin_deg=None if args.final_arc_margin_deg < 0 else args.final_arc_margin_deg,
+        attribute_disturbance=args.attribute_disturbance == 'on',
     )
     bar = None
     if not args.quiet:
@@ -668,6 +681,7 @@ def build_parser() -> argparse.ArgumentParser:
         'disturbance, in the water current, the filter estimates',
     )
     _add_state_filter(demo)
+    _add_attribution(demo)
     demo.add_argument(
         '--replan-period', type=float, default=2.0, help='s of mission time (default 2)'
     )
@@ -758,6 +772,7 @@ def build_parser() -> argparse.ArgumentParser:
         'current, the filter estimates)',
     )
     _add_state_filter(mc)
+    _add_attribution(mc)
     mc.add_argument(
         '--replan-period',
         type=float,

@@ -46,6 +46,7 @@ from .planning import (
     solve_surfacing,
     SurfacingRequest,
     with_estimate,
+    with_filter_estimate,
 )
 from .replanning import fallback_options, final_arc_margin_deg, RecedingHorizon
 from .tracking import PitchTracker, TrackerSettings
@@ -77,7 +78,10 @@ class MissionSetup:
     replans start from the filtered odometry (always with ``replan_kalman``);
     ``disturbance_walk`` (m/s^2, m/s^2, rad/s^2 per square-root second): how fast
     ``replan_kalman``'s disturbance may change; ``current_walk`` (m/s per square-root second):
-    the same for the water current it estimates (replans plan in it; 0: none estimated).
+    the same for the water current it estimates (replans plan in it; 0: none estimated);
+    ``attribute_disturbance``: ``replan_kalman``'s replans explain the estimated disturbance by
+    changes of the uncertain constants (:func:`~auv_bangbang.planning.attribute_disturbance`)
+    instead of planning it as a constant acceleration.
     """
 
     model: str = 'paper'
@@ -107,6 +111,7 @@ class MissionSetup:
     state_filter: bool = False
     disturbance_walk: float = 0.01
     current_walk: float = 1e-2
+    attribute_disturbance: bool = True
 
     def __post_init__(self):
         if self.guidance not in GUIDANCE:
@@ -262,7 +267,7 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
             if observer is not None:
                 request = with_estimate(request, observer.estimate())
             if state_filter is not None and state_filter.n_disturbance:
-                request = with_estimate(request, *state_filter.offsets())
+                request = with_filter_estimate(request, state_filter, setup.attribute_disturbance)
             elif state_filter is not None:  # filter on from now with what the replan assumes
                 state_filter.set_model(request_model(request))
             new = solve_replan(

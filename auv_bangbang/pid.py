@@ -50,6 +50,7 @@ __all__ = [
     'Reference',
     'TrackingRun',
     'PIDTuningResult',
+    'held_fin',
     'simulate_tracking',
     'tracking_cost',
     'tune_pid',
@@ -204,6 +205,34 @@ class Reference:
         idx = np.searchsorted(self.switch_times, np.asarray(t, dtype=float), side='right') - 1
         return self.fins[np.clip(idx, 0, self.fins.size - 1)]
 
+    def fin_held(self, t, period: float) -> np.ndarray:
+        """Return the schedule's mean fin (rad) over [t, t + period] (:func:`held_fin`)."""
+        return held_fin(self.switch_times, self.fins, t, period)
+
+
+def held_fin(starts, fins, t, period: float) -> np.ndarray:
+    """
+    Return the mean of a fin schedule over each hold [t, t + period] (rad).
+
+    The schedule holds ``fins[i]`` from ``starts[i]`` (s; the first fin also before it).  A fin
+    command is held for a control period, so a switch inside a period is best commanded as the
+    fin with the same impulse over it: sampling the schedule at ``t`` instead delays every switch
+    by up to one period (half of one on average).  Within one step the fin itself is returned.
+    """
+    starts = np.asarray(starts, dtype=float)
+    fins = np.asarray(fins, dtype=float)
+    t = np.asarray(t, dtype=float)
+    cumulative = np.concatenate([[0.0], np.cumsum(fins[:-1] * np.diff(starts))])
+
+    def step(x):
+        return np.clip(np.searchsorted(starts, x, side='right') - 1, 0, fins.size - 1)
+
+    first, last = step(t), step(t + period)
+    integral_start = cumulative[first] + fins[first] * (t - starts[first])
+    integral_end = cumulative[last] + fins[last] * (t + period - starts[last])
+    mean = (integral_end - integral_start) / period
+    return np.where(first == last, fins[first], mean)
+
 
 def _closed_loop(
     rhs,
@@ -319,7 +348,7 @@ def _grid(reference: Reference, period: float, extra_time: float):
     return (
         t,
         np.ascontiguousarray(reference.pitch_at(t)),
-        np.ascontiguousarray(reference.fin_at(t), dtype=float),
+        np.ascontiguousarray(reference.fin_held(t, period), dtype=float),
         n_plan,
     )
 

@@ -81,6 +81,13 @@ PID_PARAMS = (
     ),
     Param('control_rate', 20.0, 'Fin command rate (Hz of ROS time).', 1.0, 500.0),
     Param(
+        'average_feedforward',
+        True,
+        "Feed forward the fin schedule's mean over the next 1/control_rate s (a switch inside "
+        'a period gets its impulse), instead of its value at the command instant (every switch '
+        'up to one period late).',
+    ),
+    Param(
         'control_on_odometry',
         False,
         'Command the fin on every odometry message, at its stamp, instead of '
@@ -114,6 +121,7 @@ TRACKER_FIELDS = (
     'fin_limit_deg',
     'idle_fin_deg',
     'control_rate',
+    'average_feedforward',
     'odom_timeout',
     'surface_depth',
 )

@@ -55,7 +55,10 @@
   fins, not from the latest noisy sample; with ``filter_disturbance`` that filter also
   estimates the disturbance accelerations (a random walk of ``disturbance_walk``) and the
   water current (``current_walk``), and replans plan on the model plus them, in that current,
-  instead of an observer.
+  instead of an observer; with ``attribute_disturbance`` (the default) the disturbance is first
+  explained by changes of the model's uncertain constants
+  (:func:`~auv_bangbang.planning.attribute_disturbance`; in the diagnostics'
+  ``estimated_constants``).
 
 The solve runs in a worker process (:mod:`auv_bangbang.planning`), so it does not compete for
 the interpreter lock; the swarm's integrations run on ``solver_threads`` threads there. The
@@ -97,6 +100,7 @@ from .planning import (
     request_model,
     SurfacingRequest,
     with_estimate,
+    with_filter_estimate,
 )
 from .replanning import fallback_options, final_arc_margin_deg, RecedingHorizon
 from .ros_common import (
@@ -205,6 +209,14 @@ PLANNER_PARAMS = MODEL_PARAMS + (
         'in it; 0 = no current estimate.',
         0.0,
         1.0,
+        read_only=True,
+    ),
+    Param(
+        'attribute_disturbance',
+        True,
+        "With filter_disturbance replans explain the filter's disturbance by changes of the "
+        "model's uncertain constants at the filter's state and fin (so the fin's share turns "
+        'with the fin), instead of planning it as a constant acceleration.',
         read_only=True,
     ),
     Param(
@@ -745,11 +757,16 @@ class PlannerNode(Node):
             start=tuple(float(v) for v in x0),
             options=fallback_options(self.plan_job.options, self.horizon.period),
         )
-        estimate = None if self.observer is None else self.observer.estimate()
-        current = None
-        if self.state_filter is not None and self.state_filter.n_disturbance:
-            estimate, current = self.state_filter.offsets()
-        base = with_estimate(base, estimate, current)
+        filtering = self.state_filter is not None and self.state_filter.n_disturbance
+        if filtering:
+            base = with_filter_estimate(
+                base, self.state_filter, self.params['attribute_disturbance']
+            )
+        else:
+            base = with_estimate(base, None if self.observer is None else self.observer.estimate())
+        # what the model misses, as estimated (before any share of it goes to the constants)
+        seen = self.state_filter.disturbance if filtering else None
+        disturbance = list(base.disturbance) if seen is None else [float(v) for v in seen]
         if self.state_filter is not None and not self.state_filter.n_disturbance:
             self.state_filter.set_model(request_model(base))  # filter on with the replan's model
         job = ReplanRequest(
@@ -769,7 +786,8 @@ class PlannerNode(Node):
             'start_state': x0,
             'start_filtered': self.state_filter is not None and self.state_filter.x is not None,
             'model': self.model.name,
-            'disturbance': list(base.disturbance),
+            'disturbance': disturbance,
+            'planned_disturbance': list(base.disturbance),
             'current': list(base.current),
             'estimated_constants': [e for e in base.constants if e not in self.constants],
         }

@@ -28,6 +28,8 @@ __all__ = [
     'solve_surfacing',
     'solve_replan',
     'with_estimate',
+    'with_filter_estimate',
+    'attribute_disturbance',
     'PlanWorker',
 ]
 
@@ -355,3 +357,80 @@ class PlanWorker:
                     process.kill()
         self._pool.shutdown(wait=True, cancel_futures=True)
         self._pool = None
+
+
+_SENSITIVITIES: dict = {}
+
+
+def _constant_sensitivities(request: SurfacingRequest):
+    """Return (names, model, perturbed models): the uncertain constants, each 1e-3 larger."""
+    key = (request.model, tuple(request.constants), request.fin_limit)
+    if key not in _SENSITIVITIES:
+        plain = replace(request, current=(0.0, 0.0), disturbance=(0.0, 0.0, 0.0))
+        model = _model(plain)
+        names = model.uncertain_constants()
+        perturbed = [
+            model.with_constants([f'{name}*{1.0 + _SENSITIVITY_STEP!r}']) for name in names
+        ]
+        while len(_SENSITIVITIES) >= 4:
+            _SENSITIVITIES.pop(next(iter(_SENSITIVITIES)))
+        _SENSITIVITIES[key] = (names, model, perturbed)
+    return _SENSITIVITIES[key]
+
+
+_SENSITIVITY_STEP = 1e-3
+#: The largest relative change :func:`attribute_disturbance` gives one constant.
+MAX_ATTRIBUTED_CHANGE = 0.5
+
+
+def attribute_disturbance(request: SurfacingRequest, state, fin: float) -> SurfacingRequest:
+    """
+    Return ``request`` with its disturbance explained by changes of the uncertain constants.
+
+    A filter sees the model's error as one disturbance [u', w', q'] (SI) at the state it flies
+    (``state`` [u, w, q, theta, x, z], ``fin`` rad); planned as a constant acceleration it
+    keeps its sign when the fin changes, where the part due to the fin's own coefficients
+    flips.  Here it is split over the model's uncertain constants
+    (:meth:`~auv_bangbang.auv_models.AUVModel.uncertain_constants`): the smallest relative
+    changes (least squares, each at most :data:`MAX_ATTRIBUTED_CHANGE`) whose model has that
+    error at ``state`` and ``fin`` (the Bayesian estimate when every constant is equally
+    uncertain and the disturbance known).  They are appended to the request's constants;
+    what they leave unexplained stays its disturbance.
+    """
+    d = np.asarray(request.disturbance, dtype=float)
+    x = np.asarray(state, dtype=float)[:6]
+    if not (np.any(d) and np.all(np.isfinite(d)) and np.all(np.isfinite(x)) and np.isfinite(fin)):
+        return request
+    names, model, perturbed = _constant_sensitivities(request)
+    base = model.dynamics(x[None, :], float(fin))[0][:3]
+    jacobian = np.column_stack(
+        [(m.dynamics(x[None, :], float(fin))[0][:3] - base) / _SENSITIVITY_STEP for m in perturbed]
+    )  # (3, constants): [u', w', q'] per unit relative change
+    if not np.all(np.isfinite(jacobian)) or not np.any(jacobian):
+        return request
+    change = np.linalg.lstsq(jacobian, d, rcond=None)[0]
+    change = np.clip(change, -MAX_ATTRIBUTED_CHANGE, MAX_ATTRIBUTED_CHANGE)
+    residual = d - jacobian @ change
+    entries = tuple(
+        f'{name}*{1.0 + float(c)!r}' for name, c in zip(names, change) if float(c) != 0.0
+    )
+    return replace(
+        request,
+        constants=tuple(request.constants) + entries,
+        disturbance=tuple(float(v) for v in residual),
+    )
+
+
+def with_filter_estimate(request: SurfacingRequest, state_filter, attribute: bool = True):
+    """
+    Return ``request`` planned on what an offset-free filter estimated.
+
+    The disturbance and the water current of ``state_filter``
+    (:meth:`~auv_bangbang.estimation.StateFilter.offsets`); with ``attribute`` the disturbance
+    explained by the uncertain constants at the filter's state and fin
+    (:func:`attribute_disturbance`).
+    """
+    request = with_estimate(request, *state_filter.offsets())
+    if attribute and state_filter.x is not None:
+        request = attribute_disturbance(request, state_filter.x[:6], state_filter.fin)
+    return request

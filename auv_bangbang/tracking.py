@@ -15,7 +15,7 @@ from typing import Optional
 
 import numpy as np
 
-from .pid import MODES, PitchPID
+from .pid import held_fin, MODES, PitchPID
 
 
 __all__ = ['TrackerSettings', 'PitchTracker']
@@ -36,6 +36,7 @@ class TrackerSettings:
     control_rate: float = 20.0
     odom_timeout: float = 0.5
     surface_depth: float = 0.0
+    average_feedforward: bool = True  # the schedule's mean over the hold, not its value now
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -147,7 +148,10 @@ class PitchTracker:
         feedforward = 0.0
         if s.mode != 'pid':
             _, starts, fins = schedule
-            feedforward = float(fins[max(0, np.searchsorted(starts, tau, side='right') - 1)])
+            if s.average_feedforward:  # the fin with the schedule's impulse over the hold
+                feedforward = float(held_fin(starts, fins, tau, 1.0 / s.control_rate))
+            else:
+                feedforward = float(fins[max(0, np.searchsorted(starts, tau, side='right') - 1)])
         if s.mode == 'feedforward':
             limit = math.radians(s.fin_limit_deg)
             return min(max(feedforward, -limit), limit), 'tracking'

@@ -64,6 +64,7 @@ pid_node:
     fin_limit_deg: 7.0
     idle_fin_deg: 0.0
     control_rate: 20.0        # Hz
+    average_feedforward: true  # feed forward the schedule's mean over each 1/control_rate hold
     odom_timeout: 0.5         # s
     control_on_odometry: false  # true with sim_node lockstep: command on each odometry message
     surface_depth: 0.0        # m

@@ -1,9 +1,11 @@
 """The disturbance observer, the constants estimator, the state filter: what the model misses."""
 
+from dataclasses import replace
 import math
 
 from auv_bangbang.auv_models import make_model
 from auv_bangbang.estimation import ConstantsEstimator, DisturbanceEstimator, StateFilter
+from auv_bangbang.planning import attribute_disturbance, request_model, SurfacingRequest
 from auv_bangbang.vehicle import DEFAULT_NOISE, SensorModel, TruthSimulator
 import numpy as np
 import pytest
@@ -262,3 +264,39 @@ def test_the_state_filter_restarts_after_a_gap_and_refuses_bad_settings():
         StateFilter(model, kinematic_noise=(0.1, 0.1))
     with pytest.raises(ValueError, match='disturbance_noise'):
         StateFilter(model, disturbance_noise=(math.inf, 0.1, 0.1))
+
+
+def test_a_disturbance_attributed_to_the_constants_turns_with_the_fin():
+    # REMUS with 10 % less fin moment, climbing at 40 deg with the fin at -7 deg: the filter sees
+    # a pitch deceleration.  Planned as a constant acceleration it keeps its sign when the fin
+    # goes to +7 deg, where the truth's error turns; explained by the uncertain constants it
+    # turns with the fin, and the prediction there is twice as good
+    nominal = make_model('remus100')
+    truth = nominal.with_constants(['M_uud*0.9'])
+    x = np.array([1.5117, -0.0018, -0.0967, 0.6948, 36.36, 26.54])  # the nominal plan at 30 s
+
+    def accelerations(model, fin):
+        return model.dynamics(x[None, :], math.radians(fin))[0][:3]
+
+    d = accelerations(truth, -7.0) - accelerations(nominal, -7.0)
+    request = SurfacingRequest(
+        model='remus100',
+        constants=(),
+        fin_limit=math.radians(7.0),
+        start=tuple(x),
+        pitch_deg=10.0,
+        disturbance=tuple(d),
+    )
+    attributed = attribute_disturbance(request, x, math.radians(-7.0))
+    model = request_model(replace(attributed, disturbance=(0.0, 0.0, 0.0)))
+    explained = accelerations(model, -7.0) + attributed.disturbance
+    np.testing.assert_allclose(explained, accelerations(truth, -7.0), atol=1e-3 * abs(d[2]))
+    factors = dict(entry.split('*') for entry in attributed.constants)
+    assert float(factors['M_uud']) < 0.97  # most of it on the fin moment
+    turned = accelerations(model, 7.0) + attributed.disturbance - accelerations(truth, 7.0)
+    constant = accelerations(nominal, 7.0) + d - accelerations(truth, 7.0)
+    assert abs(turned[2]) < 0.6 * abs(constant[2])
+    # nothing to attribute, or a state that is not a number: the request as it was
+    still = replace(request, disturbance=(0.0, 0.0, 0.0))
+    assert attribute_disturbance(still, x, 0.0) == still
+    assert attribute_disturbance(request, np.full(6, np.nan), 0.0) == request

@@ -89,8 +89,9 @@ def test_choose_controller_keeps_the_best_tracking_of_the_closest_arrivals(paper
     closest = min(miss for _, _, miss, _ in chosen.candidates)
     near = [ise for _, _, miss, ise in chosen.candidates if miss <= closest + 0.25]
     assert chosen.miss <= closest + 0.25 and chosen.ise == min(near)
-    # without the pitch rate the loops arrive a quarter degree or more off on this plan
-    assert chosen.reference_rate and len(near) < len(chosen.candidates)
+    # with no tolerance the closest arrival is kept, whatever its tracking
+    closest_only = choose_controller(model, reference, seed=0, miss_tolerance=0.0)
+    assert closest_only.miss == closest
     # the winner surfaces with the plan's pitch and time (miss: deg + 10 x relative time)
     assert chosen.success and chosen.miss < 0.05
     run = simulate_tracking(

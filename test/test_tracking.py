@@ -1,6 +1,10 @@
 """The pid_node controller across replans (no ROS)."""
 
+from dataclasses import replace
+
+from auv_bangbang.pid import held_fin
 from auv_bangbang.tracking import PitchTracker, TrackerSettings
+import numpy as np
 import pytest
 
 
@@ -21,3 +25,36 @@ def test_a_replan_stamped_in_the_past_is_followed_from_its_own_instant_without_a
     # the controller's memory carries over: no kick from a reset integral
     assert tracker.state == 'tracking'
     assert tracker.pid.integral == pytest.approx(integral + 0.05 * tracker.error, rel=1e-6)
+
+
+def _command(tracker, t):
+    tracker.measured(t, 0.0, 20.0)
+    return tracker.control(t)
+
+
+def test_a_switch_inside_a_hold_is_fed_forward_by_its_impulse():
+    settings = TrackerSettings(mode='feedforward', control_rate=20.0)
+    tracker = PitchTracker(settings)
+    tracker.set_plan(0.0, [0.0, 10.0], [0.0, 0.1])
+    tracker.set_schedule(0.0, [0.0, 4.01], [-0.1, 0.1])
+    assert _command(tracker, 3.90) == -0.1  # the whole hold before the switch: the fin itself
+    # the hold [4.00, 4.05] s holds -0.1 for 0.01 s and +0.1 for 0.04 s
+    assert _command(tracker, 4.00) == pytest.approx((0.01 * -0.1 + 0.04 * 0.1) / 0.05)
+    assert _command(tracker, 4.05) == 0.1
+    # sampled at the command instant instead, the switch waits for the next command
+    sampled = PitchTracker(replace(settings, average_feedforward=False))
+    sampled.set_plan(0.0, [0.0, 10.0], [0.0, 0.1])
+    sampled.set_schedule(0.0, [0.0, 4.01], [-0.1, 0.1])
+    assert _command(sampled, 4.00) == -0.1
+
+
+def test_held_fin_is_the_mean_of_the_schedule_over_each_hold():
+    starts, fins = np.array([0.0, 1.0, 1.02, 1.04]), np.array([1.0, -1.0, 0.5, 2.0])
+    t = np.array([-0.5, 0.5, 0.99, 1.0, 1.01])
+    held = held_fin(starts, fins, t, 0.05)
+    # before the first start the first fin holds; a hold over three steps averages them
+    expected = [1.0, 1.0, (0.01 * 1.0 + 0.02 * -1.0 + 0.02 * 0.5) / 0.05]
+    expected += [(0.02 * -1.0 + 0.02 * 0.5 + 0.01 * 2.0) / 0.05]
+    expected += [(0.01 * -1.0 + 0.02 * 0.5 + 0.02 * 2.0) / 0.05]
+    np.testing.assert_allclose(held, expected, rtol=1e-12)
+    assert held[1] == 1.0  # within one step: exactly its fin

@@ -643,8 +643,9 @@ def build_parser() -> argparse.ArgumentParser:
         '--mode',
         default='auto',
         choices=['auto', 'pid', 'feedforward', 'feedforward_pid'],
-        help='pid_node mode; auto (default) tunes pid and feedforward_pid and keeps the one '
-        'whose simulated loop surfaces closest to the target',
+        help='pid_node mode; auto (default) tunes pid and feedforward_pid and, of those whose '
+        'simulated loop surfaces within a quarter degree of the closest, keeps the one that '
+        'tracks best',
     )
     demo.add_argument(
         '--no-tune',

@@ -360,6 +360,9 @@ class PlanWorker:
 
 
 _SENSITIVITIES: dict = {}
+_SENSITIVITY_STEP = 1e-3  # relative change of one constant for its sensitivity
+#: The largest relative change :func:`attribute_disturbance` gives one constant.
+MAX_ATTRIBUTED_CHANGE = 0.5
 
 
 def _constant_sensitivities(request: SurfacingRequest):
@@ -376,11 +379,6 @@ def _constant_sensitivities(request: SurfacingRequest):
             _SENSITIVITIES.pop(next(iter(_SENSITIVITIES)))
         _SENSITIVITIES[key] = (names, model, perturbed)
     return _SENSITIVITIES[key]
-
-
-_SENSITIVITY_STEP = 1e-3
-#: The largest relative change :func:`attribute_disturbance` gives one constant.
-MAX_ATTRIBUTED_CHANGE = 0.5
 
 
 def attribute_disturbance(request: SurfacingRequest, state, fin: float) -> SurfacingRequest:

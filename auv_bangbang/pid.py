@@ -51,6 +51,7 @@ __all__ = [
     'TrackingRun',
     'PIDTuningResult',
     'held_fin',
+    'scheduled_fin',
     'simulate_tracking',
     'tracking_cost',
     'tune_pid',
@@ -202,12 +203,24 @@ class Reference:
         return np.interp(t, self.times, self.pitch)
 
     def fin_at(self, t) -> np.ndarray:
-        idx = np.searchsorted(self.switch_times, np.asarray(t, dtype=float), side='right') - 1
-        return self.fins[np.clip(idx, 0, self.fins.size - 1)]
+        """Return the schedule's fin (rad) at ``t`` (:func:`scheduled_fin`)."""
+        return scheduled_fin(self.switch_times, self.fins, t)
 
     def fin_held(self, t, period: float) -> np.ndarray:
         """Return the schedule's mean fin (rad) over [t, t + period] (:func:`held_fin`)."""
         return held_fin(self.switch_times, self.fins, t, period)
+
+
+def _step_index(starts, t, count: int) -> np.ndarray:
+    return np.clip(np.searchsorted(starts, t, side='right') - 1, 0, count - 1)
+
+
+def scheduled_fin(starts, fins, t) -> np.ndarray:
+    """Return the fin (rad) a schedule holds at ``t`` (``fins[i]`` from ``starts[i]`` s)."""
+    fins = np.asarray(fins, dtype=float)
+    return fins[
+        _step_index(np.asarray(starts, dtype=float), np.asarray(t, dtype=float), fins.size)
+    ]
 
 
 def held_fin(starts, fins, t, period: float) -> np.ndarray:
@@ -224,10 +237,7 @@ def held_fin(starts, fins, t, period: float) -> np.ndarray:
     t = np.asarray(t, dtype=float)
     cumulative = np.concatenate([[0.0], np.cumsum(fins[:-1] * np.diff(starts))])
 
-    def step(x):
-        return np.clip(np.searchsorted(starts, x, side='right') - 1, 0, fins.size - 1)
-
-    first, last = step(t), step(t + period)
+    first, last = _step_index(starts, t, fins.size), _step_index(starts, t + period, fins.size)
     integral_start = cumulative[first] + fins[first] * (t - starts[first])
     integral_end = cumulative[last] + fins[last] * (t + period - starts[last])
     mean = (integral_end - integral_start) / period

@@ -15,7 +15,7 @@ from typing import Optional
 
 import numpy as np
 
-from .pid import held_fin, MODES, PitchPID
+from .pid import held_fin, MODES, PitchPID, scheduled_fin
 
 
 __all__ = ['TrackerSettings', 'PitchTracker']
@@ -151,7 +151,7 @@ class PitchTracker:
             if s.average_feedforward:  # the fin with the schedule's impulse over the hold
                 feedforward = float(held_fin(starts, fins, tau, 1.0 / s.control_rate))
             else:
-                feedforward = float(fins[max(0, np.searchsorted(starts, tau, side='right') - 1)])
+                feedforward = float(scheduled_fin(starts, fins, tau))
         if s.mode == 'feedforward':
             limit = math.radians(s.fin_limit_deg)
             return min(max(feedforward, -limit), limit), 'tracking'

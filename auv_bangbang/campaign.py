@@ -26,6 +26,7 @@ from typing import Callable, Optional, Sequence
 import numpy as np
 
 from .closed_loop import fly_mission, GUIDANCE, MissionSetup, planner_request, truth_model
+from .estimation import estimates_constants
 from .planning import solve_surfacing
 from .tracking import TrackerSettings
 from .vehicle import DEFAULT_NOISE, SensorModel
@@ -66,7 +67,7 @@ class CampaignConfig:
     ``max_pitch_deg``: |pitch| bound of every plan and of the truth optimum (0: none);
     ``final_arc_margin_deg``: replans plan their last arc this far inside the fin limit
     (``MissionSetup.final_arc_margin_deg``; None: the model's default);
-    ``attribute_disturbance``: ``MissionSetup.attribute_disturbance``.
+    ``attribute_disturbance`` and ``estimate_constants``: those of :class:`MissionSetup`.
     """
 
     model: str = 'paper'
@@ -87,6 +88,7 @@ class CampaignConfig:
     max_pitch_deg: float = 0.0
     final_arc_margin_deg: Optional[float] = None
     attribute_disturbance: bool = True
+    estimate_constants: Optional[bool] = None  # None: the model's default
 
     def __post_init__(self):
         from .auv_models import MODELS
@@ -219,6 +221,7 @@ def prepare_setup(config: CampaignConfig, seed: int = 0) -> tuple:
         max_pitch_deg=config.max_pitch_deg,
         final_arc_margin_deg=config.final_arc_margin_deg,
         attribute_disturbance=config.attribute_disturbance,
+        estimate_constants=config.estimate_constants,
     )
     nominal = truth_model(base)
     plan = solve_surfacing(planner_request(base, nominal.start))
@@ -398,6 +401,7 @@ def run_campaign(
             'max_pitch_deg': config.max_pitch_deg,
             'final_arc_margin_deg': config.final_arc_margin_deg,
             'attribute_disturbance': config.attribute_disturbance,
+            'estimate_constants': estimates_constants(config.model, config.estimate_constants),
         },
         tuning=tuning,
         wall_time=time.perf_counter() - started,

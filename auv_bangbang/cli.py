@@ -266,6 +266,14 @@ def _add_attribution(parser) -> None:
         "model's uncertain constants, so the fin's share turns with the fin (default on; off: "
         'plan it as a constant acceleration)',
     )
+    parser.add_argument(
+        '--estimate-constants',
+        default='auto',
+        choices=['auto', 'on', 'off'],
+        help="replan_kalman's filter estimates the model's uncertain constants as states, from "
+        'the whole flight, and replans plan on them (instead of --attribute-disturbance at one '
+        'state; default auto: on for remus100, off for paper)',
+    )
 
 
 def _demo_guidance(args) -> dict:
@@ -289,6 +297,7 @@ def _demo_guidance(args) -> dict:
         'state_filter': args.guidance == 'replan_kalman' or args.state_filter == 'on',
         'filter_disturbance': args.guidance == 'replan_kalman',
         'attribute_disturbance': args.attribute_disturbance == 'on',
+        'estimate_constants': args.estimate_constants,
     }
 
 
@@ -467,6 +476,7 @@ def _campaign_tracker(args):
 
 def _cmd_montecarlo(args) -> int:
     from .campaign import CampaignConfig, PITCH_TOLERANCE_DEG, run_campaign, TIME_TOLERANCE
+    from .estimation import estimates_constants
 
     if args.workers is not None and args.workers < 1:
         raise CliError(f'--workers must be >= 1, got {args.workers}')
@@ -490,6 +500,7 @@ def _cmd_montecarlo(args) -> int:
         max_pitch_deg=_max_pitch(args) or 0.0,
         final_arc_margin_deg=None if args.final_arc_margin_deg < 0 else args.final_arc_margin_deg,
         attribute_disturbance=args.attribute_disturbance == 'on',
+        estimate_constants=estimates_constants(args.model, args.estimate_constants),
     )
     bar = None
     if not args.quiet:

@@ -37,7 +37,12 @@ from typing import Optional
 import numpy as np
 
 from .auv_models import make_model
-from .estimation import ConstantsEstimator, DisturbanceEstimator, StateFilter
+from .estimation import (
+    ConstantsEstimator,
+    DisturbanceEstimator,
+    estimates_constants,
+    StateFilter,
+)
 from .planning import (
     PLANNER_SEARCH,
     ReplanRequest,
@@ -81,7 +86,9 @@ class MissionSetup:
     the same for the water current it estimates (replans plan in it; 0: none estimated);
     ``attribute_disturbance``: ``replan_kalman``'s replans explain the estimated disturbance by
     changes of the uncertain constants (:func:`~auv_bangbang.planning.attribute_disturbance`)
-    instead of planning it as a constant acceleration.
+    instead of planning it as a constant acceleration; ``estimate_constants``: ``replan_kalman``'s
+    filter estimates the uncertain constants as states instead (None: the model's default,
+    :data:`~auv_bangbang.estimation.ESTIMATE_CONSTANTS`).
     """
 
     model: str = 'paper'
@@ -112,6 +119,7 @@ class MissionSetup:
     disturbance_walk: float = 0.01
     current_walk: float = 1e-2
     attribute_disturbance: bool = True
+    estimate_constants: Optional[bool] = None  # None: the model's default
 
     def __post_init__(self):
         if self.guidance not in GUIDANCE:
@@ -244,6 +252,7 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
             setup.sensor.state_noise(),
             setup.disturbance_walk,
             setup.current_walk,
+            estimates_constants(setup.model, setup.estimate_constants),
         )
     elif replanning and setup.state_filter:
         state_filter = StateFilter(_nominal(setup), noise=setup.sensor.state_noise())

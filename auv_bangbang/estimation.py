@@ -30,7 +30,64 @@ import numpy as np
 from .integrate import rk4_steps
 
 
-__all__ = ['FinPairing', 'DisturbanceEstimator', 'ConstantsEstimator', 'StateFilter']
+__all__ = [
+    'FinPairing',
+    'DisturbanceEstimator',
+    'ConstantsEstimator',
+    'StateFilter',
+    'ESTIMATE_CONSTANTS',
+    'constant_sensitivities',
+    'estimates_constants',
+    'perturbed_models',
+]
+
+#: Relative change of one constant for its sensitivity (:func:`constant_sensitivities`).
+SENSITIVITY_STEP = 1e-3
+#: The largest relative change of a constant an estimate reports.
+MAX_CONSTANT_CHANGE = 0.5
+
+
+#: Whether ``replan_kalman``'s filter estimates the uncertain constants, per model, by default.
+#: Measured on Monte-Carlo draws (10 % on every coefficient, currents, default noise): REMUS
+#: succeeds in 98.0 % and 97.5 % of two sets of 200, against 94.0 % and 92.0 % with the
+#: constants attributed at one state; paper in 17 of 50 against 22: its estimate, right at the
+#: state it was made at, predicts a faster climb over the last 10 s than the vehicle flies.
+ESTIMATE_CONSTANTS = {'paper': False, 'remus100': True}
+
+
+def estimates_constants(model_name: str, value=None) -> bool:
+    """
+    Return whether the filter estimates the constants.
+
+    ``value``: True or ``'on'``, False or ``'off'``, None or ``'auto'`` (the model's default,
+    :data:`ESTIMATE_CONSTANTS`).
+    """
+    if value is None or value == 'auto':
+        return ESTIMATE_CONSTANTS.get(model_name, False)
+    if isinstance(value, bool):
+        return value
+    if value in ('on', 'off'):
+        return value == 'on'
+    raise ValueError(f'estimate_constants must be on, off, auto or a bool, got {value!r}')
+
+
+def perturbed_models(model, names) -> list:
+    """Return ``model`` with each constant of ``names`` in turn ``SENSITIVITY_STEP`` larger."""
+    return [model.with_constants([f'{name}*{1.0 + SENSITIVITY_STEP!r}']) for name in names]
+
+
+def constant_sensitivities(model, perturbed, state, fin: float) -> np.ndarray:
+    """
+    Return the sensitivities of [u', w', q'] to relative changes of the constants, (3, n).
+
+    ``perturbed``: :func:`perturbed_models` of ``model``; at ``state`` [u, w, q, theta, x, z]
+    and ``fin`` (rad), per unit relative change (SI).
+    """
+    x = np.asarray(state, dtype=float)[None, :6]
+    base = model.dynamics(x, float(fin))[0][:3]
+    return np.column_stack(
+        [(m.dynamics(x, float(fin))[0][:3] - base) / SENSITIVITY_STEP for m in perturbed]
+    )
 
 
 class FinPairing:
@@ -320,6 +377,17 @@ class StateFilter(FinPairing):
     clipped to +-``current_limit``; ``kinematic_noise`` then stands for the kinematics' own
     error only (default 0.005 m/s on x' and z').
 
+    With ``constants`` (names of ``model``'s uncertain constants) the filter also estimates
+    each one's relative change (0.03 is 3 % larger) as a state, a random walk of
+    ``constants_walk`` (per square-root second) from zero with ``constants_spread`` (the
+    prior's standard deviation), clipped to +-``MAX_CONSTANT_CHANGE`` where it is reported
+    (:meth:`estimated_constants`).  Their effect on [u', w', q'] is the model's sensitivity to
+    them (1e-3 relative changes) at the estimate's state and the fin, held over each interval.
+    Where the disturbance is one unknown acceleration, the constants' share of it follows the
+    state and the fin: after the fin changes sign, the change of the model's error tells the
+    fin's coefficients from the rest, and a replan on the estimated constants predicts the next
+    arc, where a constant disturbance would keep the last arc's sign.
+
     A gap longer than ``window`` s or a state the model cannot integrate starts again from the
     measurement.
     """
@@ -338,6 +406,9 @@ class StateFilter(FinPairing):
         current_noise=None,
         current_spread=0.05,
         current_limit=2.0,
+        constants=(),
+        constants_spread=0.06,
+        constants_walk=1e-3,
     ):
         super().__init__(window)
         noise = np.asarray(noise, dtype=float)
@@ -376,6 +447,21 @@ class StateFilter(FinPairing):
             self.n_current = 2
             self._current_spread = float(current_spread) ** 2
             self.current_limit = float(current_limit)
+        self.constant_names = tuple(str(name) for name in constants)
+        self.n_constants = len(self.constant_names)
+        if self.n_constants:
+            unknown = set(self.constant_names) - set(model.uncertain_constants())
+            if unknown:
+                raise ValueError(
+                    f'constants must be uncertain constants of {model.name}, got '
+                    f'{", ".join(sorted(unknown))}'
+                )
+            if not all(math.isfinite(v) and v > 0 for v in (constants_spread, constants_walk)):
+                raise ValueError('constants_spread and constants_walk must be numbers > 0')
+            density.append(np.full(self.n_constants, float(constants_walk) ** 2))
+            self._constants_spread = float(constants_spread) ** 2
+            self._perturbed = perturbed_models(model, self.constant_names)
+        self._sensitivity = np.zeros((3, self.n_constants))  # [u', w', q'] per relative change
         self.model = model
         self.limit = np.asarray(limit, dtype=float)
         # a noise-free channel still gets a floor: the gain stays finite
@@ -390,7 +476,7 @@ class StateFilter(FinPairing):
 
     @property
     def _extra(self) -> int:
-        return self.n_disturbance + self.n_current
+        return self.n_disturbance + self.n_current + self.n_constants
 
     @property
     def _walk(self) -> slice:  # the disturbance's entries of the state
@@ -398,27 +484,48 @@ class StateFilter(FinPairing):
 
     @property
     def _carried(self) -> slice:  # the current's
-        return slice(6 + self.n_disturbance, 6 + self._extra)
+        return slice(6 + self.n_disturbance, 6 + self.n_disturbance + self.n_current)
+
+    @property
+    def _changes(self) -> slice:  # the constants' relative changes
+        start = 6 + self.n_disturbance + self.n_current
+        return slice(start, start + self.n_constants)
 
     @classmethod
-    def offset_free(cls, model, noise, disturbance_walk: float, current_walk: float = 0.0):
+    def offset_free(
+        cls,
+        model,
+        noise,
+        disturbance_walk: float,
+        current_walk: float = 0.0,
+        estimate_constants: bool = False,
+    ):
         """
         Return the filter of offset-free replanning (guidance ``replan_kalman``).
 
         It estimates constant disturbance accelerations (a random walk of ``disturbance_walk``
-        on u', w' and q') and, with ``current_walk`` > 0 (m/s per square-root second), the
-        water current; replans plan on what :meth:`offsets` returns.
+        on u', w' and q'), with ``current_walk`` > 0 (m/s per square-root second) the water
+        current, and with ``estimate_constants`` every uncertain constant of ``model``; replans
+        plan on what :meth:`offsets` and :meth:`estimated_constants` return.
         """
         return cls(
             model,
             noise=noise,
             disturbance_noise=(disturbance_walk,) * 3,
             current_noise=current_walk or None,
+            constants=model.uncertain_constants() if estimate_constants else (),
         )
 
     def offsets(self) -> tuple:
         """Return (:attr:`disturbance`, :attr:`current`): what a replan plans with."""
         return self.disturbance, self.current
+
+    def estimated_constants(self) -> tuple:
+        """Return the estimated constants as ``name*factor`` entries (none estimated: ())."""
+        if self.x is None or not self.n_constants:
+            return ()
+        changes = np.clip(self.x[self._changes], -MAX_CONSTANT_CHANGE, MAX_CONSTANT_CHANGE)
+        return tuple(f'{name}*{1.0 + float(c)!r}' for name, c in zip(self.constant_names, changes))
 
     def reset(self) -> None:
         """Forget the estimate and every pending sample."""
@@ -428,6 +535,8 @@ class StateFilter(FinPairing):
     def set_model(self, model) -> None:
         """Predict with ``model`` from now on (e.g. the planner's model with its estimate)."""
         self.model = model
+        if self.n_constants:
+            self._perturbed = perturbed_models(model, self.constant_names)
 
     @property
     def disturbance(self) -> Optional[np.ndarray]:
@@ -455,7 +564,17 @@ class StateFilter(FinPairing):
             out[:3] += x[self._walk] * dt
         if self.n_current:  # the current carries the vehicle
             out[4:6] += x[self._carried] * dt
+        if self.n_constants:  # so do the constants' changes, at the interval's sensitivity
+            out[:3] += self._sensitivity @ x[self._changes] * dt
         return out
+
+    def _sensitivities(self, state, fin: float) -> None:
+        """Hold the constants' sensitivities at ``state`` and ``fin`` for the next interval."""
+        if not self.n_constants:
+            return
+        columns = constant_sensitivities(self.model, self._perturbed, state, fin)
+        if np.all(np.isfinite(columns)):
+            self._sensitivity = columns
 
     def _restart(self, stamp: float, state) -> None:
         self.stamp = float(stamp)
@@ -466,6 +585,10 @@ class StateFilter(FinPairing):
             covariance[self._walk, self._walk] = np.diag(self._initial_spread)
         if self.n_current:
             covariance[self._carried, self._carried] = np.eye(2) * self._current_spread
+        if self.n_constants:
+            covariance[self._changes, self._changes] = (
+                np.eye(self.n_constants) * self._constants_spread
+            )
         self.covariance = covariance
 
     def add(self, stamp: float, state, fin: float) -> None:
@@ -481,13 +604,20 @@ class StateFilter(FinPairing):
         if dt <= 0.0:
             return
         n = self.x.size
+        self._sensitivities(self.x, fin)
         predicted = self._propagate(self.x, fin, dt)
         delta = 1e-6
-        jacobian = np.empty((n, n))
-        for j in range(n):
+        jacobian = np.eye(n)  # the offsets: held, and added to the rates over the interval
+        for j in range(6):  # the vehicle's state: finite differences of the step
             shifted = self.x.copy()
             shifted[j] += delta
             jacobian[:, j] = (self._propagate(shifted, fin, dt) - predicted) / delta
+        if self.n_disturbance:
+            jacobian[:3, self._walk] = np.eye(3) * dt
+        if self.n_current:
+            jacobian[4:6, self._carried] = np.eye(2) * dt
+        if self.n_constants:
+            jacobian[:3, self._changes] = self._sensitivity * dt
         if not (np.all(np.isfinite(predicted)) and np.all(np.isfinite(jacobian))):
             self._restart(stamp, state)
             return

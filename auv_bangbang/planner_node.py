@@ -58,7 +58,9 @@
   instead of an observer; with ``attribute_disturbance`` (the default) the disturbance is first
   explained by changes of the model's uncertain constants
   (:func:`~auv_bangbang.planning.attribute_disturbance`; in the diagnostics'
-  ``estimated_constants``).
+  ``estimated_constants``); with ``estimate_constants`` (``auto``: the model's default,
+  :data:`~auv_bangbang.estimation.ESTIMATE_CONSTANTS`) the filter estimates those constants
+  as states over the whole flight instead, and replans plan on them.
 
 The solve runs in a worker process (:mod:`auv_bangbang.planning`), so it does not compete for
 the interpreter lock; the swarm's integrations run on ``solver_threads`` threads there. The
@@ -91,7 +93,12 @@ from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
 from .auv_models import control_label, surfacing_problem
-from .estimation import ConstantsEstimator, DisturbanceEstimator, StateFilter
+from .estimation import (
+    ConstantsEstimator,
+    DisturbanceEstimator,
+    estimates_constants,
+    StateFilter,
+)
 from .node_main import stop_requested
 from .planning import (
     PLANNER_SEARCH,
@@ -217,6 +224,15 @@ PLANNER_PARAMS = MODEL_PARAMS + (
         "With filter_disturbance replans explain the filter's disturbance by changes of the "
         "model's uncertain constants at the filter's state and fin (so the fin's share turns "
         'with the fin), instead of planning it as a constant acceleration.',
+        read_only=True,
+    ),
+    Param(
+        'estimate_constants',
+        'auto',
+        "With filter_disturbance the filter also estimates the model's uncertain constants as "
+        'states, from the whole flight, and replans plan on them (attribute_disturbance then '
+        "does not apply); auto: the model's default (on for remus100, off for paper).",
+        choices=('auto', 'on', 'off'),
         read_only=True,
     ),
     Param(
@@ -412,6 +428,7 @@ class PlannerNode(Node):
                     noise,
                     self.params['disturbance_walk'],
                     self.params['current_walk'],
+                    estimates_constants(self.model.name, self.params['estimate_constants']),
                 )
             else:
                 self.state_filter = StateFilter(self.model, noise=noise)

@@ -18,6 +18,7 @@ from typing import Optional
 
 import numpy as np
 
+from .estimation import constant_sensitivities, MAX_CONSTANT_CHANGE, perturbed_models
 from .node_main import blocked_interrupts
 
 
@@ -360,24 +361,18 @@ class PlanWorker:
 
 
 _SENSITIVITIES: dict = {}
-_SENSITIVITY_STEP = 1e-3  # relative change of one constant for its sensitivity
-#: The largest relative change :func:`attribute_disturbance` gives one constant.
-MAX_ATTRIBUTED_CHANGE = 0.5
 
 
 def _constant_sensitivities(request: SurfacingRequest):
-    """Return (names, model, perturbed models): the uncertain constants, each 1e-3 larger."""
+    """Return (names, model, perturbed models): the uncertain constants, each a little larger."""
     key = (request.model, tuple(request.constants), request.fin_limit)
     if key not in _SENSITIVITIES:
         plain = replace(request, current=(0.0, 0.0), disturbance=(0.0, 0.0, 0.0))
         model = _model(plain)
         names = model.uncertain_constants()
-        perturbed = [
-            model.with_constants([f'{name}*{1.0 + _SENSITIVITY_STEP!r}']) for name in names
-        ]
         while len(_SENSITIVITIES) >= 4:
             _SENSITIVITIES.pop(next(iter(_SENSITIVITIES)))
-        _SENSITIVITIES[key] = (names, model, perturbed)
+        _SENSITIVITIES[key] = (names, model, perturbed_models(model, names))
     return _SENSITIVITIES[key]
 
 
@@ -390,7 +385,8 @@ def attribute_disturbance(request: SurfacingRequest, state, fin: float) -> Surfa
     keeps its sign when the fin changes, where the part due to the fin's own coefficients
     flips.  Here it is split over the model's uncertain constants
     (:meth:`~auv_bangbang.auv_models.AUVModel.uncertain_constants`): the smallest relative
-    changes (least squares, each at most :data:`MAX_ATTRIBUTED_CHANGE`) whose model has that
+    changes (least squares, each at most
+    :data:`~auv_bangbang.estimation.MAX_CONSTANT_CHANGE`) whose model has that
     error at ``state`` and ``fin`` (the Bayesian estimate when every constant is equally
     uncertain and the disturbance known).  They are appended to the request's constants;
     what they leave unexplained stays its disturbance.
@@ -400,14 +396,11 @@ def attribute_disturbance(request: SurfacingRequest, state, fin: float) -> Surfa
     if not (np.any(d) and np.all(np.isfinite(d)) and np.all(np.isfinite(x)) and np.isfinite(fin)):
         return request
     names, model, perturbed = _constant_sensitivities(request)
-    base = model.dynamics(x[None, :], float(fin))[0][:3]
-    jacobian = np.column_stack(
-        [(m.dynamics(x[None, :], float(fin))[0][:3] - base) / _SENSITIVITY_STEP for m in perturbed]
-    )  # (3, constants): [u', w', q'] per unit relative change
+    jacobian = constant_sensitivities(model, perturbed, x, fin)  # (3, constants)
     if not np.all(np.isfinite(jacobian)) or not np.any(jacobian):
         return request
     change = np.linalg.lstsq(jacobian, d, rcond=None)[0]
-    change = np.clip(change, -MAX_ATTRIBUTED_CHANGE, MAX_ATTRIBUTED_CHANGE)
+    change = np.clip(change, -MAX_CONSTANT_CHANGE, MAX_CONSTANT_CHANGE)
     residual = d - jacobian @ change
     entries = tuple(
         f'{name}*{1.0 + float(c)!r}' for name, c in zip(names, change) if float(c) != 0.0
@@ -424,11 +417,15 @@ def with_filter_estimate(request: SurfacingRequest, state_filter, attribute: boo
     Return ``request`` planned on what an offset-free filter estimated.
 
     The disturbance and the water current of ``state_filter``
-    (:meth:`~auv_bangbang.estimation.StateFilter.offsets`); with ``attribute`` the disturbance
-    explained by the uncertain constants at the filter's state and fin
-    (:func:`attribute_disturbance`).
+    (:meth:`~auv_bangbang.estimation.StateFilter.offsets`), and the constants it estimates
+    (:meth:`~auv_bangbang.estimation.StateFilter.estimated_constants`); a filter that estimates
+    none, with ``attribute``, has its disturbance explained by the uncertain constants at its
+    state and fin (:func:`attribute_disturbance`).
     """
     request = with_estimate(request, *state_filter.offsets())
+    if state_filter.n_constants:
+        estimated = state_filter.estimated_constants()
+        return replace(request, constants=tuple(request.constants) + estimated)
     if attribute and state_filter.x is not None:
         request = attribute_disturbance(request, state_filter.x[:6], state_filter.fin)
     return request

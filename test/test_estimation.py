@@ -4,8 +4,18 @@ from dataclasses import replace
 import math
 
 from auv_bangbang.auv_models import make_model
-from auv_bangbang.estimation import ConstantsEstimator, DisturbanceEstimator, StateFilter
-from auv_bangbang.planning import attribute_disturbance, request_model, SurfacingRequest
+from auv_bangbang.estimation import (
+    ConstantsEstimator,
+    DisturbanceEstimator,
+    estimates_constants,
+    StateFilter,
+)
+from auv_bangbang.planning import (
+    attribute_disturbance,
+    request_model,
+    SurfacingRequest,
+    with_filter_estimate,
+)
 from auv_bangbang.vehicle import DEFAULT_NOISE, SensorModel, TruthSimulator
 import numpy as np
 import pytest
@@ -300,3 +310,64 @@ def test_a_disturbance_attributed_to_the_constants_turns_with_the_fin():
     still = replace(request, disturbance=(0.0, 0.0, 0.0))
     assert attribute_disturbance(still, x, 0.0) == still
     assert attribute_disturbance(request, np.full(6, np.nan), 0.0) == request
+
+
+def test_the_state_filter_estimates_the_constants_so_the_fin_s_share_turns_with_the_fin():
+    # REMUS with 10 % less fin moment, flown 30 s with a varying fin through the default noise.
+    # The filter that estimates every uncertain constant puts most of the error on the fin
+    # moment, so at +7 deg (the fin's other sign, never flown) its model predicts q' twice as
+    # well as the nominal model plus the same disturbance, which keeps the sign it had
+    model = make_model('remus100')
+    truth = model.with_constants(['M_uud*0.9'])
+    sensor = SensorModel(noise=DEFAULT_NOISE, seed=0)
+    true, _, _, state_filter = filter_flight(
+        truth,
+        model,
+        sensor,
+        seconds=30.0,
+        disturbance_noise=(0.01,) * 3,
+        current_noise=1e-2,
+        constants=model.uncertain_constants(),
+    )
+    entries = state_filter.estimated_constants()
+    assert len(entries) == len(model.uncertain_constants())
+    factors = {name: float(f) for name, f in (entry.split('*') for entry in entries)}
+    assert factors['M_uud'] < 0.97 and abs(factors['Z_uud'] - 1.0) < 0.02
+    x, d = true[-1], state_filter.disturbance
+    estimated = model.with_constants(entries)
+
+    def pitch_acceleration(m, fin_deg):
+        return m.dynamics(x[None, :], math.radians(fin_deg))[0][2]
+
+    turned = pitch_acceleration(estimated, 7.0) + d[2] - pitch_acceleration(truth, 7.0)
+    constant = pitch_acceleration(model, 7.0) + d[2] - pitch_acceleration(truth, 7.0)
+    assert abs(turned) < 0.6 * abs(constant)
+    # a replan plans on those constants and the disturbance the filter leaves, not attributed
+    request = SurfacingRequest(
+        model='remus100',
+        constants=(),
+        fin_limit=math.radians(7.0),
+        start=tuple(x),
+        pitch_deg=10.0,
+    )
+    planned = with_filter_estimate(request, state_filter, attribute=True)
+    assert planned.constants == entries
+    assert planned.disturbance == pytest.approx(tuple(d))
+    assert planned.current == pytest.approx(state_filter.current)
+
+
+def test_which_filters_estimate_the_constants_and_bad_settings():
+    assert estimates_constants('remus100') and estimates_constants('remus100', 'auto')
+    assert not estimates_constants('paper') and estimates_constants('paper', 'on')
+    assert not estimates_constants('remus100', False) and not estimates_constants(
+        'remus100', 'off'
+    )
+    with pytest.raises(ValueError, match='estimate_constants'):
+        estimates_constants('paper', 'sometimes')
+    model = make_model('paper')
+    assert StateFilter(model).estimated_constants() == ()
+    assert StateFilter.offset_free(model, (0.02,) * 6, 0.01, 0.0, True).n_constants == 25
+    with pytest.raises(ValueError, match='uncertain constants of paper'):
+        StateFilter(model, constants=('c3', 'mass'))
+    with pytest.raises(ValueError, match='constants_spread'):
+        StateFilter(model, constants=('c3',), constants_spread=0.0)

@@ -390,6 +390,15 @@ def test_a_request_storm_during_replanning_keeps_plans_in_order(tmp_path):
         ('replan_observer', {'disturbance_observer': True}),
         # the planner's Kalman filter: the state and the disturbance together
         ('replan_kalman', {'filter_disturbance': True, 'filter_odom_noise': [0.0] * 6}),
+        # the same filter estimating the uncertain constants as well
+        (
+            'replan_kalman',
+            {
+                'filter_disturbance': True,
+                'filter_odom_noise': [0.0] * 6,
+                'estimate_constants': 'on',
+            },
+        ),
     ],
 )
 def test_replanning_on_the_estimated_disturbance_over_topics(
@@ -406,6 +415,7 @@ def test_replanning_on_the_estimated_disturbance_over_topics(
             truth_constants=('c3*1.05',),
             guidance=guidance,
             replan_period=2.0,
+            estimate_constants=estimator_parameters.get('estimate_constants') == 'on',
         )
     )
     with Mission(
@@ -440,7 +450,17 @@ def test_replanning_on_the_estimated_disturbance_over_topics(
     # odometry paired by stamp with the fin sim_node applied over it (auv/joint_states)
     table = make_model('paper').params['table']
     expected = 0.05 * table[2][2] * 6.9**1.86
-    assert [d[2] for d in estimates] == pytest.approx([expected] * len(estimates), rel=0.1)
+    if estimator_parameters.get('estimate_constants') == 'on':
+        # shared with the constants: every replan plans on all 25 estimated, c3 larger, and
+        # on what is left of the disturbance (about 85 % of it: the disturbance's prior is
+        # the wider)
+        for r in done[2:]:
+            entries = r['estimated_constants'].strip('[]').split(', ')
+            factors = dict(e.split('*') for e in entries)
+            assert len(factors) == 25 and float(factors['c3']) > 1.0
+        assert all(0.5 * expected < d[2] < 0.95 * expected for d in estimates)
+    else:
+        assert [d[2] for d in estimates] == pytest.approx([expected] * len(estimates), rel=0.1)
     # and the mission over topics flies as the offline loop does
     v = summary.values
     assert v['surfaced'] and offline['surfaced']

@@ -107,6 +107,10 @@ HOLD_THRESHOLD = 2.0
 HOLD_BANDWIDTH = 2.0
 #: Share of the fin's deceleration authority the hold arc's braking curve plans to use.
 HOLD_BRAKING = 0.9
+#: A plan that starts within this of its pitch bound (deg) may exceed it by as much on the way
+#: (:func:`surfacing_problem`).  Replanned on REMUS's hold arc from the filtered state (29.99-30.26
+#: deg against a 30 deg bound), 14 of 66 replans failed without it and none with 0.1 deg.
+HOLD_START_BAND_DEG = 0.25
 #: Longest step (s) of a hold arc's fins in a fin schedule (:func:`fin_schedule`).
 HOLD_FIN_STEP = 0.02
 
@@ -687,9 +691,13 @@ def surfacing_problem(
                 f'bound ({bound:g} deg)'
             )
         b = np.deg2rad(bound)
-        # a start beyond the bound (a measured state, replanning) widens the path bound to it;
-        # the hold arc still aims at the bound itself
+        # a start beyond the bound (a measured state, replanning) widens the path bound to it,
+        # and one riding it (within HOLD_START_BAND_DEG) by that band: the hold law settles
+        # onto the bound from the measured rate; the hold arc still aims at the bound itself
+        band = np.deg2rad(HOLD_START_BAND_DEG)
         reach = max(b, abs(float(x0[3])))
+        if abs(float(x0[3])) > b - band:
+            reach += band
         path_lower[3], path_upper[3] = -reach, reach
         lim = model.fin_limit
         extra = ((hold_control(b), lim),)

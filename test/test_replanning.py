@@ -221,3 +221,28 @@ def test_a_pitch_bounded_plan_is_replanned_on_its_hold_arc():
         pitch = np.degrees(drifted.trajectory.sample(np.linspace(0, drifted.t_f, 2001))[:, 3])
         assert pitch.max() <= math.degrees(state[3]) + 1e-6  # back to the bound, not above
         assert abs(pitch[-1] - 10.0) < 1e-3
+
+
+def test_a_replan_riding_the_pitch_bound_may_settle_onto_it(monkeypatch):
+    # on the hold arc the filtered pitch sits on the bound with a measured rate: the hold law
+    # settles from there, a little above the bound on the way, and with no band the replan
+    # finds no plan at all
+    import auv_bangbang.auv_models as auv_models
+
+    model = make_model('remus100')
+    plan = solve_bangbang(
+        surfacing_problem(model, max_pitch_deg=30.0),
+        options=SolverOptions(**PLANNER_SEARCH),
+        seed=0,
+    )
+    state = plan.sample([40.0])[0]
+    state[3] = math.radians(29.97)
+    state[2] += math.radians(0.3)  # pitching up at 0.3 deg/s more than the plan
+    riding = replan_surfacing(model, state, plan.arcs, plan.controls, 40.0, max_pitch_deg=30.0)
+    assert riding.success and riding.method == 'warm' and is_hold(riding.controls[0])
+    pitch = np.degrees(riding.trajectory.sample(np.linspace(0, riding.t_f, 2001))[:, 3])
+    assert 30.0 < pitch.max() <= 30.0 + auv_models.HOLD_START_BAND_DEG
+    assert abs(pitch[-1] - 10.0) < 1e-3
+    monkeypatch.setattr(auv_models, 'HOLD_START_BAND_DEG', 0.0)
+    strict = replan_surfacing(model, state, plan.arcs, plan.controls, 40.0, max_pitch_deg=30.0)
+    assert not strict.success

@@ -150,6 +150,7 @@ class MissionSetup:
             raise ValueError(f'disturbance_walk must be > 0, got {self.disturbance_walk}')
         if not (math.isfinite(self.current_walk) and self.current_walk >= 0):
             raise ValueError(f'current_walk must be >= 0, got {self.current_walk}')
+        estimates_constants(self.model, self.estimate_constants)  # a bad value is refused now
         if not (math.isfinite(self.odom_rate) and self.odom_rate > 0):
             raise ValueError(f'odom_rate must be > 0 Hz, got {self.odom_rate}')
 

@@ -4,6 +4,7 @@ from dataclasses import replace
 import math
 
 from auv_bangbang.auv_models import make_model
+from auv_bangbang.closed_loop import MissionSetup
 from auv_bangbang.estimation import (
     ConstantsEstimator,
     DisturbanceEstimator,
@@ -276,6 +277,18 @@ def test_the_state_filter_restarts_after_a_gap_and_refuses_bad_settings():
         StateFilter(model, disturbance_noise=(math.inf, 0.1, 0.1))
 
 
+def remus_request(x, **fields):
+    """Return a REMUS surfacing request from the state ``x`` (fin limit 7 deg, target 10 deg)."""
+    return SurfacingRequest(
+        model='remus100',
+        constants=(),
+        fin_limit=math.radians(7.0),
+        start=tuple(x),
+        pitch_deg=10.0,
+        **fields,
+    )
+
+
 def test_a_disturbance_attributed_to_the_constants_turns_with_the_fin():
     # REMUS with 10 % less fin moment, climbing at 40 deg with the fin at -7 deg: the filter sees
     # a pitch deceleration.  Planned as a constant acceleration it keeps its sign when the fin
@@ -289,14 +302,7 @@ def test_a_disturbance_attributed_to_the_constants_turns_with_the_fin():
         return model.dynamics(x[None, :], math.radians(fin))[0][:3]
 
     d = accelerations(truth, -7.0) - accelerations(nominal, -7.0)
-    request = SurfacingRequest(
-        model='remus100',
-        constants=(),
-        fin_limit=math.radians(7.0),
-        start=tuple(x),
-        pitch_deg=10.0,
-        disturbance=tuple(d),
-    )
+    request = remus_request(x, disturbance=tuple(d))
     attributed = attribute_disturbance(request, x, math.radians(-7.0))
     model = request_model(replace(attributed, disturbance=(0.0, 0.0, 0.0)))
     explained = accelerations(model, -7.0) + attributed.disturbance
@@ -343,13 +349,7 @@ def test_the_state_filter_estimates_the_constants_so_the_fin_s_share_turns_with_
     constant = pitch_acceleration(model, 7.0) + d[2] - pitch_acceleration(truth, 7.0)
     assert abs(turned) < 0.6 * abs(constant)
     # a replan plans on those constants and the disturbance the filter leaves, not attributed
-    request = SurfacingRequest(
-        model='remus100',
-        constants=(),
-        fin_limit=math.radians(7.0),
-        start=tuple(x),
-        pitch_deg=10.0,
-    )
+    request = remus_request(x)
     planned = with_filter_estimate(request, state_filter, attribute=True)
     assert planned.constants == entries
     assert planned.disturbance == pytest.approx(tuple(d))
@@ -364,6 +364,8 @@ def test_which_filters_estimate_the_constants_and_bad_settings():
     )
     with pytest.raises(ValueError, match='estimate_constants'):
         estimates_constants('paper', 'sometimes')
+    with pytest.raises(ValueError, match='estimate_constants'):
+        MissionSetup(estimate_constants='sometimes')
     model = make_model('paper')
     assert StateFilter(model).estimated_constants() == ()
     assert StateFilter.offset_free(model, (0.02,) * 6, 0.01, 0.0, True).n_constants == 25

@@ -97,17 +97,43 @@ class RosProbe:
         }
 
     def call(
-        self, srv_type, name: str, request, timeout: float = 30.0, wait_service: float = 30.0
+        self,
+        srv_type,
+        name: str,
+        request,
+        timeout: float = 30.0,
+        wait_service: float = 30.0,
+        resend_every: Optional[float] = None,
     ):
-        """Call a service and return the response; raises TimeoutError with the reason."""
+        """
+        Call a service and return the first response; raises TimeoutError with the reason.
+
+        ``resend_every`` (s) sends the request again while no answer has come, for a server
+        that was just restarted: a client finds a service ready as soon as it has matched
+        any server, the killed one included while it lingers, and a request sent before the
+        new server has matched the client reaches only the dead one.  Use it only for
+        requests that are safe to repeat.
+        """
+        if resend_every is not None and not resend_every > 0.0:
+            raise ValueError(f'resend_every must be positive, got {resend_every!r}')
         client = self.node.create_client(srv_type, name)
         try:
             if not self.spin_until(client.service_is_ready, wait_service):
                 raise TimeoutError(f'service {name} not available after {wait_service:g} s')
-            future = client.call_async(request)
-            if not self.spin_until(future.done, timeout):
-                raise TimeoutError(f'service {name} did not answer within {timeout:g} s')
-            return future.result()
+            deadline = time.monotonic() + timeout
+            futures = []
+            while True:
+                futures.append(client.call_async(request))
+                wait = deadline - time.monotonic()
+                if resend_every is not None:
+                    wait = min(wait, resend_every)
+                if self.spin_until(lambda: any(f.done() for f in futures), max(0.0, wait)):
+                    return next(f for f in futures if f.done()).result()
+                if time.monotonic() >= deadline:
+                    raise TimeoutError(
+                        f'service {name} did not answer within {timeout:g} s'
+                        f' ({len(futures)} request(s) sent)'
+                    )
         finally:
             self.node.destroy_client(client)
 

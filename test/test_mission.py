@@ -92,7 +92,7 @@ def test_planner_killed_and_restarted_mid_mission(tmp_path):
         request.start.header.frame_id = 'odom_ned'
         request.start.pose = pose_of(0.0, 50.0, 0.0)
         answer = mission.probe.call(
-            GetPlan, '/auv/plan_surfacing', request, timeout=60, wait_service=90
+            GetPlan, '/auv/plan_surfacing', request, timeout=60, wait_service=90, resend_every=5.0
         )
         assert len(answer.plan.poses) > 100 and restarted.running  # and the new planner serves
     check_surfaced(summary)
@@ -330,7 +330,12 @@ def test_planner_killed_while_replanning_and_asked_again_resumes(tmp_path):
         )
         since = len(mission.diagnostics)
         mission.probe.call(
-            GetPlan, '/auv/plan_surfacing', GetPlan.Request(), timeout=60, wait_service=90
+            GetPlan,
+            '/auv/plan_surfacing',
+            GetPlan.Request(),
+            timeout=60,
+            wait_service=90,
+            resend_every=5.0,
         )  # the mission asks the new planner, which plans from the live state and replans
         assert mission.probe.spin_until(lambda: replan_statuses(mission, since), 30.0)
         assert mission.wait_surfaced(sim_timeout=40.0)

@@ -148,8 +148,9 @@ def refine_arcs(
     search makes the terminal state jump by about that much, and SLSQP then circles the
     answer to its iteration limit.
     ``t_max`` (s) adds the cut ``sum(zeta) <= t_max``.  ``stall_iterations`` > 0 (exact
-    mode): stop once the terminal error, still above ``stall_above``, has not fallen by 10 %
-    in that many iterations (a structure that cannot reach the target).  ``correct`` (exact
+    mode): stop once the infeasibility (terminal error and path violation,
+    :func:`_stall_callback`), still above ``stall_above``, has not fallen by 10 % in that many
+    iterations (a structure that cannot reach the target within the path bounds).  ``correct`` (exact
     mode, two steps or more): where the previous pass converged (``'always'``: ended
     anywhere finite, for a warm start already near its optimum), the last step's pass is
     :func:`correct_arcs` with that pass's Jacobian (terminal error at most 1e-3 tolerances),
@@ -267,11 +268,18 @@ def correct_arcs(
 
 
 def _stall_callback(ev, iterations: int, above: float):
-    """Return an SLSQP callback that halts when the terminal error stagnates above ``above``."""
+    """
+    Return an SLSQP callback that halts when the infeasibility stagnates above ``above``.
+
+    The infeasibility is ``sqrt(|e|^2 + violation)``: the terminal error and the path bounds'
+    violation (squared excess integrated over time), so that a schedule that reaches the
+    target only by breaking a path bound (an unbounded plan under a pitch bound) stalls too.
+    """
     errors = []
 
     def callback(intermediate_result):
-        errors.append(float(np.linalg.norm(ev.error(intermediate_result.x))))
+        e = ev.error(intermediate_result.x)
+        errors.append(float(np.sqrt(e @ e + max(ev.violation_value(intermediate_result.x), 0.0))))
         if (
             len(errors) > iterations
             and errors[-1] > above

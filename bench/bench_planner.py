@@ -1,14 +1,15 @@
 """
 Service call -> response wall time of planner_node for the default plan (paper model, 50 m).
 
-    .venv/bin/python bench/bench_planner.py [--calls 10] [--model paper]
+    .venv/bin/python bench/bench_planner.py [--calls 10] [--model paper] [--max-pitch-deg B]
 
 Starts planner_node as a separate process on a private ROS domain, waits for its service,
 then times ``--calls`` GetPlan requests from a given start pose (each a full IPSO-SQP search
 with the configured options and seed) through one client, as a node that plans repeatedly
 keeps one, and prints median / min / max, with the node's own figures from /diagnostics: the
 time from request to answer in the node, and the solver's in its worker process.
-``--threads N`` sets the planner's ``solver_threads``.
+``--threads N`` sets the planner's ``solver_threads``, ``--max-pitch-deg B`` its
+``max_pitch_deg`` (the planner's default when not given).
 """
 
 import argparse
@@ -32,10 +33,13 @@ def main(argv=None) -> int:
     parser.add_argument('--model', default='paper')
     parser.add_argument('--depth', type=float, default=50.0)
     parser.add_argument('--threads', type=int, help="planner_node's solver_threads")
+    parser.add_argument('--max-pitch-deg', type=float, help="planner_node's max_pitch_deg")
     args = parser.parse_args(argv)
     overrides = {'model': args.model}
     if args.threads is not None:
         overrides['solver_threads'] = args.threads
+    if args.max_pitch_deg is not None:
+        overrides['max_pitch_deg'] = args.max_pitch_deg
     config = share_dir() / 'config' / 'auv_bangbang.yaml'
     with domain_id() as domain, tempfile.TemporaryDirectory() as logs:
         planner = NodeProcess('planner_node', domain, [config], overrides, log_dir=logs).start()
@@ -64,7 +68,9 @@ def main(argv=None) -> int:
             planner.stop()
             clean_shared_memory()
     print(
-        f'planner_node, model {args.model}, {args.depth:g} m, {args.calls} calls: t_f {t_f:.6f} s'
+        f'planner_node, model {args.model}, {args.depth:g} m, max_pitch_deg '
+        f'{"default" if args.max_pitch_deg is None else f"{args.max_pitch_deg:g}"}, '
+        f'{args.calls} calls: t_f {t_f:.6f} s'
     )
     print(
         f'service call -> response wall time: median {statistics.median(walls):.3f} s, '

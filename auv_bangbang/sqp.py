@@ -150,13 +150,13 @@ def refine_arcs(
     ``t_max`` (s) adds the cut ``sum(zeta) <= t_max``.  ``stall_iterations`` > 0 (exact
     mode): stop once the infeasibility (terminal error and path violation,
     :func:`_stall_callback`), still above ``stall_above``, has not fallen by 10 % in that many
-    iterations (a structure that cannot reach the target within the path bounds).  ``correct`` (exact
-    mode, two steps or more): where the previous pass converged (``'always'``: ended
-    anywhere finite, for a warm start already near its optimum), the last step's pass is
-    :func:`correct_arcs` with that pass's Jacobian (terminal error at most 1e-3 tolerances),
-    SLSQP only where that fails.  ``give_up_above`` (exact mode): a pass that fails with its
-    terminal error above this ends the refinement (the next, finer step cannot close such a
-    gap: it changes the trajectory by that step's integration error).  Returns an
+    iterations (a structure that cannot reach the target within the path bounds).
+    ``correct`` (exact mode, two steps or more): where the previous pass converged
+    (``'always'``: ended anywhere finite, for a warm start already near its optimum), the last
+    step's pass is :func:`correct_arcs` with that pass's Jacobian (terminal error at most 1e-3
+    tolerances), SLSQP only where that fails.  ``give_up_above`` (exact mode): a pass that
+    fails with its terminal error above this ends the refinement (the next, finer step cannot
+    close such a gap: it changes the trajectory by that step's integration error).  Returns an
     ``OptimizeResult`` with ``x`` (arc durations, s), ``t_f`` (s),
     ``terminal_error`` (RK4 at the last step size), ``violation``, ``nit``,
     ``nfev`` (trajectory integrations), ``success``, ``message``.

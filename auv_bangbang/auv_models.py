@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 import re
+from typing import Optional
 
 import numba
 import numpy as np
@@ -27,6 +28,7 @@ __all__ = [
     'AUVModel',
     'applied_fin',
     'control_label',
+    'DEFAULT_MAX_PITCH_DEG',
     'fin_schedule',
     'hold_control',
     'hold_pitch',
@@ -34,6 +36,7 @@ __all__ = [
     'HOLD_BANDWIDTH',
     'HOLD_FIN_STEP',
     'make_model',
+    'max_pitch_for',
     'TABLE_NAMES',
     'MODELS',
     'surfacing_problem',
@@ -113,6 +116,27 @@ HOLD_BRAKING = 0.9
 HOLD_START_BAND_DEG = 0.25
 #: Longest step (s) of a hold arc's fins in a fin schedule (:func:`fin_schedule`).
 HOLD_FIN_STEP = 0.02
+#: Each model's default pitch bound (deg) of the plans users ask for (:func:`max_pitch_for`):
+#: Prestero's REMUS 100 coefficients hold below about 30 deg (its unbounded plans pitch to
+#: 53 deg); the paper's case is kept as the paper flies it (35 deg, no bound).
+DEFAULT_MAX_PITCH_DEG = {'paper': None, 'paper_literal': None, 'remus100': 30.0}
+
+
+def max_pitch_for(model: str, value=None) -> Optional[float]:
+    """
+    Return the pitch bound (deg) a plan on ``model`` keeps, or None for none.
+
+    ``value`` None or negative: the model's default (:data:`DEFAULT_MAX_PITCH_DEG`); 0: no
+    bound; in (0, 90): that bound.  Raises ValueError otherwise.
+    """
+    if value is None or (np.isfinite(value) and value < 0.0):
+        return DEFAULT_MAX_PITCH_DEG.get(model)
+    if not (np.isfinite(value) and 0.0 <= value < 90.0):
+        raise ValueError(
+            f'the pitch bound must be in [0, 90) deg (0: none; negative: the model default), '
+            f'got {value}'
+        )
+    return float(value) or None
 
 
 def hold_control(theta_b: float) -> float:

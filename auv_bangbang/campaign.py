@@ -25,6 +25,7 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
+from .auv_models import max_pitch_for
 from .closed_loop import fly_mission, GUIDANCE, MissionSetup, planner_request, truth_model
 from .estimation import estimates_constants
 from .planning import solve_surfacing
@@ -64,7 +65,8 @@ class CampaignConfig:
     target is out of reach (``MissionSetup.replan_pitch_relax_deg``; 0: never);
     ``replan_period`` and ``replan_freeze`` (s) of the replanning guidances; ``state_filter``:
     their replans start from the Kalman-filtered odometry (``MissionSetup.state_filter``);
-    ``max_pitch_deg``: |pitch| bound of every plan and of the truth optimum (0: none);
+    ``max_pitch_deg``: |pitch| bound of every plan and of the truth optimum (None: the model's
+    default, :func:`~auv_bangbang.auv_models.max_pitch_for`; 0: none);
     ``final_arc_margin_deg``: replans plan their last arc this far inside the fin limit
     (``MissionSetup.final_arc_margin_deg``; None: the model's default);
     ``attribute_disturbance`` and ``estimate_constants``: those of :class:`MissionSetup`.
@@ -85,7 +87,7 @@ class CampaignConfig:
     replan_period: float = 2.0
     replan_freeze: float = 3.0
     state_filter: bool = False
-    max_pitch_deg: float = 0.0
+    max_pitch_deg: Optional[float] = None  # None: the model's default
     final_arc_margin_deg: Optional[float] = None
     attribute_disturbance: bool = True
     estimate_constants: Optional[bool] = None  # None: the model's default
@@ -143,8 +145,10 @@ class CampaignConfig:
                 f'pitch_relax_deg must be in [0, 30] deg, got {self.pitch_relax_deg}',
             ),
             (
-                math.isfinite(self.max_pitch_deg) and 0 <= self.max_pitch_deg < 90,
-                f'max_pitch_deg must be in [0, 90) deg (0: none), got {self.max_pitch_deg}',
+                self.max_pitch_deg is None
+                or (math.isfinite(self.max_pitch_deg) and 0 <= self.max_pitch_deg < 90),
+                f'max_pitch_deg must be in [0, 90) deg (0: none) or None, got '
+                f'{self.max_pitch_deg}',
             ),
             (
                 self.final_arc_margin_deg is None
@@ -398,7 +402,7 @@ def run_campaign(
             'replan_period': config.replan_period,
             'replan_freeze': config.replan_freeze,
             'state_filter': config.state_filter,
-            'max_pitch_deg': config.max_pitch_deg,
+            'max_pitch_deg': max_pitch_for(config.model, config.max_pitch_deg) or 0.0,
             'final_arc_margin_deg': config.final_arc_margin_deg,
             'attribute_disturbance': config.attribute_disturbance,
             'estimate_constants': estimates_constants(config.model, config.estimate_constants),

@@ -156,11 +156,13 @@ def _solve_and_report(problem, args, samples=None) -> int:
 
 
 def _max_pitch(args) -> Optional[float]:
-    """Return the pitch bound (deg) of ``--max-pitch-deg`` (None: none), checked."""
+    """Return the pitch bound (deg) of ``--max-pitch-deg`` on ``--model`` (None: none)."""
+    from .auv_models import max_pitch_for
+
     value = args.max_pitch_deg
-    if not (math.isfinite(value) and 0.0 <= value < 90.0):
+    if value is not None and not (math.isfinite(value) and 0.0 <= value < 90.0):
         raise CliError(f'--max-pitch-deg must be in [0, 90) deg (0: no bound), got {value}')
-    return value or None
+    return max_pitch_for(args.model, value)
 
 
 def _cmd_plan_surfacing(args) -> int:
@@ -240,9 +242,9 @@ def _add_max_pitch(parser) -> None:
     parser.add_argument(
         '--max-pitch-deg',
         type=float,
-        default=0.0,
+        default=None,
         help='keep |pitch| within this along the plan, riding the bound on a hold arc (deg; '
-        'default 0: no bound)',
+        "0: no bound; default: the model's, 30 on remus100, none on paper)",
     )
 
 
@@ -278,8 +280,7 @@ def _add_attribution(parser) -> None:
 
 def _demo_guidance(args) -> dict:
     """Return planner_node parameters of the demo's guidance."""
-    max_pitch = _max_pitch(args)
-    bound = {'max_pitch_deg': max_pitch} if max_pitch else {}
+    bound = {'max_pitch_deg': _max_pitch(args) or 0.0}
     if args.guidance == 'open_loop':
         return bound
     for name in ('replan_period', 'replan_freeze'):

@@ -36,7 +36,7 @@ from typing import Optional
 
 import numpy as np
 
-from .auv_models import make_model
+from .auv_models import make_model, max_pitch_for
 from .estimation import (
     ConstantsEstimator,
     DisturbanceEstimator,
@@ -77,7 +77,8 @@ class MissionSetup:
     same on the last arc only, in replans (guidance ``replan``; None: the model's default,
     :data:`~auv_bangbang.replanning.FINAL_ARC_MARGIN_DEG`); ``max_time_factor``: the mission
     ends unsurfaced after that many planned durations (plus 10 s); ``max_pitch_deg`` the plans'
-    pitch bound (deg, 0: none; :func:`~auv_bangbang.auv_models.surfacing_problem`);
+    pitch bound (deg; None: the model's default, 30 on remus100; 0: none;
+    :func:`~auv_bangbang.auv_models.max_pitch_for`);
     ``replan_pitch_relax_deg``: how far a replan may move its aim when the target pitch is out of
     reach (:func:`~auv_bangbang.replanning.replan_surfacing`, 0: never); ``state_filter``:
     replans start from the filtered odometry (always with ``replan_kalman``);
@@ -114,7 +115,7 @@ class MissionSetup:
     replan_pitch_relax_deg: float = 0.0  # deg a replan's aim may move when 10 deg is out of reach
     observer_window: float = 3.0
     estimator_window: float = 30.0
-    max_pitch_deg: float = 0.0  # deg, |pitch| bound of the plans; 0: none
+    max_pitch_deg: Optional[float] = None  # deg, |pitch| bound of the plans; 0: none
     state_filter: bool = False
     disturbance_walk: float = 0.01
     current_walk: float = 1e-2
@@ -126,9 +127,11 @@ class MissionSetup:
             raise ValueError(f'guidance must be one of {GUIDANCE}, got {self.guidance!r}')
         if not (math.isfinite(self.depth) and self.depth > 0):
             raise ValueError(f'depth must be a positive number of metres, got {self.depth}')
-        if not (math.isfinite(self.max_pitch_deg) and 0.0 <= self.max_pitch_deg < 90.0):
+        bound = self.max_pitch_deg
+        if bound is not None and not (math.isfinite(bound) and 0.0 <= bound < 90.0):
             raise ValueError(
-                f'max_pitch_deg must be in [0, 90) deg (0: none), got {self.max_pitch_deg}'
+                'max_pitch_deg must be in [0, 90) deg (0: none) or None (the model default), '
+                f'got {bound}'
             )
         if not (0.0 <= self.plan_fin_margin_deg < self.fin_limit_deg):
             raise ValueError(
@@ -191,7 +194,7 @@ def planner_request(setup: MissionSetup, start, truth: bool = False) -> Surfacin
         spacing=setup.path_spacing,
         current=tuple(setup.current) if truth else (0.0, 0.0),
         tolerance=1e-4 if truth else None,
-        max_pitch_deg=setup.max_pitch_deg or None,
+        max_pitch_deg=max_pitch_for(setup.model, setup.max_pitch_deg),
     )
 
 

@@ -14,8 +14,9 @@
 * latched (transient local, depth 1): ``auv/plan/path`` and ``auv/plan/fin_schedule``
   (``trajectory_msgs/JointTrajectory``, joint ``stern_plane``, one point at the start and at
   every switch; a hold arc as a point every 0.02 s).  ``max_pitch_deg`` bounds |pitch| along
-  the plan (:func:`~auv_bangbang.auv_models.surfacing_problem`).  A failed request leaves the
-  last good plan in place.
+  the plan (default -1, the model's: 30 deg on remus100, none on paper;
+  :func:`~auv_bangbang.auv_models.max_pitch_for`).  A failed request leaves the last good plan
+  in place.
 * ``/diagnostics`` after every request: outcome or reason, t_f, switch times, terminal error,
   structures tried, solve wall time, seed.
 * receding horizon (``replan_period`` > 0; 0, the default, is the paper's plan-once scheme): a
@@ -92,7 +93,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
-from .auv_models import control_label, surfacing_problem
+from .auv_models import control_label, max_pitch_for, surfacing_problem
 from .estimation import (
     ConstantsEstimator,
     DisturbanceEstimator,
@@ -279,10 +280,10 @@ PLANNER_PARAMS = MODEL_PARAMS + (
     ),
     Param(
         'max_pitch_deg',
-        0.0,
+        -1.0,
         'Plans keep |pitch| within this (deg) all the way, riding the bound on a hold arc '
-        'where it is active; 0 = no bound.',
-        0.0,
+        "where it is active; 0 = no bound; -1 = the model's default (remus100: 30, paper: none).",
+        -1.0,
         89.0,
     ),
     Param(
@@ -579,7 +580,7 @@ class PlannerNode(Node):
             options=options,
             seed=p['seed'],
             spacing=p['path_spacing'],
-            max_pitch_deg=p['max_pitch_deg'] or None,
+            max_pitch_deg=max_pitch_for(self.model.name, p['max_pitch_deg']),
         )
 
     # ---- request -> problem ---------------------------------------------------------------

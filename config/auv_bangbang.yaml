@@ -29,7 +29,7 @@ planner_node:
     target_pitch_deg: 10.0    # deg at the nest
     path_spacing: 0.1         # s between poses of the returned path
     world_frame: odom_ned
-    max_pitch_deg: 0.0        # deg: |pitch| bound along plans (a hold arc rides it); 0 = none
+    max_pitch_deg: -1.0       # deg: |pitch| bound along plans (a hold arc rides it); 0 = none, -1 = the model's (remus100 30)
     replan_pitch_relax_deg: 0.0  # deg a replan may move its aim when the target is out of reach
     # IPSO-SQP (paper: swarm 30, c1 = c2 = 2.1, arcs [1e-6, 30] s, stall 1e-4 over 10 iterations)
     n_particles: 30

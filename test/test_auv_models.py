@@ -6,6 +6,7 @@ from auv_bangbang.auv_models import (
     hold_pitch,
     is_hold,
     make_model,
+    max_pitch_for,
     simulate_schedule,
     surfacing_problem,
     SURFACING_SEARCH,
@@ -81,11 +82,20 @@ def test_a_deep_start_gets_arcs_long_enough_for_its_climb():
         (lambda: surfacing_problem(make_model('paper'), max_pitch_deg=8.0), 'within the pitch'),
         (lambda: surfacing_problem(make_model('paper'), max_pitch_deg=0.0), 'pitch bound'),
         (lambda: hold_control(float('nan')), 'hold pitch'),
+        (lambda: max_pitch_for('remus100', 95.0), 'pitch bound'),
+        (lambda: max_pitch_for('remus100', float('nan')), 'pitch bound'),
     ],
 )
 def test_bad_model_input_raises(call, words):
     with pytest.raises(ValueError, match=words):
         call()
+
+
+def test_remus100_plans_within_30_deg_unless_told_otherwise():
+    # the model's default (None, or a negative ROS parameter); 0: no bound
+    assert max_pitch_for('remus100') == max_pitch_for('remus100', -1.0) == 30.0
+    assert max_pitch_for('paper') is None and max_pitch_for('remus100', 0.0) is None
+    assert max_pitch_for('paper', 25.0) == 25.0
 
 
 @pytest.fixture(scope='module')

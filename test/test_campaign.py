@@ -44,7 +44,9 @@ def test_the_schedule_flown_alone_arrives_at_the_planned_pitch_and_time():
     # REMUS on its fin schedule alone, 20 Hz commands: fed forward as the schedule's mean over
     # each hold, the switch keeps its instant; sampled at each command it comes up to 0.05 s
     # late, and the unstable vehicle arrives 0.3 deg steep
-    setup = MissionSetup(model='remus100', tracker=TrackerSettings(mode='feedforward'))
+    setup = MissionSetup(
+        model='remus100', tracker=TrackerSettings(mode='feedforward'), max_pitch_deg=0.0
+    )
     averaged = fly_mission(setup)
     assert averaged['surfaced'] and averaged['surfacing_time'] == pytest.approx(
         averaged['planned_t_f'], abs=0.01
@@ -62,7 +64,9 @@ def test_open_loop_fails_on_a_vehicle_that_is_not_the_model():
         mode='feedforward_pid', kp=-410.6, ki=-136.9, kd=0.0, reference_rate=False
     )
     weak = fly_mission(
-        MissionSetup(model='remus100', tracker=tracker, truth_constants=('M_uud*0.9',))
+        MissionSetup(
+            model='remus100', tracker=tracker, truth_constants=('M_uud*0.9',), max_pitch_deg=0.0
+        )
     )
     assert weak['planned_t_f'] == pytest.approx(63.595, abs=0.01)  # the planner does not know
     assert (
@@ -185,6 +189,7 @@ def test_montecarlo_command_json_and_outputs(tmp_path, capsys):
     for key in ('runs', 'success_rate', 'surfaced_rate', 'pitch_error_deg', 'time_ratio', 'rows'):
         assert key in result
     assert result['runs'] == 2 and set(result['pitch_error_deg']) >= {'median', 'p95', 'max'}
+    assert result['config']['max_pitch_deg'] == 0.0  # paper's default: no bound, recorded
     row = result['rows'][0]
     for key in (
         'truth_constants',
@@ -232,7 +237,9 @@ def test_replanning_guidance_surfaces_a_vehicle_open_loop_loses():
     tracker = TrackerSettings(
         mode='feedforward_pid', kp=-410.6, ki=-136.9, kd=0.0, reference_rate=False
     )
-    setup = MissionSetup(model='remus100', tracker=tracker, truth_constants=('M_uud*0.9',))
+    setup = MissionSetup(
+        model='remus100', tracker=tracker, truth_constants=('M_uud*0.9',), max_pitch_deg=0.0
+    )
     replanned = fly_mission(replace(setup, guidance='replan'))
     assert replanned['surfaced'] and replanned['replans'] > 20
     assert replanned['pitch_at_surface_deg'] == pytest.approx(10.0, abs=0.5)
@@ -294,6 +301,17 @@ def test_replanning_on_the_estimated_constants_reaches_the_truth_optimum():
     assert max(others) < 0.03
 
 
+def test_missions_and_campaigns_plan_within_the_models_default_pitch_bound():
+    start = (0.0,) * 5 + (50.0,)
+    assert planner_request(MissionSetup(model='remus100'), start).max_pitch_deg == 30.0
+    assert planner_request(MissionSetup(), start).max_pitch_deg is None  # paper: none
+    unbounded = MissionSetup(model='remus100', max_pitch_deg=0.0)
+    assert planner_request(unbounded, start, truth=True).max_pitch_deg is None
+    with pytest.raises(ValueError, match='max_pitch_deg'):
+        MissionSetup(model='remus100', max_pitch_deg=-1.0)
+    assert CampaignConfig(model='remus100').max_pitch_deg is None  # resolved per mission
+
+
 def test_the_command_offers_every_guidance_the_loop_flies():
     from auv_bangbang.cli import build_parser
     from auv_bangbang.closed_loop import GUIDANCE
@@ -351,6 +369,7 @@ def test_replans_from_the_filtered_state_surface_a_noisy_vehicle_open_loop_loses
     # 1.6 %: a campaign counts 5 % a success)
     setup = MissionSetup(
         model='remus100',
+        max_pitch_deg=0.0,  # the unbounded optimum above
         tracker=TrackerSettings(mode='feedforward'),
         truth_constants=('M_uud*0.9',),
         sensor=SensorModel(noise=DEFAULT_NOISE, seed=0),

@@ -119,7 +119,7 @@ def test_plan_surfacing_with_a_pitch_bound_rides_it_on_a_hold_arc():
     assert np.all(np.abs(fin) <= 7.0 + 1e-9)  # the hold arc's fin, not its code
     riding = (t > 20.0) & (t < 50.0)
     assert np.all(np.abs(fin[riding] + 5.32) < 0.1)
-    text = run('plan-surfacing', '--model', 'remus100', '--max-pitch-deg', '30')
+    text = run('plan-surfacing', '--model', 'remus100')  # 30 deg: remus100's default bound
     assert 'controls [hold 30 deg, +7 deg]' in text.stdout
 
 

@@ -27,8 +27,8 @@ def check_surfaced(summary, planned_t_f=None):
 # the paper model's full mission is the demo test below
 @pytest.mark.parametrize(
     'model, t_f, planner',
-    [('remus100', 63.595, {}), ('remus100', 71.658, {'max_pitch_deg': 30.0})],
-    ids=['remus100', 'remus100-pitch-bound'],
+    [('remus100', 63.595, {'max_pitch_deg': 0.0}), ('remus100', 71.658, {})],
+    ids=['remus100-unbounded', 'remus100'],
 )
 def test_full_mission(tmp_path, model, t_f, planner):
     with Mission(
@@ -42,7 +42,8 @@ def test_full_mission(tmp_path, model, t_f, planner):
     assert summary.values['planned_t_f'] == pytest.approx(t_f, abs=0.01)
     check_surfaced(summary)
     assert summary.values['max_abs_pitch_error_deg'] < 2.0
-    if planner:  # the hold arc, flown by the PID on its dense fin steps, is one arc
+    if not planner:  # REMUS's default 30-deg bound: the hold arc, flown by the PID on its
+        # dense fin steps, is one arc
         assert summary.values['planned_switch_times'] == pytest.approx([69.369], abs=0.01)
     for node in mission.nodes.values():
         assert not node.running  # stopped cleanly
@@ -217,7 +218,10 @@ def test_ros_mission_agrees_with_the_offline_campaign_loop(tmp_path, model):
     config = CampaignConfig(
         model=model, runs=8, seed=0, uncertainty=0.1, current=0.05, noise='default'
     )
-    base = MissionSetup(model=model, tracker=TrackerSettings(**CAMPAIGN_TRACKERS[model]))
+    # (REMUS unbounded, as the gains were tuned)
+    base = MissionSetup(
+        model=model, tracker=TrackerSettings(**CAMPAIGN_TRACKERS[model]), max_pitch_deg=0.0
+    )
     for draw in draw_runs(
         config, make_model(model).uncertain_constants()
     ):  # the first draw that surfaces
@@ -244,6 +248,7 @@ def test_ros_mission_agrees_with_the_offline_campaign_loop(tmp_path, model):
         mode='feedforward_pid',
         log_dir=str(tmp_path),
         sim_parameters=sim,
+        planner_parameters={'max_pitch_deg': 0.0},
         pid_parameters=CAMPAIGN_TRACKERS[model],
     ) as mission:
         mission.plan()
@@ -280,7 +285,7 @@ def test_receding_horizon_brings_up_a_vehicle_the_plan_does_not_fit(tmp_path):
         mode='feedforward_pid',
         log_dir=str(tmp_path),
         sim_parameters={'truth_constants': ['M_uud=-5.535']},
-        planner_parameters={'replan_period': 2.0},
+        planner_parameters={'replan_period': 2.0, 'max_pitch_deg': 0.0},  # its 65.59 s optimum
         pid_parameters=CAMPAIGN_TRACKERS['remus100'],
     ) as mission:
         mission.plan()

@@ -94,7 +94,7 @@ def test_default_plan_matches_the_core_library_and_is_latched(launch, probe, cor
 
 
 def test_a_pitch_bounded_plan_carries_its_hold_arc_as_dense_fin_steps(launch, probe):
-    launch('planner_node', model='remus100', max_pitch_deg=30.0)
+    launch('planner_node', model='remus100')  # the 30-deg bound is remus100's default
     diagnostics = probe.subscribe('/diagnostics', DiagnosticArray)
     schedules = probe.subscribe('/auv/plan/fin_schedule', JointTrajectory, LATCHED)
     path = plan(probe, pose_request())

@@ -548,13 +548,17 @@ def _campaign_table(result) -> str:
     def num(v, fmt='.3f'):
         return '-' if v is None else format(v, fmt)
 
+    origin = (
+        'given; the nominal plan' if t.get('ise') is None else 'tuned once on the nominal plan'
+    )
     lines = [
         f'{c["model"]} from {c["depth"]:g} m, {c["runs"]} runs, seed {c["seed"]}: coefficients x '
         'U[1 -/+ '
         f'{c["uncertainty"]:g}], vertical current U[-/+ {c["current"]:g}] m/s, noise '
         f'{c["noise"]}, latency '
-        f'{c["latency"]:g} s',
-        f'controller (tuned once on the nominal plan, t_f {t["nominal_t_f"]:.3f} s): '
+        f'{c["latency"]:g} s'
+        + (f', |pitch| <= {c["max_pitch_deg"]:g} deg' if c.get('max_pitch_deg') else ''),
+        f'controller ({origin}, t_f {t["nominal_t_f"]:.3f} s): '
         f'{t["mode"]}, kp '
         f'{t["gains"]["kp"]:.2f} ki {t["gains"]["ki"]:.2f} kd {t["gains"]["kd"]:.2f}, reference '
         'rate '

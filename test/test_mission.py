@@ -337,6 +337,37 @@ def test_receding_horizon_keeps_a_weak_vehicle_within_the_default_pitch_bound(tm
     assert pitch.max() < 31.0  # over topics 30.35 deg was measured: the bound, ridden
 
 
+def test_the_timer_driven_loop_at_real_time_surfaces_a_weak_vehicle_with_replanning(tmp_path):
+    # the real loop: sim_node on its own timer at real time (no lockstep), pid_node on its
+    # own 20 Hz timer (not on odometry), each replan landing a solve time late; the REMUS with
+    # 10 % less fin moment on its default bound (measured: 34 replans, 72.41 s, 10.10 deg)
+    with Mission(
+        'remus100',
+        50.0,
+        rtf=1.0,
+        mode='feedforward_pid',
+        log_dir=str(tmp_path),
+        sim_parameters={'truth_constants': ['M_uud=-5.535'], 'lockstep': False},
+        planner_parameters={'replan_period': 2.0},
+        pid_parameters={
+            'kp': -3.0,
+            'ki': 0.0,
+            'kd': 0.0,
+            'reference_rate': True,
+            'control_on_odometry': False,
+        },
+    ) as mission:
+        mission.plan()
+        mission.go()
+        assert mission.wait_surfaced(sim_timeout=2.0 * mission.planned_t_f + 10)
+        summary = mission.summary()
+    done = [r for r in replan_statuses(mission) if r['level'] == DiagnosticStatus.OK]
+    v = summary.values
+    assert len(done) >= 10 and v['surfaced']
+    assert v['pitch_at_surface_deg'] == pytest.approx(10.0, abs=2.0)
+    assert 71.89 <= v['surfacing_time'] <= 1.05 * 71.89
+
+
 def test_planner_killed_while_replanning_and_asked_again_resumes(tmp_path):
     with Mission(
         'paper',

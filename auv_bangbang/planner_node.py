@@ -18,7 +18,7 @@
   :func:`~auv_bangbang.auv_models.max_pitch_for`).  A failed request leaves the last good plan
   in place.
 * ``/diagnostics`` after every request: outcome or reason, t_f, switch times, terminal error,
-  structures tried, solve wall time, seed.
+  structures tried, solve wall time, seed, the pitch bound planned (``max_pitch_deg``, 0: none).
 * receding horizon (``replan_period`` > 0; 0, the default, is the paper's plan-once scheme): a
   plan asked for from the live state becomes the plan in force.  Every ``replan_period`` s of
   mission time (odometry stamps) it is replanned from the latest odometry, warm-started from the
@@ -667,6 +667,7 @@ class PlannerNode(Node):
             x0, t0, origin = await self._start(request)
             values.update(start_state=x0, start_origin=origin, plan_stamp=t0)
             job = self._job(request, x0)
+            values['max_pitch_deg'] = job.max_pitch_deg or 0.0  # the bound planned (0: none)
             try:
                 result = await self._solve(job)
             except RuntimeError as exc:

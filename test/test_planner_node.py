@@ -79,6 +79,7 @@ def test_default_plan_matches_the_core_library_and_is_latched(launch, probe, cor
         values['seed'] == '0'
         and float(values['solve_time']) > 0
         and int(values['structures_tried']) >= 2
+        and values['max_pitch_deg'] == '0'  # paper's default: no bound
     )
     assert float(values['terminal_error']) < 1e-6
 
@@ -110,7 +111,7 @@ def test_a_pitch_bounded_plan_carries_its_hold_arc_as_dense_fin_steps(launch, pr
     riding = (steps > 20.0) & (steps < 50.0)
     assert np.all(np.abs(np.degrees(fins[riding]) + 5.32) < 0.1)  # the fin that holds 30 deg
     values = {kv.key: kv.value for kv in planner_status(diagnostics)[-1].values}
-    assert values['controls'] == '[hold 30 deg, +7 deg]'
+    assert values['controls'] == '[hold 30 deg, +7 deg]' and values['max_pitch_deg'] == '30'
 
 
 def test_plans_from_the_live_vehicle_state(launch, probe, core_answer):

@@ -127,7 +127,10 @@ def test_bad_commands_saturation_and_reset(launch, probe):
     probe.spin_for(1.0)
     assert len(states) > mark + 10 and all(m.data[7] == pytest.approx(FIN7) for m in states[mark:])
     assert sim.running
-    response = probe.call(Trigger, '/auv/sim/reset', Trigger.Request())
+    with pytest.raises(ValueError, match='resend_every'):
+        probe.call(Trigger, '/auv/sim/reset', Trigger.Request(), resend_every=0.0)
+    # (a request safe to repeat may be resent until it is answered: here the first one is)
+    response = probe.call(Trigger, '/auv/sim/reset', Trigger.Request(), resend_every=2.0)
     assert response.success and 'reset' in response.message
     mark = len(states)
     assert probe.spin_until(lambda: len(states) > mark, 5.0)

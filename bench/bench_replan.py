@@ -2,16 +2,18 @@
 Warm-started replanning: time per replan along the nominal surfacing plan.
 
     .venv/bin/python bench/bench_replan.py [--model paper] [--points 10] [--drift-deg 0.3]
+        [--max-pitch-deg B]
 
 At evenly spaced instants of the nominal plan the vehicle's state (on the plan, and drifted by
 ``--drift-deg`` of pitch and 5 cm of depth) is replanned with the shifted schedule as the warm
-start; prints the outcome of each and the median wall time.
+start; prints the outcome of each and the median wall time.  ``--max-pitch-deg`` bounds the
+plans' pitch (default: the model's, 30 deg on remus100, none on paper; 0: none).
 """
 
 import argparse
 import math
 
-from auv_bangbang.auv_models import make_model, surfacing_problem
+from auv_bangbang.auv_models import make_model, max_pitch_for, surfacing_problem
 from auv_bangbang.planning import PLANNER_SEARCH
 from auv_bangbang.replanning import replan_surfacing
 from auv_bangbang.solver import solve_bangbang, SolverOptions
@@ -23,14 +25,20 @@ def main():
     parser.add_argument('--model', default='paper', choices=['paper', 'remus100'])
     parser.add_argument('--points', type=int, default=10)
     parser.add_argument('--drift-deg', type=float, default=0.3)
+    parser.add_argument('--max-pitch-deg', type=float, help="default: the model's")
     args = parser.parse_args()
     model = make_model(args.model)
+    bound = max_pitch_for(args.model, args.max_pitch_deg)
     plan = solve_bangbang(
-        surfacing_problem(model), options=SolverOptions(**PLANNER_SEARCH), seed=0
+        surfacing_problem(model, max_pitch_deg=bound),
+        options=SolverOptions(**PLANNER_SEARCH),
+        seed=0,
     )
-    replan_surfacing(model, plan.sample([1.0])[0], plan.arcs, plan.controls, 1.0)  # compile
+    warm = {'max_pitch_deg': bound}
+    replan_surfacing(model, plan.sample([1.0])[0], plan.arcs, plan.controls, 1.0, **warm)
     print(
-        f'{args.model}: nominal plan t_f {plan.t_f:.4f} s, switches {plan.switch_times.round(3)}'
+        f'{args.model} (pitch bound {bound or "none"}): nominal plan t_f {plan.t_f:.4f} s, '
+        f'switches {plan.switch_times.round(3)}'
     )
     times = {'on plan': [], 'drifted': []}
     for elapsed in np.linspace(0.5, plan.t_f - 1.0, args.points):
@@ -40,7 +48,7 @@ def main():
         drifted[5] += 0.05
         row = [f'{elapsed:6.2f} s']
         for label, state in (('on plan', on_plan), ('drifted', drifted)):
-            r = replan_surfacing(model, state, plan.arcs, plan.controls, elapsed)
+            r = replan_surfacing(model, state, plan.arcs, plan.controls, elapsed, **warm)
             if r.success:
                 times[label].append(r.wall_time)
             moved = r.t_f + elapsed - plan.t_f

@@ -112,6 +112,21 @@ def test_a_pitch_bounded_plan_carries_its_hold_arc_as_dense_fin_steps(launch, pr
     assert np.all(np.abs(np.degrees(fins[riding]) + 5.32) < 0.1)  # the fin that holds 30 deg
     values = {kv.key: kv.value for kv in planner_status(diagnostics)[-1].values}
     assert values['controls'] == '[hold 30 deg, +7 deg]' and values['max_pitch_deg'] == '30'
+    # the bound is a parameter of the running node: -1 the model's, 0 none, below -1 refused
+    results = probe.set_parameters('planner_node', {'max_pitch_deg': -2.0})
+    assert not results[0].successful and 'max_pitch_deg' in results[0].reason
+    assert probe.set_parameters('planner_node', {'max_pitch_deg': 0.0})[0].successful
+    times, pitch, _ = path_profile(plan(probe, pose_request()))
+    assert times[-1] == pytest.approx(63.595, abs=0.01) and math.degrees(pitch.max()) > 50.0
+    assert probe.spin_until(
+        lambda: (
+            {kv.key: kv.value for kv in planner_status(diagnostics)[-1].values}.get(
+                'max_pitch_deg'
+            )
+            == '0'
+        ),
+        10.0,
+    )
 
 
 def test_plans_from_the_live_vehicle_state(launch, probe, core_answer):

@@ -307,40 +307,13 @@ def test_receding_horizon_brings_up_a_vehicle_the_plan_does_not_fit(tmp_path):
     assert v['pitch_at_surface_deg'] == pytest.approx(10.0, abs=3.0)
 
 
-def test_receding_horizon_keeps_a_weak_vehicle_within_the_default_pitch_bound(tmp_path):
-    # the same vehicle planned within remus100's default 30-deg bound: hold-bang plans, the
-    # hold arc flown by a low-gain PID on the pitch; its own optimum is 71.89 s (offline the
-    # mission arrives at 72.35 s with 10.13 deg, over topics 72.36 s with 10.11 deg; flown open
-    # loop it never surfaces)
-    with Mission(
-        'remus100',
-        50.0,
-        rtf=2.0,
-        mode='feedforward_pid',
-        log_dir=str(tmp_path),
-        sim_parameters={'truth_constants': ['M_uud=-5.535']},
-        planner_parameters={'replan_period': 2.0},
-        pid_parameters={'kp': -3.0, 'ki': 0.0, 'kd': 0.0, 'reference_rate': True},
-    ) as mission:
-        mission.plan()
-        mission.go()
-        assert mission.wait_surfaced(sim_timeout=2.0 * mission.planned_t_f + 10)
-        summary = mission.summary()
-        pitch = np.degrees([m.data[4] for m in mission.states])  # [t, u, w, q, theta, x, z]
-    done = [r for r in replan_statuses(mission) if r['level'] == DiagnosticStatus.OK]
-    assert len(done) >= 10 and all('hold 30 deg' in r['controls'] for r in done[:5]), done
-    assert np.all(np.diff(path_stamps(mission)) > 0)
-    v = summary.values
-    assert v['surfaced'] and v['first_planned_t_f'] == pytest.approx(71.658, abs=0.01)
-    assert 71.89 <= v['surfacing_time'] <= 1.05 * 71.89
-    assert v['pitch_at_surface_deg'] == pytest.approx(10.0, abs=2.0)
-    assert pitch.max() < 31.0  # over topics 30.35 deg was measured: the bound, ridden
-
-
 def test_the_timer_driven_loop_at_real_time_surfaces_a_weak_vehicle_with_replanning(tmp_path):
     # the real loop: sim_node on its own timer at real time (no lockstep), pid_node on its
-    # own 20 Hz timer (not on odometry), each replan landing a solve time late; the REMUS with
-    # 10 % less fin moment on its default bound (measured: 34 replans, 72.41 s, 10.10 deg)
+    # own 20 Hz timer (not on odometry), each replan landing a solve time late. The REMUS
+    # with 10 % less fin moment on its default 30-deg bound: hold-bang plans, the hold arc
+    # flown by a low-gain PID on the pitch; its own optimum is 71.89 s (offline, lockstep, the
+    # mission arrives at 72.35 s with 10.13 deg; flown open loop it never surfaces; measured
+    # here: 34 replans, 72.41 s, 10.10 deg)
     with Mission(
         'remus100',
         50.0,
@@ -361,11 +334,15 @@ def test_the_timer_driven_loop_at_real_time_surfaces_a_weak_vehicle_with_replann
         mission.go()
         assert mission.wait_surfaced(sim_timeout=2.0 * mission.planned_t_f + 10)
         summary = mission.summary()
+        pitch = np.degrees([m.data[4] for m in mission.states])  # [t, u, w, q, theta, x, z]
     done = [r for r in replan_statuses(mission) if r['level'] == DiagnosticStatus.OK]
+    assert len(done) >= 10 and all('hold 30 deg' in r['controls'] for r in done[:5]), done
+    assert np.all(np.diff(path_stamps(mission)) > 0)
     v = summary.values
-    assert len(done) >= 10 and v['surfaced']
+    assert v['surfaced'] and v['first_planned_t_f'] == pytest.approx(71.658, abs=0.01)
     assert v['pitch_at_surface_deg'] == pytest.approx(10.0, abs=2.0)
     assert 71.89 <= v['surfacing_time'] <= 1.05 * 71.89
+    assert pitch.max() < 31.0  # the bound, ridden (30.25 deg measured)
 
 
 def test_planner_killed_while_replanning_and_asked_again_resumes(tmp_path):

@@ -33,6 +33,7 @@ __all__ = [
     'hold_control',
     'hold_pitch',
     'is_hold',
+    'is_pitch_bound',
     'HOLD_BANDWIDTH',
     'HOLD_FIN_STEP',
     'make_model',
@@ -122,16 +123,22 @@ HOLD_FIN_STEP = 0.02
 DEFAULT_MAX_PITCH_DEG = {'paper': None, 'paper_literal': None, 'remus100': 30.0}
 
 
+def is_pitch_bound(value) -> bool:
+    """Return True for a pitch bound setting: None (the model's default) or [0, 90) deg."""
+    return value is None or (bool(np.isfinite(value)) and 0.0 <= value < 90.0)
+
+
 def max_pitch_for(model: str, value=None) -> Optional[float]:
     """
     Return the pitch bound (deg) a plan on ``model`` keeps, or None for none.
 
-    ``value`` None or negative: the model's default (:data:`DEFAULT_MAX_PITCH_DEG`); 0: no
-    bound; in (0, 90): that bound.  Raises ValueError otherwise.
+    ``value`` None or negative (a ROS parameter's -1): the model's default
+    (:data:`DEFAULT_MAX_PITCH_DEG`); 0: no bound; in (0, 90): that bound.  Raises ValueError
+    otherwise.
     """
     if value is None or (np.isfinite(value) and value < 0.0):
         return DEFAULT_MAX_PITCH_DEG.get(model)
-    if not (np.isfinite(value) and 0.0 <= value < 90.0):
+    if not is_pitch_bound(value):
         raise ValueError(
             f'the pitch bound must be in [0, 90) deg (0: none; negative: the model default), '
             f'got {value}'

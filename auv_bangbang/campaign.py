@@ -25,7 +25,7 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
-from .auv_models import max_pitch_for
+from .auv_models import is_pitch_bound, max_pitch_for
 from .closed_loop import fly_mission, GUIDANCE, MissionSetup, planner_request, truth_model
 from .estimation import estimates_constants
 from .planning import solve_surfacing
@@ -145,8 +145,7 @@ class CampaignConfig:
                 f'pitch_relax_deg must be in [0, 30] deg, got {self.pitch_relax_deg}',
             ),
             (
-                self.max_pitch_deg is None
-                or (math.isfinite(self.max_pitch_deg) and 0 <= self.max_pitch_deg < 90),
+                is_pitch_bound(self.max_pitch_deg),
                 f'max_pitch_deg must be in [0, 90) deg (0: none) or None, got '
                 f'{self.max_pitch_deg}',
             ),

@@ -157,10 +157,10 @@ def _solve_and_report(problem, args, samples=None) -> int:
 
 def _max_pitch(args) -> Optional[float]:
     """Return the pitch bound (deg) of ``--max-pitch-deg`` on ``--model`` (None: none)."""
-    from .auv_models import max_pitch_for
+    from .auv_models import is_pitch_bound, max_pitch_for
 
     value = args.max_pitch_deg
-    if value is not None and not (math.isfinite(value) and 0.0 <= value < 90.0):
+    if not is_pitch_bound(value):
         raise CliError(f'--max-pitch-deg must be in [0, 90) deg (0: no bound), got {value}')
     return max_pitch_for(args.model, value)
 

@@ -36,7 +36,7 @@ from typing import Optional
 
 import numpy as np
 
-from .auv_models import make_model, max_pitch_for
+from .auv_models import is_pitch_bound, make_model, max_pitch_for
 from .estimation import (
     ConstantsEstimator,
     DisturbanceEstimator,
@@ -127,11 +127,10 @@ class MissionSetup:
             raise ValueError(f'guidance must be one of {GUIDANCE}, got {self.guidance!r}')
         if not (math.isfinite(self.depth) and self.depth > 0):
             raise ValueError(f'depth must be a positive number of metres, got {self.depth}')
-        bound = self.max_pitch_deg
-        if bound is not None and not (math.isfinite(bound) and 0.0 <= bound < 90.0):
+        if not is_pitch_bound(self.max_pitch_deg):
             raise ValueError(
                 'max_pitch_deg must be in [0, 90) deg (0: none) or None (the model default), '
-                f'got {bound}'
+                f'got {self.max_pitch_deg}'
             )
         if not (0.0 <= self.plan_fin_margin_deg < self.fin_limit_deg):
             raise ValueError(

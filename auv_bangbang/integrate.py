@@ -35,6 +35,7 @@ except ImportError:  # pragma: no cover - exercised only without numba
 
 __all__ = [
     'propagate_batch',
+    'shared_step_propagator',
     'propagate_segments',
     'rk4_steps',
     'simulate_arcs',
@@ -488,6 +489,33 @@ def propagate_batch(
         return tuple(merged)
     with np.errstate(all='ignore'):
         return _propagate_batched(problem.dynamics, *args)
+
+
+def shared_step_propagator(problem, controls: np.ndarray, max_step: float):
+    """
+    Return ``run(zeta) -> (x_final, violation, last)``, :func:`propagate_batch` bound once.
+
+    The batch members share step counts (``shared_steps``), as the SQP's evaluations need; the
+    arguments are prepared once, so each call costs only the integration.  ``zeta`` is a
+    C-contiguous float array of shape ``(B, K)`` (s).
+    """
+    controls = np.ascontiguousarray(controls, dtype=float)
+    if not is_compiled(problem.dynamics):
+        return lambda zeta: propagate_batch(problem, zeta, controls, max_step)
+    kernel = kernels_for(problem.dynamics.pointwise).propagate
+    params, x0 = problem.dynamics.params, problem.x0
+    lower, upper, target, weights = problem.integration_arrays
+    tail = (controls, float(max_step), lower, upper, problem.has_path_bounds, True, False)
+    tail += (target, weights, 1.0, False)
+
+    def run(zeta):
+        if zeta.shape[1] != controls.size:
+            raise ValueError(
+                f'{problem.name}: {zeta.shape[1]} arc durations for {controls.size} controls'
+            )
+        return kernel(params, x0, np.ascontiguousarray(zeta, dtype=float), *tail)
+
+    return run
 
 
 class ArcTrajectory:

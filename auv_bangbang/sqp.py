@@ -21,7 +21,12 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import minimize, OptimizeResult
 
-from .integrate import propagate_batch
+from .integrate import shared_step_propagator
+
+try:  # SLSQP's compiled step (scipy >= 1.16), driven directly by :func:`_exact_slsqp`
+    from scipy.optimize._slsqplib import slsqp as _slsqp_kernel
+except ImportError:  # pragma: no cover - older scipy: scipy.optimize.minimize throughout
+    _slsqp_kernel = None
 
 
 __all__ = ['ArcEvaluator', 'correct_arcs', 'penalty_fitness', 'refine_arcs', 'SQP_MODES']
@@ -71,17 +76,20 @@ class ArcEvaluator:
         self.max_step = float(max_step)
         self.fd_step = float(fd_step)
         self.upper = problem.arc_bounds[1]
-        self.index = list(problem.constrained)
+        self.index = np.array(problem.constrained, dtype=int)
+        self._target = problem.target[self.index]
         self.nfev = 0
         self._key = self._jac_key = None
+        self._propagate = shared_step_propagator(problem, self.controls, self.max_step)
 
     def _value(self, zeta):
         zeta = np.asarray(zeta, dtype=float)
         key = zeta.tobytes()
         if key != self._key:
-            x, viol, _ = propagate_batch(self.problem, zeta[None, :], self.controls, self.max_step)
+            x, viol, _ = self._propagate(zeta[None, :])
             self.nfev += 1
             self.x_final, self.violation = x[0], viol[0]
+            self._error = self.x_final[self.index] - self._target
             self._key, self._jac_key = key, None
         return zeta
 
@@ -93,7 +101,7 @@ class ArcEvaluator:
         steps = np.where(zeta + self.fd_step <= self.upper, self.fd_step, -self.fd_step)
         batch = np.repeat(zeta[None, :], k + 1, axis=0)
         batch[1:] += np.diag(steps)
-        x, viol, _ = propagate_batch(self.problem, batch, self.controls, self.max_step)
+        x, viol, _ = self._propagate(batch)
         self.nfev += k + 1
         # the base point is recomputed in the batch so that all members share step counts
         self.dx = ((x[1:] - x[0]) / steps[:, None]).T  # (n, K)
@@ -102,7 +110,7 @@ class ArcEvaluator:
 
     def error(self, zeta) -> np.ndarray:
         self._value(zeta)
-        return (self.x_final - self.problem.target)[self.index]
+        return self._error.copy()
 
     def error_jacobian(self, zeta) -> np.ndarray:
         self._jacobian(zeta)
@@ -267,27 +275,134 @@ def correct_arcs(
     )
 
 
-def _stall_callback(ev, iterations: int, above: float):
+class _StallWatch:
     """
-    Return an SLSQP callback that halts when the infeasibility stagnates above ``above``.
+    Tell when SLSQP's infeasibility has stagnated above ``above`` for ``iterations`` iterations.
 
     The infeasibility is ``sqrt(|e|^2 + violation)``: the terminal error and the path bounds'
     violation (squared excess integrated over time), so that a schedule that reaches the
     target only by breaking a path bound (an unbounded plan under a pitch bound) stalls too.
+    Called once per SLSQP iteration with its iterate; ``stalled`` once it has said stop.
     """
-    errors = []
+
+    MESSAGE = 'infeasibility stalled: the structure does not reach the target from here'
+
+    def __init__(self, ev, iterations: int, above: float):
+        self.ev, self.iterations, self.above = ev, int(iterations), float(above)
+        self.errors = []
+        self.stalled = False
+
+    def __call__(self, x) -> bool:
+        e = self.ev.error(x)
+        errors, n = self.errors, self.iterations
+        errors.append(float(np.sqrt(e @ e + max(self.ev.violation_value(x), 0.0))))
+        self.stalled = (
+            len(errors) > n
+            and errors[-1] > self.above
+            and min(errors[-n:]) > 0.9 * min(errors[:-n])
+        )
+        return self.stalled
+
+
+def _stall_callback(watch: _StallWatch):
+    """Return a ``scipy.optimize.minimize`` callback that halts SLSQP when ``watch`` says so."""
 
     def callback(intermediate_result):
-        e = ev.error(intermediate_result.x)
-        errors.append(float(np.sqrt(e @ e + max(ev.violation_value(intermediate_result.x), 0.0))))
-        if (
-            len(errors) > iterations
-            and errors[-1] > above
-            and min(errors[-iterations:]) > 0.9 * min(errors[:-iterations])
-        ):
+        if watch(intermediate_result.x):
             raise StopIteration
 
     return callback
+
+
+def _exact_slsqp(ev, zeta0, lo, hi, t_max, max_iterations, ftol, watch=None):
+    """
+    Minimise ``sum(zeta)`` subject to the terminal equalities, the cut and the path bound.
+
+    The same iterations as ``scipy.optimize.minimize(method='SLSQP')`` with the constraints
+    of :func:`_slsqp` (SLSQP's compiled step, called in scipy's reverse-communication loop),
+    without the per-evaluation wrappers that cost more than the step itself on these small
+    problems.  ``watch`` (a :class:`_StallWatch`, optional) is asked after every iteration.
+    """
+    x = np.array(zeta0, dtype=float)
+    n = x.size
+    meq = len(ev.index)
+    path = ev.problem.has_path_bounds
+    m = meq + (t_max is not None) + path
+    xl, xu = np.full(n, float(lo)), np.full(n, float(hi))
+    xl[~np.isfinite(xl)] = np.nan
+    xu[~np.isfinite(xu)] = np.nan
+    state = {
+        'acc': ftol, 'alpha': 0.0, 'f0': 0.0, 'gs': 0.0, 'h1': 0.0, 'h2': 0.0, 'h3': 0.0,
+        'h4': 0.0, 't': 0.0, 't0': 0.0, 'tol': 10.0 * ftol, 'exact': 0, 'inconsistent': 0,
+        'reset': 0, 'iter': 0, 'itermax': int(max_iterations), 'line': 0, 'm': m, 'meq': meq,
+        'mode': 0, 'n': n,
+    }  # fmt: skip
+    indices = np.zeros(max(m + 2 * n + 2, 1), dtype=np.int32)
+    size = n * (n + 1) // 2 + 3 * m * n - (m + 5 * n + 7) * meq + 9 * m + 8 * n * n
+    size += 35 * n + meq * meq + 28 + (2 * n * (n + 1) if m == meq else 0)
+    buffer = np.zeros(max(size, 1))
+    mult = np.zeros(max(1, m + 2 * n + 2))
+    normals = np.zeros((max(1, m), n), order='F')
+    values = np.zeros(max(1, m))
+    gradient = np.ones(n)
+
+    def evaluate():
+        values[:meq] = ev.error(x)
+        row = meq
+        if t_max is not None:
+            values[row] = t_max - float(x.sum())
+            row += 1
+        if path:
+            values[row] = -ev.violation_value(x)
+
+    def differentiate():
+        normals[:meq] = ev.error_jacobian(x)
+        row = meq
+        if t_max is not None:
+            normals[row] = -1.0
+            row += 1
+        if path:
+            normals[row] = -ev.violation_gradient(x)
+
+    fx = float(np.sum(np.clip(x, lo, hi)))
+    differentiate()
+    evaluate()
+    last = 0
+    while True:
+        _slsqp_kernel(state, fx, gradient, normals, values, x, mult, xl, xu, buffer, indices)
+        mode = state['mode']
+        if mode == 1:
+            fx = float(x.sum())
+            evaluate()
+        elif mode == -1:
+            differentiate()
+        if state['iter'] > last and watch is not None and watch(x):
+            break
+        if abs(mode) != 1:
+            break
+        last = state['iter']
+    return OptimizeResult(
+        x=x,
+        nit=state['iter'],
+        success=state['mode'] == 0,
+        message=(_EXIT_MESSAGES.get(state['mode'], f'SLSQP exit mode {state["mode"]}')),
+    )
+
+
+#: SLSQP's exit modes (scipy's wording).
+_EXIT_MESSAGES = {
+    -1: 'Gradient evaluation required (g & a)',
+    0: 'Optimization terminated successfully',
+    1: 'Function evaluation required (f & c)',
+    2: 'More equality constraints than independent variables',
+    3: 'More than 3*n iterations in LSQ subproblem',
+    4: 'Inequality constraints incompatible',
+    5: 'Singular matrix E in LSQ subproblem',
+    6: 'Singular matrix C in LSQ subproblem',
+    7: 'Rank-deficient equality constraint subproblem HFTI',
+    8: 'Positive directional derivative for linesearch',
+    9: 'Iteration limit reached',
+}
 
 
 def _slsqp(
@@ -320,8 +435,15 @@ def _slsqp(
         if t_max is None
         else [{'type': 'ineq', 'fun': lambda z: t_max - float(np.sum(z)), 'jac': lambda z: -ones}]
     )
+    watch = (
+        _StallWatch(ev, stall_iterations, stall_above)
+        if mode == 'exact' and stall_iterations > 0
+        else None
+    )
     with np.errstate(all='ignore'):
-        if mode == 'exact':
+        if mode == 'exact' and _slsqp_kernel is not None:
+            res = _exact_slsqp(ev, zeta0, lo, hi, t_max, max_iterations, ftol, watch)
+        elif mode == 'exact':
             constraints = [{'type': 'eq', 'fun': ev.error, 'jac': ev.error_jacobian}] + cut
             if problem.has_path_bounds:
                 constraints.append(
@@ -339,11 +461,7 @@ def _slsqp(
                 bounds=bounds,
                 constraints=constraints,
                 options=options,
-                callback=(
-                    _stall_callback(ev, stall_iterations, stall_above)
-                    if stall_iterations > 0
-                    else None
-                ),
+                callback=None if watch is None else _stall_callback(watch),
             )
         else:
 
@@ -376,5 +494,5 @@ def _slsqp(
         nit=int(res.nit),
         nfev=ev.nfev,
         success=bool(res.success),
-        message=str(res.message),
+        message=_StallWatch.MESSAGE if watch is not None and watch.stalled else str(res.message),
     )

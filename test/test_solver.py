@@ -146,6 +146,40 @@ def test_threads_split_the_swarm_without_changing_a_digit():
     assert a.nfev == b.nfev and a.t_f == pytest.approx(KNOWN_OPTIMA['f8']['t_f'], abs=1e-4)
 
 
+def test_direct_slsqp_driver_takes_scipys_iterations(monkeypatch):
+    """The lean SLSQP loop gives scipy.optimize.minimize's answers digit for digit."""
+    from auv_bangbang import sqp
+    from auv_bangbang.auv_models import make_model, surfacing_problem
+
+    vdp = make_problem('vanderpol')
+    remus = surfacing_problem(make_model('remus100'), max_pitch_deg=30.0)  # a path bound
+    cases = [
+        (vdp, vdp.controls(4, 1), {}),
+        (vdp, vdp.controls(4, 1), {'t_max': 3.0, 'stall_iterations': 5, 'stall_above': 1e-5}),
+        (remus, remus.controls(1, -1), {'stall_iterations': 5, 'stall_above': 1e-5}),
+    ]
+    rng = np.random.default_rng(0)
+    stalled = 0
+    for problem, controls, kwargs in cases:
+        lo, hi = problem.arc_bounds
+        for _ in range(4):
+            start = lo + rng.random(controls.size) * min(hi - lo, 40.0) / controls.size
+            kwargs = {'steps': (problem.swarm_step,), 'max_iterations': 40, **kwargs}
+            direct = sqp.refine_arcs(problem, controls, start, **kwargs)
+            with monkeypatch.context() as patch:
+                patch.setattr(sqp, '_slsqp_kernel', None)  # scipy.optimize.minimize
+                scipy_run = sqp.refine_arcs(problem, controls, start, **kwargs)
+            np.testing.assert_array_equal(direct.x, scipy_run.x)
+            assert (direct.nit, direct.nfev, direct.success, direct.message) == (
+                scipy_run.nit,
+                scipy_run.nfev,
+                scipy_run.success,
+                scipy_run.message,
+            )
+            stalled += direct.message.startswith('infeasibility stalled')
+    assert stalled >= 1  # the stall stop was exercised on both paths
+
+
 def test_same_seed_same_answer_and_start_override():
     a = solve_bangbang(make_problem('rayleigh'), seed=7)
     b = solve_bangbang(make_problem('rayleigh'), seed=7)

@@ -35,6 +35,7 @@ except ImportError:  # pragma: no cover - exercised only without numba
 
 __all__ = [
     'propagate_batch',
+    'shared_step_counts',
     'shared_step_propagator',
     'propagate_segments',
     'rk4_steps',
@@ -170,13 +171,16 @@ def _propagate_pointwise(
     weights,
     penalty,
     norm_form,
+    counts,
 ):
     """
     Compiled twin of :func:`_propagate_batched` for a pointwise ``rhs(x, u, out, p)``.
 
     With ``shared_steps`` every batch member uses the step count of the longest
     arc in the batch (smooth finite differences); otherwise each member uses its
-    own ``ceil(zeta_bk / max_step)`` (cheaper for a swarm).  A free last arc stops once the
+    own ``ceil(zeta_bk / max_step)`` (cheaper for a swarm).  ``counts`` (integers, shape
+    ``(B, K)``; shape ``(0, K)`` for none) gives every member's step counts instead, so that
+    several groups that each share their steps go in one call.  A free last arc stops once the
     elapsed time alone exceeds the best cost along it (no later point can do better), so a long
     horizon past the target costs nothing; the answer is that of the whole horizon.
     """
@@ -187,6 +191,7 @@ def _propagate_pointwise(
     last = np.empty(n_batch)
     x = np.empty(n)
     xs, k1, k2, k3, k4 = rk4_scratch(n)
+    given = counts.shape[0] == n_batch and n_batch > 0
     shared = np.zeros(n_arcs, dtype=np.int64)
     for k in range(n_arcs):
         longest = 0.0
@@ -213,7 +218,12 @@ def _propagate_pointwise(
                 start = elapsed
             if dt <= 0.0:
                 continue
-            m = shared[k] if shared_steps else max(1, int(np.ceil(dt / max_step)))
+            if given:
+                m = counts[b, k]
+            elif shared_steps:
+                m = shared[k]
+            else:
+                m = max(1, int(np.ceil(dt / max_step)))
             h = dt / m
             u = controls[k]
             for _ in range(m):
@@ -400,6 +410,9 @@ def is_compiled(dynamics: Callable) -> bool:
     return numba is not None and isinstance(dynamics, CompiledDynamics)
 
 
+#: The compiled propagation's ``counts`` when none are given (each member's from its arcs).
+_NO_COUNTS = np.empty((0, 0), dtype=np.int64)
+
 #: Fewest batch members a thread of :func:`propagate_batch` is given (below, one thread).
 _MIN_CHUNK = 4
 _pool = {'executor': None, 'size': 0}
@@ -472,13 +485,16 @@ def propagate_batch(
         params = problem.dynamics.params
         threads = min(int(threads), zeta.shape[0] // _MIN_CHUNK)
         if threads <= 1 or shared_steps:
-            return kernel(params, *args)
+            return kernel(params, *args, _NO_COUNTS)
         # interleaved rows balance the load (neighbouring particles are alike); this thread
         # integrates the first share itself
         shares = [np.ascontiguousarray(zeta[i::threads]) for i in range(threads)]
         pool = _thread_pool(threads - 1)
-        futures = [pool.submit(kernel, params, args[0], share, *args[2:]) for share in shares[1:]]
-        parts = [kernel(params, args[0], shares[0], *args[2:])]
+        futures = [
+            pool.submit(kernel, params, args[0], share, *args[2:], _NO_COUNTS)
+            for share in shares[1:]
+        ]
+        parts = [kernel(params, args[0], shares[0], *args[2:], _NO_COUNTS)]
         parts += [future.result() for future in futures]
         merged = []
         for column in zip(*parts):
@@ -491,30 +507,53 @@ def propagate_batch(
         return _propagate_batched(problem.dynamics, *args)
 
 
+def shared_step_counts(zeta: np.ndarray, max_step: float) -> np.ndarray:
+    """
+    Return the RK4 step count of every arc, shared by all rows of ``zeta`` (B, K).
+
+    The count :func:`propagate_batch` gives each arc of a ``shared_steps`` batch: that of the
+    batch's longest duration of the arc, ``max(1, ceil(longest / max_step))``.
+    """
+    longest = np.maximum(np.max(zeta, axis=0), 0.0)
+    return np.maximum(1, np.ceil(longest / max_step)).astype(np.int64)
+
+
 def shared_step_propagator(problem, controls: np.ndarray, max_step: float):
     """
-    Return ``run(zeta) -> (x_final, violation, last)``, :func:`propagate_batch` bound once.
+    Return ``run(zeta, counts=None) -> (x_final, violation, last)``, bound once.
 
-    The batch members share step counts (``shared_steps``), as the SQP's evaluations need; the
-    arguments are prepared once, so each call costs only the integration.  ``zeta`` is a
-    C-contiguous float array of shape ``(B, K)`` (s).
+    ``run(zeta)`` is :func:`propagate_batch` with shared step counts (``shared_steps``), as
+    the SQP's evaluations need; the arguments are prepared once, so each call costs only the
+    integration.  ``zeta`` is a float array of shape ``(B, K)`` (s).  ``counts`` (integers,
+    ``(B, K)``) gives every row's step counts instead (compiled dynamics only, see
+    ``run.takes_counts``): groups of rows that each share their steps
+    (:func:`shared_step_counts`) then go in one call, with the same result row for row.
     """
     controls = np.ascontiguousarray(controls, dtype=float)
     if not is_compiled(problem.dynamics):
-        return lambda zeta: propagate_batch(problem, zeta, controls, max_step)
+
+        def plain(zeta, counts=None):
+            if counts is not None:
+                raise ValueError(f'{problem.name}: step counts need compiled dynamics')
+            return propagate_batch(problem, zeta, controls, max_step)
+
+        plain.takes_counts = False
+        return plain
     kernel = kernels_for(problem.dynamics.pointwise).propagate
     params, x0 = problem.dynamics.params, problem.x0
     lower, upper, target, weights = problem.integration_arrays
     tail = (controls, float(max_step), lower, upper, problem.has_path_bounds, True, False)
     tail += (target, weights, 1.0, False)
 
-    def run(zeta):
+    def run(zeta, counts=None):
         if zeta.shape[1] != controls.size:
             raise ValueError(
                 f'{problem.name}: {zeta.shape[1]} arc durations for {controls.size} controls'
             )
-        return kernel(params, x0, np.ascontiguousarray(zeta, dtype=float), *tail)
+        counts = _NO_COUNTS if counts is None else np.ascontiguousarray(counts, dtype=np.int64)
+        return kernel(params, x0, np.ascontiguousarray(zeta, dtype=float), *tail, counts)
 
+    run.takes_counts = True
     return run
 
 

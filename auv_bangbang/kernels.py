@@ -57,9 +57,10 @@ rhs = None  # the model's right-hand side, set before the first call (compile ti
 
 @numba.njit(cache={cache}, nogil=True)
 def propagate(p, x0, zeta, controls, max_step, lower, upper, has_path, shared_steps,
-              free_last, target, weights, penalty, norm_form):
+              free_last, target, weights, penalty, norm_form, counts):
     return propagate_inline(rhs, p, x0, zeta, controls, max_step, lower, upper, has_path,
-                            shared_steps, free_last, target, weights, penalty, norm_form)
+                            shared_steps, free_last, target, weights, penalty, norm_form,
+                            counts)
 
 
 @numba.njit(cache={cache}, nogil=True)

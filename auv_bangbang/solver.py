@@ -20,7 +20,7 @@ from scipy.optimize import OptimizeResult
 
 from .integrate import DivergenceError, propagate_batch, simulate_arcs, simulate_arcs_fixed
 from .ipso import as_generator, ipso_minimize
-from .sqp import penalty_fitness, PENALTY_FORMS, refine_arcs, SQP_MODES
+from .sqp import penalty_fitness, PENALTY_FORMS, refine_arcs, screen_arcs, SQP_MODES
 
 
 __all__ = [
@@ -377,23 +377,31 @@ def _structure_pass(problem, controls, options, rng, t_max):
     # Screening (an addition to the paper): a cheap SLSQP at the swarm's step from
     # every distinct personal best, so that a narrow basin found by one particle
     # is not lost; the best few screened points get the accurate refinement.
-    screened = []
-    for start in _distinct_starts(starts[0], starts[1], options.n_screen, upper - lower):
-        r = refine_arcs(
-            problem,
-            controls,
-            start,
-            mode=options.sqp_mode,
-            penalty_weight=options.penalty_weight,
-            steps=(problem.swarm_step,),
-            max_iterations=options.screen_iterations,
-            t_max=t_max,
-            stall_iterations=options.screen_stall,
-            stall_above=1e3 * problem.terminal_tolerance,
-        )
-        nfev += r.nfev
-        if acceptable(r, 1e3 * problem.terminal_tolerance):
-            screened.append(r)
+    # (exact mode: all screens in lockstep, their integrations batched; the same answers)
+    screen_starts = _distinct_starts(starts[0], starts[1], options.n_screen, upper - lower)
+    screen = {
+        'max_iterations': options.screen_iterations,
+        't_max': t_max,
+        'stall_iterations': options.screen_stall,
+        'stall_above': 1e3 * problem.terminal_tolerance,
+    }
+    if exact:
+        screens = screen_arcs(problem, controls, screen_starts, problem.swarm_step, **screen)
+    else:
+        screens = [
+            refine_arcs(
+                problem,
+                controls,
+                start,
+                mode=options.sqp_mode,
+                penalty_weight=options.penalty_weight,
+                steps=(problem.swarm_step,),
+                **screen,
+            )
+            for start in screen_starts
+        ]
+    nfev += sum(r.nfev for r in screens)
+    screened = [r for r in screens if acceptable(r, 1e3 * problem.terminal_tolerance)]
     screened.sort(key=score)
     best = None
     for candidate in _distinct_starts(

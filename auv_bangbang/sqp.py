@@ -29,7 +29,14 @@ except ImportError:  # pragma: no cover - older scipy: scipy.optimize.minimize t
     _slsqp_kernel = None
 
 
-__all__ = ['ArcEvaluator', 'correct_arcs', 'penalty_fitness', 'refine_arcs', 'SQP_MODES']
+__all__ = [
+    'ArcEvaluator',
+    'correct_arcs',
+    'penalty_fitness',
+    'refine_arcs',
+    'screen_arcs',
+    'SQP_MODES',
+]
 
 SQP_MODES = ('exact', 'penalty')
 
@@ -87,26 +94,60 @@ class ArcEvaluator:
         key = zeta.tobytes()
         if key != self._key:
             x, viol, _ = self._propagate(zeta[None, :])
-            self.nfev += 1
-            self.x_final, self.violation = x[0], viol[0]
-            self._error = self.x_final[self.index] - self._target
-            self._key, self._jac_key = key, None
+            self.store_value(key, x[0], viol[0])
         return zeta
 
     def _jacobian(self, zeta):
         zeta = self._value(zeta)
         if self._jac_key == self._key:
             return
-        k = zeta.size
-        steps = np.where(zeta + self.fd_step <= self.upper, self.fd_step, -self.fd_step)
-        batch = np.repeat(zeta[None, :], k + 1, axis=0)
-        batch[1:] += np.diag(steps)
+        batch, steps = self.difference_batch(zeta)
         x, viol, _ = self._propagate(batch)
-        self.nfev += k + 1
+        self.store_jacobian(x, viol, steps)
+
+    def needs_value(self, zeta) -> bool:
+        """Return True when the terminal state at ``zeta`` is not cached."""
+        return zeta.tobytes() != self._key
+
+    def needs_jacobian(self, zeta) -> bool:
+        """Return True when the Jacobian at ``zeta`` is not cached."""
+        return self.needs_value(zeta) or self._jac_key != self._key
+
+    def store_value(self, key: bytes, x_final, violation, error=None):
+        """Cache the integration of the point whose ``tobytes()`` is ``key`` (and its error)."""
+        self.nfev += 1
+        self.x_final, self.violation = x_final, violation
+        self._error = x_final[self.index] - self._target if error is None else error
+        self._key, self._jac_key = key, None
+
+    def difference_batch(self, zeta):
+        """Return (batch (K + 1, K), steps (K,)): ``zeta`` and its forward-difference moves."""
+        batch, steps = _difference_batches(zeta[None, :], self.fd_step, self.upper)
+        return batch[0], steps[0]
+
+    def store_jacobian(self, x, viol, steps):
+        """Cache the Jacobian at the cached point from its :meth:`difference_batch` integrated."""
         # the base point is recomputed in the batch so that all members share step counts
-        self.dx = ((x[1:] - x[0]) / steps[:, None]).T  # (n, K)
-        self.dviol = (viol[1:] - viol[0]) / steps
+        index = self.index
+        self.store_derivatives(
+            ((x[1:, index] - x[0, index]) / steps[:, None]).T, (viol[1:] - viol[0]) / steps
+        )
+
+    def store_derivatives(self, error_jacobian, violation_gradient):
+        """Cache the error Jacobian (m, K) and violation gradient (K,) at the cached point."""
+        self.nfev += error_jacobian.shape[1] + 1
+        self._error_jacobian, self.dviol = error_jacobian, violation_gradient
         self._jac_key = self._key
+
+    def values(self, zeta):
+        """Return (terminal error, path violation) at ``zeta``; the error array is shared."""
+        self._value(zeta)
+        return self._error, self.violation
+
+    def derivatives(self, zeta):
+        """Return (error Jacobian (m, K), violation gradient (K,)) at ``zeta``, shared arrays."""
+        self._jacobian(zeta)
+        return self._error_jacobian, self.dviol
 
     def error(self, zeta) -> np.ndarray:
         self._value(zeta)
@@ -114,7 +155,7 @@ class ArcEvaluator:
 
     def error_jacobian(self, zeta) -> np.ndarray:
         self._jacobian(zeta)
-        return self.dx[self.index]
+        return self._error_jacobian.copy()
 
     def violation_value(self, zeta) -> float:
         self._value(zeta)
@@ -122,7 +163,22 @@ class ArcEvaluator:
 
     def violation_gradient(self, zeta) -> np.ndarray:
         self._jacobian(zeta)
-        return self.dviol
+        return self.dviol.copy()
+
+
+def _difference_batches(base, fd_step: float, upper: float):
+    """
+    Return the forward-difference groups of the points ``base`` (G, K).
+
+    ``batch`` (G, K + 1, K): each point, then that point with arc i moved by ``steps[:, i]``
+    (``fd_step``, or ``-fd_step`` where the move would pass ``upper``); ``steps`` (G, K).
+    """
+    k = base.shape[1]
+    steps = np.where(base + fd_step <= upper, fd_step, -fd_step)
+    batch = np.repeat(base[:, None, :], k + 1, axis=1)
+    moved = np.arange(k)
+    batch[:, 1 + moved, moved] += steps  # member i + 1 moves arc i
+    return batch, steps
 
 
 #: SLSQP's ftol for the passes before the last one of :func:`refine_arcs`.
@@ -293,9 +349,9 @@ class _StallWatch:
         self.stalled = False
 
     def __call__(self, x) -> bool:
-        e = self.ev.error(x)
+        e, violation = self.ev.values(x)
         errors, n = self.errors, self.iterations
-        errors.append(float(np.sqrt(e @ e + max(self.ev.violation_value(x), 0.0))))
+        errors.append(float(np.sqrt(e @ e + max(float(violation), 0.0))))
         self.stalled = (
             len(errors) > n
             and errors[-1] > self.above
@@ -322,6 +378,8 @@ def _exact_slsqp(ev, zeta0, lo, hi, t_max, max_iterations, ftol, watch=None):
     of :func:`_slsqp` (SLSQP's compiled step, called in scipy's reverse-communication loop),
     without the per-evaluation wrappers that cost more than the step itself on these small
     problems.  ``watch`` (a :class:`_StallWatch`, optional) is asked after every iteration.
+    A generator: before each evaluation it yields ``("value" | "jacobian", x)`` (a runner may
+    fill ``ev``'s cache then, see :func:`screen_arcs`) and it returns the result.
     """
     x = np.array(zeta0, dtype=float)
     n = x.size
@@ -344,27 +402,26 @@ def _exact_slsqp(ev, zeta0, lo, hi, t_max, max_iterations, ftol, watch=None):
     mult = np.zeros(max(1, m + 2 * n + 2))
     normals = np.zeros((max(1, m), n), order='F')
     values = np.zeros(max(1, m))
-    gradient = np.ones(n)
+    gradient = np.ones(n)  # of the objective sum(zeta)
 
     def evaluate():
-        values[:meq] = ev.error(x)
-        row = meq
+        error, violation = ev.values(x)
+        values[:meq] = error
         if t_max is not None:
-            values[row] = t_max - float(x.sum())
-            row += 1
+            values[meq] = t_max - float(x.sum())
         if path:
-            values[row] = -ev.violation_value(x)
+            values[m - 1] = -violation
 
     def differentiate():
-        normals[:meq] = ev.error_jacobian(x)
-        row = meq
+        jacobian, violation_gradient = ev.derivatives(x)
+        normals[:meq] = jacobian
         if t_max is not None:
-            normals[row] = -1.0
-            row += 1
+            normals[meq] = -1.0
         if path:
-            normals[row] = -ev.violation_gradient(x)
+            normals[m - 1] = -violation_gradient
 
     fx = float(np.sum(np.clip(x, lo, hi)))
+    yield 'jacobian', x
     differentiate()
     evaluate()
     last = 0
@@ -373,11 +430,15 @@ def _exact_slsqp(ev, zeta0, lo, hi, t_max, max_iterations, ftol, watch=None):
         mode = state['mode']
         if mode == 1:
             fx = float(x.sum())
+            yield 'value', x
             evaluate()
         elif mode == -1:
+            yield 'jacobian', x
             differentiate()
-        if state['iter'] > last and watch is not None and watch(x):
-            break
+        if state['iter'] > last and watch is not None:
+            yield 'value', x
+            if watch(x):
+                break
         if abs(mode) != 1:
             break
         last = state['iter']
@@ -387,6 +448,15 @@ def _exact_slsqp(ev, zeta0, lo, hi, t_max, max_iterations, ftol, watch=None):
         success=state['mode'] == 0,
         message=(_EXIT_MESSAGES.get(state['mode'], f'SLSQP exit mode {state["mode"]}')),
     )
+
+
+def _run(iterations):
+    """Drive an :func:`_exact_slsqp` generator to its end, evaluating on demand; its result."""
+    try:
+        while True:
+            next(iterations)
+    except StopIteration as done:
+        return done.value
 
 
 #: SLSQP's exit modes (scipy's wording).
@@ -442,7 +512,7 @@ def _slsqp(
     )
     with np.errstate(all='ignore'):
         if mode == 'exact' and _slsqp_kernel is not None:
-            res = _exact_slsqp(ev, zeta0, lo, hi, t_max, max_iterations, ftol, watch)
+            res = _run(_exact_slsqp(ev, zeta0, lo, hi, t_max, max_iterations, ftol, watch))
         elif mode == 'exact':
             constraints = [{'type': 'eq', 'fun': ev.error, 'jac': ev.error_jacobian}] + cut
             if problem.has_path_bounds:
@@ -484,8 +554,14 @@ def _slsqp(
                 constraints=cut,
                 options=options,
             )
+    return _answer(ev, res, lo, hi, watch)
+
+
+def _answer(ev, res, lo, hi, watch):
+    """Build :func:`_slsqp`'s result from SLSQP's ``res`` (the fields of :func:`refine_arcs`)."""
     zeta = np.clip(res.x, lo, hi)
-    err = ev.error(zeta)
+    with np.errstate(all='ignore'):
+        err = ev.error(zeta)
     return OptimizeResult(
         x=zeta,
         t_f=float(np.sum(zeta)),
@@ -496,3 +572,91 @@ def _slsqp(
         success=bool(res.success),
         message=_StallWatch.MESSAGE if watch is not None and watch.stalled else str(res.message),
     )
+
+
+def screen_arcs(
+    problem,
+    controls,
+    starts,
+    step: float,
+    *,
+    max_iterations: int = 100,
+    t_max=None,
+    stall_iterations: int = 0,
+    stall_above: float = np.inf,
+    ftol: float = 1e-12,
+) -> list:
+    """
+    SLSQP (exact mode) from each of ``starts`` at one RK4 ``step`` (s), all in lockstep.
+
+    The answers are those of ``refine_arcs(problem, controls, start, steps=(step,), ...)``
+    for each start, digit for digit, in the order of ``starts``.  The SLSQP runs advance
+    together and every round's integrations (the points they ask for, with each point's
+    finite-difference group sharing its step counts) go in one compiled call, which on these
+    small problems costs less than the Python of the calls one by one.  Without compiled
+    dynamics or SLSQP's compiled step, the runs go one after the other.
+    """
+    controls = np.asarray(controls, dtype=float)
+    starts = [np.asarray(z, dtype=float) for z in starts]
+    kwargs = {
+        'max_iterations': max_iterations,
+        't_max': t_max,
+        'stall_iterations': stall_iterations,
+        'stall_above': stall_above,
+        'ftol': ftol,
+    }
+    evaluators = [ArcEvaluator(problem, controls, step) for _ in starts]
+    if not starts or _slsqp_kernel is None or not evaluators[0]._propagate.takes_counts:
+        return [refine_arcs(problem, controls, z, steps=(step,), **kwargs) for z in starts]
+    lo, hi = problem.arc_bounds
+    watches = [
+        _StallWatch(ev, stall_iterations, stall_above) if stall_iterations > 0 else None
+        for ev in evaluators
+    ]
+    runs = [
+        _exact_slsqp(ev, np.clip(z, lo, hi), lo, hi, t_max, max_iterations, ftol, watch)
+        for ev, z, watch in zip(evaluators, starts, watches)
+    ]
+    propagate = evaluators[0]._propagate
+    k = controls.size
+    fd, upper = evaluators[0].fd_step, evaluators[0].upper
+    index, target = evaluators[0].index, evaluators[0]._target
+    answers = [None] * len(runs)
+    asked = [(i, *next(run)) for i, run in enumerate(runs)]
+    with np.errstate(all='ignore'):
+        while asked:
+            # this round's integrations: the points not cached (each alone, as
+            # ArcEvaluator._value does), then each Jacobian's group of K + 1 (sharing steps)
+            points = [(i, x) for i, _, x in asked if evaluators[i].needs_value(x)]
+            groups = [
+                (i, x)
+                for i, kind, x in asked
+                if kind == 'jacobian' and evaluators[i].needs_jacobian(x)
+            ]
+            if points or groups:
+                p, g = len(points), len(groups)
+                single = np.array([x for _, x in points]).reshape(p, k)
+                base = np.array([x for _, x in groups]).reshape(g, k)
+                batch, steps = _difference_batches(base, fd, upper)
+                rows = np.concatenate([single, batch.reshape(-1, k)])
+                counts = np.maximum(1, np.ceil(np.maximum(rows, 0.0) / step)).astype(np.int64)
+                shared = counts[p:].reshape(g, k + 1, k)
+                shared[:] = shared.max(axis=1, keepdims=True)  # each group shares its steps
+                x_all, viol_all, _ = propagate(rows, counts)
+                errors = x_all[:p, index] - target
+                for j, (i, x) in enumerate(points):
+                    evaluators[i].store_value(x.tobytes(), x_all[j], viol_all[j], errors[j])
+                x_group = x_all[p:].reshape(g, k + 1, x_all.shape[1])
+                v_group = viol_all[p:].reshape(g, k + 1)
+                jacobians = (x_group[:, 1:, index] - x_group[:, :1, index]) / steps[:, :, None]
+                gradients = (v_group[:, 1:] - v_group[:, :1]) / steps
+                for j, (i, _) in enumerate(groups):
+                    evaluators[i].store_derivatives(jacobians[j].T, gradients[j])
+            still = []
+            for i, _, _ in asked:
+                try:
+                    still.append((i, *next(runs[i])))
+                except StopIteration as done:
+                    answers[i] = _answer(evaluators[i], done.value, lo, hi, watches[i])
+            asked = still
+    return answers

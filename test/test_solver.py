@@ -110,6 +110,11 @@ def test_plain_numpy_dynamics_work_without_compilation():
     a = propagate_batch(plain, arcs, controls, 0.01)
     b = propagate_batch(compiled, arcs, controls, 0.01)
     np.testing.assert_allclose(a[0], b[0], rtol=1e-12, atol=1e-12)
+    # lockstep screening needs compiled dynamics: plain ones are screened one start at a time
+    from auv_bangbang.sqp import screen_arcs
+
+    screens = screen_arcs(plain, controls, arcs[:1], 0.01, max_iterations=30)
+    assert screens[0].terminal_error < 1e-6 and screens[0].t_f == pytest.approx(3.0952, abs=2e-3)
 
 
 def test_path_bounds_are_penalised():
@@ -178,6 +183,38 @@ def test_direct_slsqp_driver_takes_scipys_iterations(monkeypatch):
             )
             stalled += direct.message.startswith('infeasibility stalled')
     assert stalled >= 1  # the stall stop was exercised on both paths
+
+
+def test_lockstep_screening_gives_each_start_its_own_answer():
+    """screen_arcs batches the integrations of many SLSQP runs; each run's answer is unchanged."""
+    from auv_bangbang.auv_models import make_model, surfacing_problem
+    from auv_bangbang.sqp import refine_arcs, screen_arcs
+
+    vdp = make_problem('vanderpol')
+    remus = surfacing_problem(make_model('remus100'), max_pitch_deg=30.0)
+    cases = [
+        (vdp, vdp.controls(4, 1), None),
+        (vdp, vdp.controls(4, 1), 3.09),
+        (remus, remus.controls(1, -1), None),
+    ]
+    rng = np.random.default_rng(1)
+    outcomes = []
+    for problem, controls, t_max in cases:
+        lo, hi = problem.arc_bounds
+        starts = lo + rng.random((12, controls.size)) * min(hi - lo, 80.0) / controls.size
+        kwargs = {'max_iterations': 40, 't_max': t_max, 'stall_iterations': 5, 'stall_above': 1e-5}
+        together = screen_arcs(problem, controls, starts, problem.swarm_step, **kwargs)
+        assert len(together) == len(starts)
+        for start, got in zip(starts, together):
+            alone = refine_arcs(problem, controls, start, steps=(problem.swarm_step,), **kwargs)
+            np.testing.assert_array_equal(got.x, alone.x)
+            assert (got.nit, got.nfev, got.message) == (alone.nit, alone.nfev, alone.message)
+            assert (got.terminal_error, got.violation) == (alone.terminal_error, alone.violation)
+        outcomes.append({r.nit for r in together})
+        outcomes.append({r.terminal_error < 1e-6 for r in together})
+    # the runs ended at different rounds, and some reached the target while others did not
+    assert all(len(nits) > 1 for nits in outcomes[::2])
+    assert True in outcomes[1] and outcomes[3] == {False}  # nothing beats 3.0952 s under 3.09
 
 
 def test_same_seed_same_answer_and_start_override():

@@ -230,7 +230,9 @@ def _distinct_starts(positions, costs, count, scale):
     for i in order:
         if not np.isfinite(costs[i]):
             continue
-        if all(np.max(np.abs(positions[i] - positions[j]) / scale) > 1e-3 for j in chosen):
+        if not chosen or np.all(
+            np.max(np.abs(positions[chosen] - positions[i]) / scale, axis=1) > 1e-3
+        ):
             chosen.append(i)
         if len(chosen) == count:
             break

@@ -404,11 +404,11 @@ def _exact_slsqp(ev, zeta0, lo, hi, t_max, max_iterations, ftol, watch=None):
     values = np.zeros(max(1, m))
     gradient = np.ones(n)  # of the objective sum(zeta)
 
-    def evaluate():
+    def evaluate(total):
         error, violation = ev.values(x)
         values[:meq] = error
         if t_max is not None:
-            values[meq] = t_max - float(x.sum())
+            values[meq] = t_max - total
         if path:
             values[m - 1] = -violation
 
@@ -423,7 +423,7 @@ def _exact_slsqp(ev, zeta0, lo, hi, t_max, max_iterations, ftol, watch=None):
     fx = float(np.sum(np.clip(x, lo, hi)))
     yield 'jacobian', x
     differentiate()
-    evaluate()
+    evaluate(float(x.sum()))
     last = 0
     while True:
         _slsqp_kernel(state, fx, gradient, normals, values, x, mult, xl, xu, buffer, indices)
@@ -431,7 +431,7 @@ def _exact_slsqp(ev, zeta0, lo, hi, t_max, max_iterations, ftol, watch=None):
         if mode == 1:
             fx = float(x.sum())
             yield 'value', x
-            evaluate()
+            evaluate(fx)
         elif mode == -1:
             yield 'jacobian', x
             differentiate()

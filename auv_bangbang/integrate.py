@@ -557,6 +557,18 @@ def shared_step_propagator(problem, controls: np.ndarray, max_step: float):
     return run
 
 
+def _direct(dynamics):
+    """Return ``f(X, u) -> (B, n)``: for compiled dynamics the batch kernel, without checks."""
+    if not is_compiled(dynamics):
+        return dynamics
+    kernel, params = kernels_for(dynamics.pointwise).batch, dynamics.params
+
+    def f(x, u):
+        return kernel(params, x, u)
+
+    return f
+
+
 class ArcTrajectory:
     """
     Accurate trajectory of one arc sequence, sampled on demand.
@@ -572,14 +584,14 @@ class ArcTrajectory:
         self.boundaries = np.concatenate([[0.0], np.cumsum(self.arcs)])
         self._segments = []
         x = problem.x0.copy()
-        f = problem.dynamics
+        f = _direct(problem.dynamics)  # DOP853 calls it thousands of times
         for k, (dt, u) in enumerate(zip(self.arcs, self.controls)):
             t0 = self.boundaries[k]
             if dt <= 0.0:
                 self._segments.append((t0, t0, None, x.copy()))
                 continue
 
-            def rhs(_t, y, _u=u):
+            def rhs(_t, y, _u=float(u)):
                 return f(y.reshape(1, -1), _u)[0]
 
             sol = solve_ivp(

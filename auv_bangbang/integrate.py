@@ -35,7 +35,7 @@ except ImportError:  # pragma: no cover - exercised only without numba
 
 __all__ = [
     'propagate_batch',
-    'shared_step_counts',
+    'step_counts',
     'shared_step_propagator',
     'propagate_segments',
     'rk4_steps',
@@ -507,15 +507,15 @@ def propagate_batch(
         return _propagate_batched(problem.dynamics, *args)
 
 
-def shared_step_counts(zeta: np.ndarray, max_step: float) -> np.ndarray:
+def step_counts(zeta: np.ndarray, max_step: float) -> np.ndarray:
     """
-    Return the RK4 step count of every arc, shared by all rows of ``zeta`` (B, K).
+    Return the RK4 step count of every arc duration of ``zeta`` (B, K) on its own.
 
-    The count :func:`propagate_batch` gives each arc of a ``shared_steps`` batch: that of the
-    batch's longest duration of the arc, ``max(1, ceil(longest / max_step))``.
+    ``max(1, ceil(zeta / max_step))``, the count the propagation gives an arc; a
+    ``shared_steps`` batch gives every row the largest of its column (the count is monotone in
+    the duration, so the column's maximum count is that of its longest arc).
     """
-    longest = np.maximum(np.max(zeta, axis=0), 0.0)
-    return np.maximum(1, np.ceil(longest / max_step)).astype(np.int64)
+    return np.maximum(1, np.ceil(np.maximum(zeta, 0.0) / max_step)).astype(np.int64)
 
 
 def shared_step_propagator(problem, controls: np.ndarray, max_step: float):
@@ -526,8 +526,8 @@ def shared_step_propagator(problem, controls: np.ndarray, max_step: float):
     the SQP's evaluations need; the arguments are prepared once, so each call costs only the
     integration.  ``zeta`` is a float array of shape ``(B, K)`` (s).  ``counts`` (integers,
     ``(B, K)``) gives every row's step counts instead (compiled dynamics only, see
-    ``run.takes_counts``): groups of rows that each share their steps
-    (:func:`shared_step_counts`) then go in one call, with the same result row for row.
+    ``run.takes_counts``): groups of rows that each share their steps (the column maxima of
+    :func:`step_counts`) then go in one call, with the same result row for row.
     """
     controls = np.ascontiguousarray(controls, dtype=float)
     if not is_compiled(problem.dynamics):

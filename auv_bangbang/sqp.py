@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import minimize, OptimizeResult
 
-from .integrate import shared_step_propagator
+from .integrate import shared_step_propagator, step_counts
 
 try:  # SLSQP's compiled step (scipy >= 1.16), driven directly by :func:`_exact_slsqp`
     from scipy.optimize._slsqplib import slsqp as _slsqp_kernel
@@ -639,7 +639,7 @@ def screen_arcs(
                 base = np.array([x for _, x in groups]).reshape(g, k)
                 batch, steps = _difference_batches(base, fd, upper)
                 rows = np.concatenate([single, batch.reshape(-1, k)])
-                counts = np.maximum(1, np.ceil(np.maximum(rows, 0.0) / step)).astype(np.int64)
+                counts = step_counts(rows, step)
                 shared = counts[p:].reshape(g, k + 1, k)
                 shared[:] = shared.max(axis=1, keepdims=True)  # each group shares its steps
                 x_all, viol_all, _ = propagate(rows, counts)

@@ -151,6 +151,25 @@ def test_threads_split_the_swarm_without_changing_a_digit():
     assert a.nfev == b.nfev and a.t_f == pytest.approx(KNOWN_OPTIMA['f8']['t_f'], abs=1e-4)
 
 
+def test_step_counts_put_groups_that_share_steps_in_one_call():
+    from auv_bangbang.integrate import shared_step_propagator, step_counts
+
+    p = make_problem('f8')
+    controls = p.controls(3, 1)
+    rng = np.random.default_rng(5)
+    groups = [rng.uniform(0.1, 2.0, size=(n, 4)) for n in (1, 5, 3)]
+    run = shared_step_propagator(p, controls, p.swarm_step)
+    alone = [run(g) for g in groups]  # each group shares its own step counts
+    counts = np.concatenate(
+        [np.repeat(step_counts(g, p.swarm_step).max(axis=0)[None], len(g), 0) for g in groups]
+    )
+    together = run(np.concatenate(groups), counts)
+    for got, want in zip(together[:2], zip(*alone)):
+        np.testing.assert_array_equal(got, np.concatenate(want))
+    # all rows sharing one count (the plain call) integrate differently
+    assert not np.array_equal(run(np.concatenate(groups))[0], together[0])
+
+
 def test_direct_slsqp_driver_takes_scipys_iterations(monkeypatch):
     """The lean SLSQP loop gives scipy.optimize.minimize's answers digit for digit."""
     from auv_bangbang import sqp

@@ -127,11 +127,8 @@ class ArcEvaluator:
 
     def store_jacobian(self, x, viol, steps):
         """Cache the Jacobian at the cached point from its :meth:`difference_batch` integrated."""
-        # the base point is recomputed in the batch so that all members share step counts
-        index = self.index
-        self.store_derivatives(
-            ((x[1:, index] - x[0, index]) / steps[:, None]).T, (viol[1:] - viol[0]) / steps
-        )
+        jacobians, gradients = _differences(x[None], viol[None], steps[None], self.index)
+        self.store_derivatives(jacobians[0], gradients[0])
 
     def store_derivatives(self, error_jacobian, violation_gradient):
         """Cache the error Jacobian (m, K) and violation gradient (K,) at the cached point."""
@@ -179,6 +176,19 @@ def _difference_batches(base, fd_step: float, upper: float):
     moved = np.arange(k)
     batch[:, 1 + moved, moved] += steps  # member i + 1 moves arc i
     return batch, steps
+
+
+def _differences(x, viol, steps, index):
+    """
+    Return the forward differences of :func:`_difference_batches` groups once integrated.
+
+    ``x`` (G, K + 1, n) final states, ``viol`` (G, K + 1) path violations, ``steps`` (G, K);
+    returns the Jacobians of the error components ``index`` (G, m, K) and the violation
+    gradients (G, K).  Each group's first member is its point, integrated with the group's
+    step counts so that all members share them.
+    """
+    jacobians = (x[:, 1:, index] - x[:, :1, index]) / steps[:, :, None]
+    return jacobians.transpose(0, 2, 1), (viol[:, 1:] - viol[:, :1]) / steps
 
 
 #: SLSQP's ftol for the passes before the last one of :func:`refine_arcs`.
@@ -646,12 +656,14 @@ def screen_arcs(
                 errors = x_all[:p, index] - target
                 for j, (i, x) in enumerate(points):
                     evaluators[i].store_value(x.tobytes(), x_all[j], viol_all[j], errors[j])
-                x_group = x_all[p:].reshape(g, k + 1, x_all.shape[1])
-                v_group = viol_all[p:].reshape(g, k + 1)
-                jacobians = (x_group[:, 1:, index] - x_group[:, :1, index]) / steps[:, :, None]
-                gradients = (v_group[:, 1:] - v_group[:, :1]) / steps
+                jacobians, gradients = _differences(
+                    x_all[p:].reshape(g, k + 1, x_all.shape[1]),
+                    viol_all[p:].reshape(g, k + 1),
+                    steps,
+                    index,
+                )
                 for j, (i, _) in enumerate(groups):
-                    evaluators[i].store_derivatives(jacobians[j].T, gradients[j])
+                    evaluators[i].store_derivatives(jacobians[j], gradients[j])
             still = []
             for i, _, _ in asked:
                 try:

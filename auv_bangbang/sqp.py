@@ -19,14 +19,19 @@ smooth in ``zeta``).
 from __future__ import annotations
 
 import numpy as np
+import scipy
 from scipy.optimize import minimize, OptimizeResult
 
 from .integrate import shared_step_propagator, step_counts
 
-try:  # SLSQP's compiled step (scipy >= 1.16), driven directly by :func:`_exact_slsqp`
+#: SciPy releases whose private SLSQP step :func:`_exact_slsqp` drives the way their own
+#: ``_minimize_slsqp`` does (checked against it by the tests); any other release uses
+#: ``scipy.optimize.minimize`` throughout, with the same iterations, only slower.
+DIRECT_SLSQP_SCIPY = ((1, 17),)
+
+_slsqp_kernel = None
+if tuple(int(part) for part in scipy.__version__.split('.')[:2]) in DIRECT_SLSQP_SCIPY:
     from scipy.optimize._slsqplib import slsqp as _slsqp_kernel
-except ImportError:  # pragma: no cover - older scipy: scipy.optimize.minimize throughout
-    _slsqp_kernel = None
 
 
 __all__ = [

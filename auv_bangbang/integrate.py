@@ -433,6 +433,24 @@ def _thread_pool(threads: int) -> ThreadPoolExecutor:
         return _pool['executor']
 
 
+def _arc_arguments(problem, controls, max_step, shared_steps, free_last, penalty, penalty_form):
+    """Return the propagation's arguments after ``x0`` and ``zeta``, in its order."""
+    lower, upper, target, weights = problem.integration_arrays
+    return (
+        controls,
+        float(max_step),
+        lower,
+        upper,
+        problem.has_path_bounds,
+        bool(shared_steps),
+        bool(free_last),
+        target,
+        weights,
+        float(penalty),
+        penalty_form == 'norm',
+    )
+
+
 def propagate_batch(
     problem,
     zeta: np.ndarray,
@@ -464,21 +482,12 @@ def propagate_batch(
         raise ValueError(
             f'{problem.name}: {zeta.shape[1]} arc durations for {controls.size} controls'
         )
-    lower, upper, target, weights = problem.integration_arrays
     args = (
         problem.x0,
         zeta,
-        controls,
-        float(max_step),
-        lower,
-        upper,
-        problem.has_path_bounds,
-        bool(shared_steps),
-        bool(free_last),
-        target,
-        weights,
-        float(penalty),
-        penalty_form == 'norm',
+        *_arc_arguments(
+            problem, controls, max_step, shared_steps, free_last, penalty, penalty_form
+        ),
     )
     if is_compiled(problem.dynamics):  # (compiled code raises no floating-point warnings)
         kernel = kernels_for(problem.dynamics.pointwise).propagate
@@ -525,9 +534,9 @@ def shared_step_propagator(problem, controls: np.ndarray, max_step: float):
     ``run(zeta)`` is :func:`propagate_batch` with shared step counts (``shared_steps``), as
     the SQP's evaluations need; the arguments are prepared once, so each call costs only the
     integration.  ``zeta`` is a float array of shape ``(B, K)`` (s).  ``counts`` (integers,
-    ``(B, K)``) gives every row's step counts instead (compiled dynamics only, see
-    ``run.takes_counts``): groups of rows that each share their steps (the column maxima of
-    :func:`step_counts`) then go in one call, with the same result row for row.
+    ``(B, K)``) gives every row's step counts instead (compiled dynamics only): groups of rows
+    that each share their steps (the column maxima of :func:`step_counts`) then go in one call,
+    with the same result row for row.
     """
     controls = np.ascontiguousarray(controls, dtype=float)
     if not is_compiled(problem.dynamics):
@@ -537,13 +546,10 @@ def shared_step_propagator(problem, controls: np.ndarray, max_step: float):
                 raise ValueError(f'{problem.name}: step counts need compiled dynamics')
             return propagate_batch(problem, zeta, controls, max_step)
 
-        plain.takes_counts = False
         return plain
     kernel = kernels_for(problem.dynamics.pointwise).propagate
     params, x0 = problem.dynamics.params, problem.x0
-    lower, upper, target, weights = problem.integration_arrays
-    tail = (controls, float(max_step), lower, upper, problem.has_path_bounds, True, False)
-    tail += (target, weights, 1.0, False)
+    tail = _arc_arguments(problem, controls, max_step, True, False, 1.0, 'squared')
 
     def run(zeta, counts=None):
         if zeta.shape[1] != controls.size:
@@ -553,7 +559,6 @@ def shared_step_propagator(problem, controls: np.ndarray, max_step: float):
         counts = _NO_COUNTS if counts is None else np.ascontiguousarray(counts, dtype=np.int64)
         return kernel(params, x0, np.ascontiguousarray(zeta, dtype=float), *tail, counts)
 
-    run.takes_counts = True
     return run
 
 

@@ -22,7 +22,7 @@ import numpy as np
 import scipy
 from scipy.optimize import minimize, OptimizeResult
 
-from .integrate import shared_step_propagator, step_counts
+from .integrate import is_compiled, shared_step_propagator, step_counts
 
 #: SciPy releases whose private SLSQP step :func:`_exact_slsqp` drives the way their own
 #: ``_minimize_slsqp`` does (checked against it by the tests); any other release uses
@@ -118,11 +118,11 @@ class ArcEvaluator:
         """Return True when the Jacobian at ``zeta`` is not cached."""
         return self.needs_value(zeta) or self._jac_key != self._key
 
-    def store_value(self, key: bytes, x_final, violation, error=None):
-        """Cache the integration of the point whose ``tobytes()`` is ``key`` (and its error)."""
+    def store_value(self, key: bytes, x_final, violation):
+        """Cache the integration of the point whose ``tobytes()`` is ``key``."""
         self.nfev += 1
         self.x_final, self.violation = x_final, violation
-        self._error = x_final[self.index] - self._target if error is None else error
+        self._error = x_final[self.index] - self._target
         self._key, self._jac_key = key, None
 
     def difference_batch(self, zeta):
@@ -620,9 +620,9 @@ def screen_arcs(
         'stall_above': stall_above,
         'ftol': ftol,
     }
-    evaluators = [ArcEvaluator(problem, controls, step) for _ in starts]
-    if not starts or _slsqp_kernel is None or not evaluators[0]._propagate.takes_counts:
+    if not starts or _slsqp_kernel is None or not is_compiled(problem.dynamics):
         return [refine_arcs(problem, controls, z, steps=(step,), **kwargs) for z in starts]
+    evaluators = [ArcEvaluator(problem, controls, step) for _ in starts]
     lo, hi = problem.arc_bounds
     watches = [
         _StallWatch(ev, stall_iterations, stall_above) if stall_iterations > 0 else None
@@ -635,7 +635,7 @@ def screen_arcs(
     propagate = evaluators[0]._propagate
     k = controls.size
     fd, upper = evaluators[0].fd_step, evaluators[0].upper
-    index, target = evaluators[0].index, evaluators[0]._target
+    index = evaluators[0].index
     answers = [None] * len(runs)
     asked = [(i, *next(run)) for i, run in enumerate(runs)]
     with np.errstate(all='ignore'):
@@ -658,9 +658,8 @@ def screen_arcs(
                 shared = counts[p:].reshape(g, k + 1, k)
                 shared[:] = shared.max(axis=1, keepdims=True)  # each group shares its steps
                 x_all, viol_all, _ = propagate(rows, counts)
-                errors = x_all[:p, index] - target
                 for j, (i, x) in enumerate(points):
-                    evaluators[i].store_value(x.tobytes(), x_all[j], viol_all[j], errors[j])
+                    evaluators[i].store_value(x.tobytes(), x_all[j], viol_all[j])
                 jacobians, gradients = _differences(
                     x_all[p:].reshape(g, k + 1, x_all.shape[1]),
                     viol_all[p:].reshape(g, k + 1),

@@ -56,13 +56,24 @@ GAINS = {
 }
 
 
-# pid: timer-driven over topics (the default); feedforward_pid: sim lockstep with the PID
-#
-# commanding
-# on each odometry message (no transport delay, the run repeats exactly)
-@pytest.mark.parametrize('mode, lockstep', [('pid', False), ('feedforward_pid', True)])
-def test_tracks_a_published_plan_and_surfaces(launch, probe, plan, mode, lockstep):
-    launch('sim_node', odom_rate=20.0, real_time_factor=5.0, start_paused=True, lockstep=lockstep)
+# pid: timer-driven over topics (the default), at twice real time: each 50 ms step then has
+# 25 ms of wall time, room for the odometry -> fin round trip on a loaded two-core host (at 5x,
+# 10 ms, the fin came a step late at random and the arrival pitch scattered over 10.6-14.8 deg);
+# feedforward_pid: sim lockstep with the PID commanding on each odometry message (no transport
+# delay, the run repeats exactly)
+@pytest.mark.parametrize(
+    'mode, lockstep, real_time_factor', [('pid', False, 2.0), ('feedforward_pid', True, 5.0)]
+)
+def test_tracks_a_published_plan_and_surfaces(
+    launch, probe, plan, mode, lockstep, real_time_factor
+):
+    launch(
+        'sim_node',
+        odom_rate=20.0,
+        real_time_factor=real_time_factor,
+        start_paused=True,
+        lockstep=lockstep,
+    )
     launch('pid_node', mode=mode, control_on_odometry=lockstep, **GAINS[mode])
     states = probe.subscribe('/auv/state', Float64MultiArray)
     diagnostics = probe.subscribe('/diagnostics', DiagnosticArray)

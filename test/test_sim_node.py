@@ -1,6 +1,7 @@
 """sim_node over real topics: the node runs as a separate process on the test's own domain."""
 
 import math
+import re
 
 from auv_bangbang.auv_models import make_model, simulate_schedule
 from diagnostic_msgs.msg import DiagnosticArray
@@ -130,11 +131,17 @@ def test_bad_commands_saturation_and_reset(launch, probe):
     with pytest.raises(ValueError, match='resend_every'):
         probe.call(Trigger, '/auv/sim/reset', Trigger.Request(), resend_every=0.0)
     # (a request safe to repeat may be resent until it is answered: here the first one is)
+    mark = len(states)
     response = probe.call(Trigger, '/auv/sim/reset', Trigger.Request(), resend_every=2.0)
     assert response.success and 'reset' in response.message
-    mark = len(states)
-    assert probe.spin_until(lambda: len(states) > mark, 5.0)
-    after = states[mark].data
+    reset_time = float(re.search(r'at t = ([0-9.]+) s', response.message).group(1))
+
+    def first_step_after_reset():  # (it may arrive before the service's answer)
+        return next((m.data for m in states[mark:] if m.data[0] > reset_time + 1e-9), None)
+
+    assert probe.spin_until(first_step_after_reset, 5.0)
+    after = first_step_after_reset()
+    assert after[0] == pytest.approx(reset_time + 0.05)  # one 20 Hz step after the reset
     assert after[7] == 0.0  # fin back to neutral
     assert after[6] == pytest.approx(50.0, abs=0.01) and 0 < after[5] < 6.901 * 0.06
     assert 'non-finite fin command' in sim.log()

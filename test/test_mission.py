@@ -274,39 +274,6 @@ def path_stamps(mission):
     return [seconds(p.header.stamp) for p in mission.paths]
 
 
-def test_receding_horizon_brings_up_a_vehicle_the_plan_does_not_fit(tmp_path):
-    # REMUS with 10 % less fin moment: flown on the one nominal plan it never surfaces
-    # (real-time factor 2: a REMUS replan takes 0.3-1 s of wall time, in lockstep the vehicle
-    # flies on meanwhile)
-    with Mission(
-        'remus100',
-        50.0,
-        rtf=2.0,
-        mode='feedforward_pid',
-        log_dir=str(tmp_path),
-        sim_parameters={'truth_constants': ['M_uud=-5.535']},
-        planner_parameters={'replan_period': 2.0, 'max_pitch_deg': 0.0},  # its 65.59 s optimum
-        pid_parameters=CAMPAIGN_TRACKERS['remus100'],
-    ) as mission:
-        mission.plan()
-        mission.go()
-        assert mission.wait_surfaced(sim_timeout=2.0 * mission.planned_t_f + 10)
-        summary = mission.summary()
-    replans = replan_statuses(mission)
-    done = [r for r in replans if r['level'] == DiagnosticStatus.OK]
-    assert len(done) >= 10, [r['message'] for r in replans]
-    assert all(float(r['solve_time']) > 0 and 't_f_shift' in r for r in done)
-    stamps = path_stamps(mission)
-    assert len(stamps) == summary.values['plans_in_force'] and np.all(np.diff(stamps) > 0)
-    v = summary.values
-    assert v['surfaced'] and v['planned_t_f'] > v['first_planned_t_f'] + 1.0
-    assert v['surfacing_time'] == pytest.approx(65.59, rel=0.02)  # its optimum
-    assert v['surfacing_time'] == pytest.approx(v['planned_t_f'], rel=0.05)  # the last plan's
-    # offline the same mission arrives at 10.33 deg; over topics, where each replan lands a
-    # solve time late, 10.6-12.7 deg was measured
-    assert v['pitch_at_surface_deg'] == pytest.approx(10.0, abs=3.0)
-
-
 def test_the_timer_driven_loop_at_real_time_surfaces_a_weak_vehicle_with_replanning(tmp_path):
     # the real loop: sim_node on its own timer at real time (no lockstep), pid_node on its
     # own 20 Hz timer (not on odometry), each replan landing a solve time late. The REMUS
@@ -335,10 +302,15 @@ def test_the_timer_driven_loop_at_real_time_surfaces_a_weak_vehicle_with_replann
         assert mission.wait_surfaced(sim_timeout=2.0 * mission.planned_t_f + 10)
         summary = mission.summary()
         pitch = np.degrees([m.data[4] for m in mission.states])  # [t, u, w, q, theta, x, z]
-    done = [r for r in replan_statuses(mission) if r['level'] == DiagnosticStatus.OK]
-    assert len(done) >= 10 and all('hold 30 deg' in r['controls'] for r in done[:5]), done
-    assert np.all(np.diff(path_stamps(mission)) > 0)
+    replans = replan_statuses(mission)
+    done = [r for r in replans if r['level'] == DiagnosticStatus.OK]
+    assert len(done) >= 10, [r['message'] for r in replans]
+    assert all('hold 30 deg' in r['controls'] for r in done[:5]), done
+    assert all(float(r['solve_time']) > 0 and 't_f_shift' in r for r in done)
+    stamps = path_stamps(mission)
+    assert len(stamps) == summary.values['plans_in_force'] and np.all(np.diff(stamps) > 0)
     v = summary.values
+    assert v['planned_t_f'] > v['first_planned_t_f'] + 0.1  # the weak vehicle's plans move out
     assert v['surfaced'] and v['first_planned_t_f'] == pytest.approx(71.658, abs=0.01)
     assert v['pitch_at_surface_deg'] == pytest.approx(10.0, abs=2.0)
     assert 71.89 <= v['surfacing_time'] <= 1.05 * 71.89

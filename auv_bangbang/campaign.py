@@ -211,7 +211,8 @@ def prepare_setup(config: CampaignConfig, seed: int = 0) -> tuple:
     on the nominal plan from the nominal start, as the demo does (``--mode auto``), unless the
     config fixes the ``tracker``.
     """
-    from .pid import choose_controller, Reference
+    from .pid import Reference
+    from .pid_tuning import choose_controller
 
     base = MissionSetup(
         model=config.model,

@@ -332,7 +332,8 @@ def _demo_truth(args) -> dict:
 
 def _cmd_tune_pid(args) -> int:
     from .auv_models import make_model, surfacing_problem, SURFACING_SEARCH
-    from .pid import MODES, PAPER_GAINS, Reference, simulate_tracking, tune_pid
+    from .pid import MODES, PAPER_GAINS, Reference
+    from .pid_tuning import simulate_tracking, tune_pid
 
     if not (math.isfinite(args.depth) and args.depth > 0):
         raise CliError(f'--depth must be a positive number, got {args.depth}')

@@ -21,7 +21,6 @@ import threading
 from typing import Callable
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 
 try:  # numba is a pinned dependency, but the package still works without it.
@@ -583,6 +582,8 @@ class ArcTrajectory:
     """
 
     def __init__(self, problem, arcs, controls, rtol=1e-11, atol=1e-12):
+        from scipy.integrate import solve_ivp  # here: the simulator's start-up does without it
+
         self.problem = problem
         self.arcs = np.asarray(arcs, dtype=float)
         self.controls = np.asarray(controls, dtype=float)

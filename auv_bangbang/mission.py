@@ -311,7 +311,8 @@ class Mission:
     def tune(self, seed: int = 0):
         """Tune the PID on the current plan (IPSO-SQP, ISE) and set the gains on pid_node."""
         from .auv_models import make_model
-        from .pid import choose_controller, Reference
+        from .pid import Reference
+        from .pid_tuning import choose_controller
         from .ros_convert import path_profile, schedule_of, seconds
 
         times, pitch, _ = path_profile(self.plan_path)

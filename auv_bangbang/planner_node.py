@@ -114,8 +114,6 @@ from .replanning import fallback_options, final_arc_margin_deg, RecedingHorizon
 from .ros_common import (
     diagnostic_array,
     ERROR,
-    model_from_parameters,
-    MODEL_PARAMS,
     OK,
     Param,
     ParameterSet,
@@ -131,6 +129,7 @@ from .ros_convert import (
     schedule_message,
     seconds,
 )
+from .ros_model import model_from_parameters, MODEL_PARAMS
 from .vehicle import DEFAULT_NOISE, SensorModel
 
 

@@ -9,7 +9,7 @@ time (``set_parameters`` returns it).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 import math
 from typing import Any, Callable, Optional, Sequence
 
@@ -26,15 +26,12 @@ from rclpy.exceptions import ParameterException
 import rclpy.executors
 from rclpy.executors import ExternalShutdownException
 
-from .auv_models import AUVModel, make_model, MODELS
 from .node_main import stop_requested
 
 
 __all__ = [
     'Param',
     'ParameterSet',
-    'MODEL_PARAMS',
-    'model_from_parameters',
     'diagnostic_array',
     'run_node',
     'OK',
@@ -189,57 +186,6 @@ class ParameterSet:
         if changed and self.on_change is not None:
             self.on_change(changed)
         return SetParametersResult(successful=True)
-
-
-#: The vehicle model parameters shared by sim_node and planner_node (one YAML block for both).
-MODEL_PARAMS = (
-    Param('model', 'paper', 'Vehicle model.', choices=MODELS, read_only=True),
-    Param(
-        'model_constants',
-        [''],
-        "Overrides of the model's constants: 'name=value' sets, 'name*factor' "
-        "scales, '*=factor' scales every hydrodynamic coefficient and the thrust, e.g. "
-        "['thrust=800'] for "
-        "the paper model (table entries a1..c11) or ['B=306', 'M_uud*0.9'] for remus100.",
-        read_only=True,
-    ),
-    Param('fin_limit_deg', 7.0, 'Stern plane (fin) limit, degrees.', 0.5, 45.0, read_only=True),
-    Param('start_depth', 50.0, 'Initial depth (m, positive down).', 0.01, 10000.0, read_only=True),
-    Param(
-        'start_speed',
-        0.0,
-        "Initial surge speed (m/s); 0 means the model's default start "
-        '(paper 6.901, remus100 1.544).',
-        0.0,
-        20.0,
-        read_only=True,
-    ),
-    Param(
-        'start_pitch_deg',
-        0.0,
-        'Initial pitch (degrees, nose-up positive).',
-        -60.0,
-        60.0,
-        read_only=True,
-    ),
-)
-
-
-def model_from_parameters(values: dict, constants_key: str = 'model_constants') -> AUVModel:
-    """
-    Return the configured model and its start state; raises ValueError with a reason.
-
-    ``constants_key`` names the list of constant entries applied on top of the named model
-    (see :meth:`AUVModel.with_constants`).
-    """
-    model = make_model(values['model'], fin_limit=np.deg2rad(values['fin_limit_deg']))
-    model = model.with_constants(values[constants_key])
-    start = model.start.copy()
-    if values['start_speed'] > 0:
-        start[0] = values['start_speed']
-    start[3] = np.deg2rad(values['start_pitch_deg'])
-    start[5] = values['start_depth']
-    return replace(model, start=start)
 
 
 def diagnostic_array(

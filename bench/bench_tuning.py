@@ -17,7 +17,8 @@ import time
 from auv_bangbang.auv_models import make_model
 from auv_bangbang.campaign import planner_request
 from auv_bangbang.closed_loop import MissionSetup
-from auv_bangbang.pid import choose_controller, CONTROLLER_SWARM, Reference, tune_pid
+from auv_bangbang.pid import Reference
+from auv_bangbang.pid_tuning import choose_controller, CONTROLLER_SWARM, tune_pid
 from auv_bangbang.planning import solve_surfacing
 
 

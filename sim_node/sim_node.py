@@ -43,14 +43,13 @@ from auv_bangbang.integrate import rk4_steps
 from auv_bangbang.ros_common import (
     diagnostic_array,
     ERROR,
-    model_from_parameters,
-    MODEL_PARAMS,
     OK,
     Param,
     ParameterSet,
     run_node,
 )
 from auv_bangbang.ros_convert import pose_of, time_msg
+from auv_bangbang.ros_model import model_from_parameters, MODEL_PARAMS
 from auv_bangbang.vehicle import NOISE_ORDER, SensorModel, TruthSimulator
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry

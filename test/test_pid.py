@@ -5,15 +5,8 @@ import math
 
 from auv_bangbang.auv_models import make_model, surfacing_problem, SURFACING_SEARCH
 from auv_bangbang.cli import main as cli_main
-from auv_bangbang.pid import (
-    choose_controller,
-    PAPER_GAINS,
-    PitchPID,
-    Reference,
-    simulate_tracking,
-    tracking_cost,
-    tune_pid,
-)
+from auv_bangbang.pid import PAPER_GAINS, PitchPID, Reference
+from auv_bangbang.pid_tuning import choose_controller, simulate_tracking, tracking_cost, tune_pid
 from auv_bangbang.solver import solve_bangbang, SolverOptions
 import numpy as np
 import pytest

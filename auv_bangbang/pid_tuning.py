@@ -1,0 +1,534 @@
+"""
+PID tuning (the paper's Section 5): closed-loop simulation and gains by IPSO then SLSQP.
+
+:func:`simulate_tracking` runs a model in closed loop (the controller at ``control_period``
+with zero-order hold, RK4 substeps of at most ``step``); :func:`tune_pid` finds the gains by
+IPSO then SLSQP, minimising ISE = integral of e(t)^2 over the plan (Eq. 20);
+:func:`choose_controller` tunes the variants the demo tries and keeps the best.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+import math
+import os
+from typing import Optional
+
+import numpy as np
+from scipy.optimize import minimize, OptimizeResult
+
+from .integrate import is_compiled, rk4_inplace, rk4_scratch
+from .ipso import as_generator, ipso_minimize
+from .pid import _pid_update, MODES, PAPER_GAINS, Reference
+
+
+try:
+    import numba
+
+    from .kernels import kernels_for
+except ImportError:  # pragma: no cover
+    numba = None
+
+__all__ = [
+    'TrackingRun',
+    'PIDTuningResult',
+    'simulate_tracking',
+    'tracking_cost',
+    'tune_pid',
+    'choose_controller',
+    'CONTROLLER_SWARM',
+]
+
+_MODE_CODE = {'pid': 0, 'feedforward': 1, 'feedforward_pid': 2}
+_pid_update_compiled = numba.njit(cache=True)(_pid_update) if numba else _pid_update
+
+
+def _closed_loop(
+    rhs,
+    p,
+    x0,
+    ref_pitch,
+    ref_rate,
+    ref_fin,
+    n_plan,
+    gains,
+    limit,
+    period,
+    substeps,
+    tau,
+    mode,
+    record,
+    delayed,
+    ceiling,
+):
+    """
+    Batched closed-loop RK4: returns (ise, max |e|, trajectory of member 0 (n+1, 9) or empty).
+
+    Control instants 0..n_plan track the plan (ISE over them); later ones hold the fin neutral.
+    With ``delayed`` the controller sees the pitch measured one period earlier (a networked loop).
+    A member whose ISE so far exceeds its ``ceiling`` stops there: its ISE and max |e| are then
+    partial, lower bounds of the whole run's (still above the ceiling).
+    """
+    n_batch = gains.shape[0]
+    n_ctrl = ref_pitch.shape[0] - 1
+    n = x0.shape[0]
+    h = period / substeps
+    ise = np.zeros(n_batch)
+    worst = np.zeros(n_batch)
+    traj = np.zeros((n_ctrl + 1 if record else 0, 9))
+    x = np.empty(n)
+    xs, k1, k2, k3, k4 = rk4_scratch(n)
+    mem = np.zeros(4)
+    for b in range(n_batch):
+        kp, ki, kd = gains[b, 0], gains[b, 1], gains[b, 2]
+        for j in range(n):
+            x[j] = x0[j]
+        mem[:] = 0.0
+        seen = x0[3]
+        for i in range(n_ctrl + 1):
+            measured = seen if delayed else x[3]
+            seen = x[3]
+            e = ref_pitch[i] - x[3]
+            ec = ref_pitch[i] - measured
+            ff = ref_fin[i] if mode >= 1 else 0.0
+            if i > n_plan:
+                fin = 0.0
+            elif mode == 1:
+                fin = min(max(ff, -limit), limit)
+            else:
+                fin = _pid_update_compiled(
+                    mem, ec, measured, ff, period, kp, ki, kd, limit, tau, ref_rate[i]
+                )
+            if record and b == 0:
+                traj[i, 0] = i * period
+                for j in range(n):
+                    traj[i, 1 + j] = x[j]
+                traj[i, 7] = fin
+                traj[i, 8] = e
+            # trapezoid-free rectangle rule at the control instants (the error is sampled there)
+            if i < n_plan:
+                ise[b] += e * e * period
+            if i <= n_plan and abs(e) > worst[b]:
+                worst[b] = abs(e)
+            if i == n_ctrl or ise[b] > ceiling[b]:
+                break
+            for _ in range(substeps):
+                rk4_inplace(rhs, p, x, fin, h, xs, k1, k2, k3, k4)
+            if not np.isfinite(x[0]) or abs(x[0]) > 50.0 or abs(x[2]) > 10.0:
+                ise[b] = np.inf
+                worst[b] = np.inf
+                break
+    return ise, worst, traj
+
+
+#: The generic closed loop, inlined into each right-hand side's own kernel (:mod:`.kernels`).
+closed_loop_inline = numba.njit(inline='always')(_closed_loop) if numba else None
+
+
+@dataclass(frozen=True)
+class TrackingRun:
+    """One closed-loop run: samples at the control instants."""
+
+    times: np.ndarray  # s
+    states: np.ndarray  # (N, 6) [u, w, q, theta, x, z]
+    fin: np.ndarray  # rad
+    error: np.ndarray  # rad, theta_d - theta
+    ise: float  # rad^2 s
+    max_abs_error: float  # rad
+
+    def surfacing(self):
+        """(time s, state) where the depth first reaches 0 (linear interpolation), or None."""
+        z = self.states[:, 5]
+        below = np.nonzero(z <= 0.0)[0]
+        if below.size == 0 or below[0] == 0:
+            return None
+        i = below[0]
+        a = z[i - 1] / (z[i - 1] - z[i])
+        return (
+            float(self.times[i - 1] + a * (self.times[i] - self.times[i - 1])),
+            self.states[i - 1] + a * (self.states[i] - self.states[i - 1]),
+        )
+
+
+def _grid(reference: Reference, period: float, extra_time: float):
+    n_plan = max(1, int(np.ceil(reference.final_time / period - 1e-9)))
+    n_total = n_plan + int(np.ceil(max(extra_time, 0.0) / period - 1e-9))
+    t = np.arange(n_total + 1) * period
+    return (
+        t,
+        np.ascontiguousarray(reference.pitch_at(t)),
+        np.ascontiguousarray(reference.fin_held(t, period), dtype=float),
+        n_plan,
+    )
+
+
+def _run(
+    model,
+    reference,
+    gains,
+    start,
+    mode,
+    period,
+    step,
+    tau,
+    record,
+    extra_time=0.0,
+    delayed=False,
+    reference_rate=True,
+    ceiling=None,
+):
+    if mode not in MODES:
+        raise ValueError(f'PID mode must be one of {MODES}, got {mode!r}')
+    if not (period > 0 and step > 0):
+        raise ValueError('control_period and step must be > 0')
+    if not is_compiled(model.dynamics):  # pragma: no cover - models are always compiled with numba
+        raise ValueError('closed-loop simulation needs compiled model dynamics')
+    t, ref_pitch, ref_fin, n_plan = _grid(reference, period, extra_time)
+    ref_rate = np.ascontiguousarray(
+        np.where(t <= reference.final_time, reference.pitch_rate_at(t), 0.0)
+        if reference_rate
+        else np.zeros_like(t)
+    )
+    x0 = np.ascontiguousarray(model.start if start is None else start, dtype=float)
+    substeps = max(1, int(np.ceil(period / step - 1e-9)))
+    gains = np.ascontiguousarray(np.atleast_2d(gains), dtype=float)
+    ceiling = np.ascontiguousarray(
+        np.broadcast_to(np.inf if ceiling is None else ceiling, gains.shape[:1]), dtype=float
+    )
+    with np.errstate(all='ignore'):
+        return kernels_for(model.dynamics.pointwise).closed_loop(
+            model.dynamics.params,
+            x0,
+            ref_pitch,
+            ref_rate,
+            ref_fin,
+            n_plan,
+            gains,
+            float(model.fin_limit),
+            float(period),
+            substeps,
+            float(tau),
+            _MODE_CODE[mode],
+            record,
+            bool(delayed),
+            ceiling,
+        )
+
+
+def tracking_cost(
+    model,
+    reference: Reference,
+    gains,
+    *,
+    start=None,
+    mode: str = 'pid',
+    control_period: float = 0.05,
+    step: float = 0.005,
+    derivative_tau: float = 0.0,
+    delayed: bool = False,
+    reference_rate: bool = True,
+    ceiling=None,
+):
+    """
+    Return ISE (rad^2 s) and max |e| (rad) for a batch of gains ``(B, 3)``; inf if a run diverges.
+
+    ``ceiling`` (rad^2 s, scalar or ``(B,)``): a run stops as soon as its ISE exceeds it, and
+    then reports the partial ISE (above the ceiling) and max |e|; None runs every gain set to
+    the end.
+    """
+    ise, worst, _ = _run(
+        model,
+        reference,
+        gains,
+        start,
+        mode,
+        control_period,
+        step,
+        derivative_tau,
+        False,
+        delayed=delayed,
+        reference_rate=reference_rate,
+        ceiling=ceiling,
+    )
+    return ise, worst
+
+
+def simulate_tracking(
+    model,
+    reference: Reference,
+    gains=PAPER_GAINS,
+    *,
+    start=None,
+    mode: str = 'pid',
+    control_period: float = 0.05,
+    step: float = 0.005,
+    derivative_tau: float = 0.0,
+    extra_time: float = 0.0,
+    delayed: bool = False,
+    reference_rate: bool = True,
+) -> TrackingRun:
+    """
+    Run ``model`` in closed loop tracking ``reference``.
+
+    Closed-loop run of ``model`` tracking ``reference`` over its duration, then ``extra_time``
+    (s) with the fin neutral (as pid_node does after a plan ends); ISE and max |e| over the plan.
+    ``delayed``: the controller sees the pitch one control period late, as over topics;
+    ``reference_rate``: the derivative term includes the plan's pitch rate (pid_node's default).
+    """
+    ise, worst, traj = _run(
+        model,
+        reference,
+        gains,
+        start,
+        mode,
+        control_period,
+        step,
+        derivative_tau,
+        True,
+        extra_time,
+        delayed,
+        reference_rate,
+    )
+    return TrackingRun(
+        times=traj[:, 0],
+        states=traj[:, 1:7],
+        fin=traj[:, 7],
+        error=traj[:, 8],
+        ise=float(ise[0]),
+        max_abs_error=float(worst[0]),
+    )
+
+
+class PIDTuningResult(OptimizeResult):
+    """
+    Hold the result of :func:`tune_pid`.
+
+    Result of :func:`tune_pid`: ``gains`` {kp, ki, kd}, ``x`` (same, array), ``ise``
+    (rad^2 s), ``max_abs_error`` (rad), ``swarm_ise`` (after IPSO), ``history`` (swarm best ISE
+    per iteration), ``nfev`` (closed-loop runs), ``swarm_step`` (s: the loop step the swarm's
+    answer was integrated with, the accurate step where a coarse one fell back), ``success``,
+    ``message``, ``seed``.
+    """
+
+
+def tune_pid(
+    model,
+    reference: Reference,
+    *,
+    start=None,
+    mode: str = 'pid',
+    bounds=((-1000.0, 0.0),) * 3,
+    n_particles: int = 30,
+    c1: float = 2.1,
+    c2: float = 2.1,
+    max_iterations: int = 100,
+    stall_tol: float = 1e-9,
+    stall_iterations: int = 15,
+    stall_rtol: float = 0.0,
+    polish_ftol: float = 1e-4,
+    polish_eps: float = 1e-4,
+    control_period: float = 0.05,
+    step: float = 0.005,
+    derivative_tau: float = 0.0,
+    delayed: bool = False,
+    reference_rate: bool = True,
+    seed=None,
+    rng: Optional[np.random.Generator] = None,
+    swarm_step: Optional[float] = None,
+) -> PIDTuningResult:
+    """
+    Tune the PID gains to minimise ISE.
+
+    Gains minimising ISE: IPSO over the gain box (paper: swarm 30, c1 = c2 = 2.1,
+    [-1000, 0]^3), then SLSQP from the swarm's best.  ``seed`` or ``rng`` makes it reproducible.
+    With ``swarm_step`` (s, e.g. 0.025) the swarm integrates the loop with steps of about that
+    much: five times cheaper than ``step``, and on ``paper`` the same ISE within the spread
+    between seeds; where its best ISE differs from the one at ``step`` by more than 5 % (a stiff
+    loop, as on ``remus100``) the swarm runs again at ``step``.  SLSQP and the reported ISE use
+    ``step``.  The default (None) tunes at ``step`` throughout.  The swarm stops when its best
+    ISE fell by less than ``stall_tol + stall_rtol * ISE`` (rad^2 s) over ``stall_iterations``.
+    SLSQP then polishes on the gains scaled to the box: ``polish_ftol`` is relative to the
+    swarm's ISE, ``polish_eps`` the finite-difference step as a fraction of the box.
+    """
+    lower = np.array([b[0] for b in bounds], dtype=float)
+    upper = np.array([b[1] for b in bounds], dtype=float)
+    if lower.shape != (3,) or np.any(upper <= lower):
+        raise ValueError('tune_pid: bounds must be three (low, high) pairs with low < high')
+    kwargs = {
+        'start': start,
+        'mode': mode,
+        'control_period': control_period,
+        'step': step,
+        'derivative_tau': derivative_tau,
+        'delayed': delayed,
+        'reference_rate': reference_rate,
+    }
+    nfev = 0
+
+    def objective(gains, step=step, ceiling=None):
+        nonlocal nfev
+        nfev += len(gains)
+        return tracking_cost(model, reference, gains, **{**kwargs, 'step': step}, ceiling=ceiling)[
+            0
+        ]
+
+    generator = as_generator(rng if rng is not None else seed)
+    coarse = step
+    if swarm_step is not None and swarm_step > step:  # a whole number of steps a period
+        coarse = control_period / max(1, round(control_period / swarm_step))
+    seed_state = generator.bit_generator.state
+
+    def run_swarm(integration_step):
+        generator.bit_generator.state = seed_state  # the same swarm for either step
+        return ipso_minimize(
+            lambda gains, ceiling: objective(gains, integration_step, ceiling),
+            lower,
+            upper,
+            n_particles=n_particles,
+            c1=c1,
+            c2=c2,
+            max_iterations=max_iterations,
+            stall_tol=stall_tol,
+            stall_iterations=stall_iterations,
+            stall_rtol=stall_rtol,
+            rng=generator,
+            ceiling_objective=True,  # a run stops once it is worse than its particle's best
+        )
+
+    swarm = run_swarm(coarse)
+    swarm_step_used = coarse
+    if coarse != step:
+        # the coarse loop is trusted only where it agrees with the accurate one (a stiff
+        # closed loop, as on remus100, does not): else the swarm runs again at ``step``
+        accurate = float(objective(swarm.x[None, :])[0])
+        if not abs(accurate - swarm.fun) <= 0.05 * abs(accurate):
+            swarm = run_swarm(step)
+            swarm_step_used = step
+    scale = upper - lower
+    # SLSQP on the gains scaled to [0, 1] (the box is 1000 wide) and on the ISE relative to the
+    # swarm's best, so that ``polish_ftol`` is relative.  Where the fin saturates (a relay at
+    # these gains) the ISE is rough at every scale: on remus100 a change of 1e-4 in each gain
+    # moves it by 15-65 % (medians), so a finite-difference gradient means something only where
+    # the loop is smooth (paper, feedforward_pid: 4 % for a change of 0.1).  A step of 1e-4 of
+    # the box and a relative ftol stop SLSQP within a few iterations where it is not
+    unit = float(swarm.fun) if np.isfinite(swarm.fun) and swarm.fun > 0 else 1.0
+
+    def scaled(z):
+        return float(objective((lower + z * scale)[None, :])[0]) / unit
+
+    local = minimize(
+        scaled,
+        (swarm.x - lower) / scale,
+        method='SLSQP',
+        bounds=[(0.0, 1.0)] * 3,
+        options={'maxiter': 100, 'ftol': polish_ftol, 'eps': polish_eps},
+    )
+    best = lower + np.clip(local.x, 0.0, 1.0) * scale
+    best_ise = scaled(np.clip(local.x, 0.0, 1.0)) * unit
+    if not best_ise <= swarm.fun:  # SLSQP never makes it worse
+        best, best_ise = swarm.x, float(swarm.fun)
+    ise, worst = tracking_cost(model, reference, best[None, :], **kwargs)
+    success = bool(np.isfinite(ise[0]))
+    return PIDTuningResult(
+        success=success,
+        message='gains found' if success else 'every run diverged',
+        x=best,
+        gains={'kp': float(best[0]), 'ki': float(best[1]), 'kd': float(best[2])},
+        ise=float(ise[0]),
+        max_abs_error=float(worst[0]),
+        swarm_ise=float(swarm.fun),
+        history=swarm.history,
+        nit=int(swarm.nit),
+        nfev=int(nfev),
+        swarm_step=float(swarm_step_used),
+        seed=seed,
+        mode=mode,
+        reference_rate=bool(reference_rate),
+    )
+
+
+#: The swarm :func:`choose_controller` tunes each variant with (keyword arguments of
+#: :func:`tune_pid`).
+CONTROLLER_SWARM = {
+    'n_particles': 15,
+    'max_iterations': 30,
+    'stall_iterations': 6,
+    'stall_rtol': 0.01,
+}
+
+
+def choose_controller(
+    model,
+    reference: Reference,
+    *,
+    start=None,
+    modes=('pid', 'feedforward_pid'),
+    seed=0,
+    control_period: float = 0.05,
+    delayed: bool = False,
+    swarm: Optional[dict] = None,
+    miss_tolerance: float = 0.25,
+) -> PIDTuningResult:
+    """
+    Tune every controller variant and keep the best.
+
+    Tune every mode in ``modes``, with and without the plan's pitch rate in the derivative, and
+    keep the one that tracks the plan best (the lowest ISE) among those whose simulated closed
+    loop surfaces about as close to the plan's final pitch and time as the closest one
+    (``miss`` = |pitch error| deg + 10 |time error| / t_f, within ``miss_tolerance`` of the
+    smallest: a quarter of a degree, or 2.5 % of t_f, tells no variant apart).  The result is
+    the winner's :class:`PIDTuningResult` with ``miss`` and ``candidates`` (mode, rate, miss, ISE).
+    Each variant is tuned with :data:`CONTROLLER_SWARM`, updated by ``swarm`` (keyword
+    arguments of :func:`tune_pid`): a smaller swarm than the paper's (15 particles, not 30)
+    that stops once its best ISE fell by less than 1 % in 6 iterations.  On the demo's plans the
+    winners' ISE is the same as with the paper's swarm within the spread between seeds, in a
+    fifth of the closed-loop runs.
+    """
+    options = {**CONTROLLER_SWARM, **(swarm or {})}
+    target_pitch = math.degrees(float(reference.pitch[-1]))
+    t_f = reference.final_time
+
+    def candidate(mode, rate):
+        tuned = tune_pid(
+            model,
+            reference,
+            start=start,
+            mode=mode,
+            seed=seed,
+            control_period=control_period,
+            delayed=delayed,
+            reference_rate=rate,
+            **options,
+        )
+        run = simulate_tracking(
+            model,
+            reference,
+            tuned.x,
+            start=start,
+            mode=mode,
+            control_period=control_period,
+            delayed=delayed,
+            reference_rate=rate,
+            extra_time=10.0,
+        )
+        hit = run.surfacing()
+        miss = (
+            (abs(math.degrees(hit[1][3]) - target_pitch) + 10.0 * abs(hit[0] - t_f) / t_f)
+            if hit
+            else math.inf
+        )
+        return miss, tuned.ise, tuned
+
+    # the variants are independent and the closed loop runs without the interpreter lock:
+    # one thread per core, the same answers as one after the other
+    variants = [(mode, rate) for mode in modes for rate in (True, False)]
+    with ThreadPoolExecutor(max_workers=max(1, min(len(variants), os.cpu_count() or 1))) as pool:
+        candidates = list(pool.map(lambda v: candidate(*v), variants))
+    closest = min(c[0] for c in candidates)
+    miss, _, best = min(
+        (c for c in candidates if c[0] <= closest + miss_tolerance), key=lambda c: (c[1], c[0])
+    )
+    best.miss = miss
+    best.candidates = [(c[2].mode, c[2].reference_rate, c[0], c[1]) for c in candidates]
+    return best

@@ -50,7 +50,7 @@ import numba
 
 from auv_bangbang.integrate import (batch_inline, propagate_inline, rk4_steps_inline,
                                     segment_ends_inline)
-from auv_bangbang.pid_tuning import closed_loop_inline
+from auv_bangbang.pid_loop import closed_loop_inline
 
 rhs = None  # the model's right-hand side, set before the first call (compile time only)
 
@@ -86,7 +86,7 @@ def closed_loop(p, x0, ref_pitch, ref_rate, ref_fin, n_plan, gains, limit, perio
 '''
 
 #: Files whose code is compiled into every kernel module (the generic implementations).
-_IMPLEMENTATION_FILES = ('integrate.py', 'pid.py', 'pid_tuning.py', 'kernels.py')
+_IMPLEMENTATION_FILES = ('integrate.py', 'pid.py', 'pid_loop.py', 'kernels.py')
 
 _lock = threading.Lock()
 _loaded: dict = {}  # rhs dispatcher -> module of its kernels

@@ -18,17 +18,16 @@ from typing import Optional
 import numpy as np
 from scipy.optimize import minimize, OptimizeResult
 
-from .integrate import is_compiled, rk4_inplace, rk4_scratch
+from .integrate import is_compiled
 from .ipso import as_generator, ipso_minimize
-from .pid import _pid_update, MODES, PAPER_GAINS, Reference
+from .pid import MODES, PAPER_GAINS, Reference
+from .pid_loop import MODE_CODE
 
 
 try:
-    import numba
-
     from .kernels import kernels_for
-except ImportError:  # pragma: no cover
-    numba = None
+except ImportError:  # pragma: no cover - numba is a pinned dependency
+    kernels_for = None
 
 __all__ = [
     'TrackingRun',
@@ -39,92 +38,6 @@ __all__ = [
     'choose_controller',
     'CONTROLLER_SWARM',
 ]
-
-_MODE_CODE = {'pid': 0, 'feedforward': 1, 'feedforward_pid': 2}
-_pid_update_compiled = numba.njit(cache=True)(_pid_update) if numba else _pid_update
-
-
-def _closed_loop(
-    rhs,
-    p,
-    x0,
-    ref_pitch,
-    ref_rate,
-    ref_fin,
-    n_plan,
-    gains,
-    limit,
-    period,
-    substeps,
-    tau,
-    mode,
-    record,
-    delayed,
-    ceiling,
-):
-    """
-    Batched closed-loop RK4: returns (ise, max |e|, trajectory of member 0 (n+1, 9) or empty).
-
-    Control instants 0..n_plan track the plan (ISE over them); later ones hold the fin neutral.
-    With ``delayed`` the controller sees the pitch measured one period earlier (a networked loop).
-    A member whose ISE so far exceeds its ``ceiling`` stops there: its ISE and max |e| are then
-    partial, lower bounds of the whole run's (still above the ceiling).
-    """
-    n_batch = gains.shape[0]
-    n_ctrl = ref_pitch.shape[0] - 1
-    n = x0.shape[0]
-    h = period / substeps
-    ise = np.zeros(n_batch)
-    worst = np.zeros(n_batch)
-    traj = np.zeros((n_ctrl + 1 if record else 0, 9))
-    x = np.empty(n)
-    xs, k1, k2, k3, k4 = rk4_scratch(n)
-    mem = np.zeros(4)
-    for b in range(n_batch):
-        kp, ki, kd = gains[b, 0], gains[b, 1], gains[b, 2]
-        for j in range(n):
-            x[j] = x0[j]
-        mem[:] = 0.0
-        seen = x0[3]
-        for i in range(n_ctrl + 1):
-            measured = seen if delayed else x[3]
-            seen = x[3]
-            e = ref_pitch[i] - x[3]
-            ec = ref_pitch[i] - measured
-            ff = ref_fin[i] if mode >= 1 else 0.0
-            if i > n_plan:
-                fin = 0.0
-            elif mode == 1:
-                fin = min(max(ff, -limit), limit)
-            else:
-                fin = _pid_update_compiled(
-                    mem, ec, measured, ff, period, kp, ki, kd, limit, tau, ref_rate[i]
-                )
-            if record and b == 0:
-                traj[i, 0] = i * period
-                for j in range(n):
-                    traj[i, 1 + j] = x[j]
-                traj[i, 7] = fin
-                traj[i, 8] = e
-            # trapezoid-free rectangle rule at the control instants (the error is sampled there)
-            if i < n_plan:
-                ise[b] += e * e * period
-            if i <= n_plan and abs(e) > worst[b]:
-                worst[b] = abs(e)
-            if i == n_ctrl or ise[b] > ceiling[b]:
-                break
-            for _ in range(substeps):
-                rk4_inplace(rhs, p, x, fin, h, xs, k1, k2, k3, k4)
-            if not np.isfinite(x[0]) or abs(x[0]) > 50.0 or abs(x[2]) > 10.0:
-                ise[b] = np.inf
-                worst[b] = np.inf
-                break
-    return ise, worst, traj
-
-
-#: The generic closed loop, inlined into each right-hand side's own kernel (:mod:`.kernels`).
-closed_loop_inline = numba.njit(inline='always')(_closed_loop) if numba else None
-
 
 @dataclass(frozen=True)
 class TrackingRun:
@@ -209,7 +122,7 @@ def _run(
             float(period),
             substeps,
             float(tau),
-            _MODE_CODE[mode],
+            MODE_CODE[mode],
             record,
             bool(delayed),
             ceiling,

@@ -39,6 +39,7 @@ __all__ = [
     'CONTROLLER_SWARM',
 ]
 
+
 @dataclass(frozen=True)
 class TrackingRun:
     """One closed-loop run: samples at the control instants."""

@@ -34,6 +34,7 @@ from .vehicle import DEFAULT_NOISE, SensorModel
 
 
 __all__ = [
+    'CAMPAIGN_TRACKER',
     'CampaignConfig',
     'Draw',
     'draw_runs',
@@ -51,6 +52,12 @@ TIME_TOLERANCE = 1.05
 NOISE_LEVELS = {'none': (0.0,) * 6, 'default': DEFAULT_NOISE}
 
 
+#: The campaign's controller (mode, kp, ki, kd, reference_rate): the planned fin schedule plus a
+#: low-gain pitch loop (3 deg of fin per deg of error).  Under odometry noise the replans do the
+#: correcting; gains tuned on the noise-free nominal plan turn the noise into a saturating fin.
+CAMPAIGN_TRACKER = ('feedforward_pid', -3.0, 0.0, 0.0, True)
+
+
 @dataclass(frozen=True)
 class CampaignConfig:
     """
@@ -60,7 +67,8 @@ class CampaignConfig:
     factor uniform in [1 - u, 1 + u]; ``current`` c: a vertical current uniform in [-c, c] m/s;
     ``noise``: ``none`` or ``default`` (:data:`~auv_bangbang.vehicle.DEFAULT_NOISE`);
     ``latency`` (s) of the odometry; ``guidance``: the schemes flown on every draw;
-    ``tracker`` (mode, kp, ki, kd, reference_rate) flies those gains instead of tuning them;
+    ``tracker`` (mode, kp, ki, kd, reference_rate): the gains flown (default
+    :data:`CAMPAIGN_TRACKER`; None: tune them on the nominal plan, as the demo does);
     ``pitch_relax_deg``: replans aim at the nearest reachable pitch up to this far off when the
     target is out of reach (``MissionSetup.replan_pitch_relax_deg``; 0: never);
     ``replan_period`` and ``replan_freeze`` (s) of the replanning guidances; ``state_filter``:
@@ -82,10 +90,10 @@ class CampaignConfig:
     latency: float = 0.0
     guidance: tuple = ('open_loop',)
     target_pitch_deg: float = 10.0
-    tracker: Optional[tuple] = None  # (mode, kp, ki, kd, reference_rate): fixed gains, no tuning
+    tracker: Optional[tuple] = CAMPAIGN_TRACKER  # (mode, kp, ki, kd, reference_rate); None: tune
     pitch_relax_deg: float = 0.0
-    replan_period: float = 2.0
-    replan_freeze: float = 3.0
+    replan_period: float = 1.0
+    replan_freeze: float = 1.0
     state_filter: bool = False
     max_pitch_deg: Optional[float] = None  # None: the model's default
     final_arc_margin_deg: Optional[float] = None

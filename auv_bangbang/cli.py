@@ -467,9 +467,13 @@ def _cmd_tune_pid(args) -> int:
 
 
 def _campaign_tracker(args):
-    """Return the campaign's fixed controller (mode, kp, ki, kd, rate), or None: tune it."""
-    if args.gains is None:
+    """Return the campaign's controller (mode, kp, ki, kd, rate), or None: tune it."""
+    from .campaign import CAMPAIGN_TRACKER
+
+    if args.gains == 'tune':
         return None
+    if args.gains is None:
+        return (args.pid_mode, *CAMPAIGN_TRACKER[1:4], args.reference_rate == 'on')
     gains = _parse_vector(args.gains, '--gains')
     if gains.size != 3:
         raise CliError(f'--gains takes KP,KI,KD, got {args.gains!r}')
@@ -794,14 +798,14 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument(
         '--replan-period',
         type=float,
-        default=2.0,
-        help='s of mission time between replans of the replanning guidances (default 2)',
+        default=1.0,
+        help='s of mission time between replans of the replanning guidances (default 1)',
     )
     mc.add_argument(
         '--replan-freeze',
         type=float,
-        default=3.0,
-        help='no replans in the last s before the planned surfacing (default 3)',
+        default=1.0,
+        help='no replans in the last s before the planned surfacing (default 1)',
     )
     mc.add_argument(
         '--pitch-relax-deg',
@@ -820,20 +824,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     mc.add_argument(
         '--gains',
-        metavar='KP,KI,KD',
-        help='fly these PID gains instead of tuning them on the nominal plan',
+        metavar='KP,KI,KD|tune',
+        help='PID gains flown (default -3,0,0: the schedule plus a low-gain pitch loop, the '
+        "replans doing the correcting); 'tune': tune the controller on the nominal plan, as the "
+        'demo does',
     )
     mc.add_argument(
         '--pid-mode',
         default='feedforward_pid',
         choices=['pid', 'feedforward', 'feedforward_pid'],
-        help='controller of --gains (default feedforward_pid)',
+        help='controller of the gains (default feedforward_pid)',
     )
     mc.add_argument(
         '--reference-rate',
         default='on',
         choices=['on', 'off'],
-        help="with --gains: the derivative includes the plan's pitch rate (default on)",
+        help="the derivative includes the plan's pitch rate (default on; not with --gains tune)",
     )
     mc.add_argument('--workers', type=int, help='local process pool size (default: all cores)')
     mc.add_argument(

@@ -6,6 +6,7 @@ import math
 
 from auv_bangbang.auv_models import make_model
 from auv_bangbang.campaign import (
+    CAMPAIGN_TRACKER,
     CampaignConfig,
     draw_runs,
     prepare_setup,
@@ -14,6 +15,7 @@ from auv_bangbang.campaign import (
 )
 from auv_bangbang.cli import main as cli_main
 from auv_bangbang.closed_loop import fly_mission, MissionSetup, planner_request, truth_model
+from auv_bangbang.pid import MODES
 from auv_bangbang.planning import solve_surfacing
 from auv_bangbang.tracking import TrackerSettings
 from auv_bangbang.vehicle import DEFAULT_NOISE, SensorModel
@@ -190,6 +192,10 @@ def test_montecarlo_command_json_and_outputs(tmp_path, capsys):
         assert key in result
     assert result['runs'] == 2 and set(result['pitch_error_deg']) >= {'median', 'p95', 'max'}
     assert result['config']['max_pitch_deg'] == 0.0  # paper's default: no bound, recorded
+    # the default controller: the schedule plus the low-gain loop, a replan every second
+    assert result['tuning']['mode'] == 'feedforward_pid' and result['tuning']['ise'] is None
+    assert result['tuning']['gains'] == {'kp': -3.0, 'ki': 0.0, 'kd': 0.0}
+    assert (result['config']['replan_period'], result['config']['replan_freeze']) == (1.0, 1.0)
     row = result['rows'][0]
     for key in (
         'truth_constants',
@@ -338,6 +344,13 @@ def test_a_campaign_can_fly_given_gains_instead_of_tuning(capsys):
         CampaignConfig(tracker=('pid', math.nan, 0.0, 0.0, True))
     assert cli_main(['montecarlo', '--gains', '-3,0', '--runs', '1']) == 2
     assert '--gains takes KP,KI,KD' in capsys.readouterr().err
+    # `--gains tune` (tracker None) tunes the controller on the nominal plan, as the demo does
+    from auv_bangbang.cli import _campaign_tracker, build_parser
+
+    assert _campaign_tracker(build_parser().parse_args(['montecarlo', '--gains', 'tune'])) is None
+    assert _campaign_tracker(build_parser().parse_args(['montecarlo'])) == CAMPAIGN_TRACKER
+    tuned, report = prepare_setup(replace(config, tracker=None))
+    assert report['ise'] is not None and report['ise'] < 1e-6 and tuned.tracker.mode in MODES
     # the replanning settings reach the missions, and bad ones are refused with the reason
     quick, _ = prepare_setup(
         replace(config, replan_period=1.0, replan_freeze=0.5, state_filter=True)

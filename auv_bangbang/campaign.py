@@ -213,11 +213,11 @@ def draw_runs(config: CampaignConfig, constants: Sequence[str]) -> list:
 
 def prepare_setup(config: CampaignConfig, seed: int = 0) -> tuple:
     """
-    Build the base mission setup and tune its controller once.
+    Build the base mission setup and its controller, once for every run.
 
-    (the base :class:`MissionSetup`, the tuning report): the controller is chosen and tuned once,
-    on the nominal plan from the nominal start, as the demo does (``--mode auto``), unless the
-    config fixes the ``tracker``.
+    (the base :class:`MissionSetup`, the controller's report): the config's ``tracker``, or with
+    ``tracker`` None the controller chosen and tuned on the nominal plan from the nominal start,
+    as the demo does (``--mode auto``).
     """
     from .pid import Reference
     from .pid_tuning import choose_controller

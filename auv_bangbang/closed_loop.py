@@ -53,7 +53,7 @@ from .planning import (
     with_estimate,
     with_filter_estimate,
 )
-from .replanning import fallback_options, final_arc_margin_deg, RecedingHorizon
+from .receding_horizon import fallback_options, final_arc_margin_deg, RecedingHorizon
 from .tracking import PitchTracker, TrackerSettings
 from .vehicle import SensorModel, TruthSimulator
 
@@ -75,7 +75,7 @@ class MissionSetup:
     planner's solver options; ``plan_fin_margin_deg`` the fin authority the planner leaves to
     the PID (it plans with ``fin_limit_deg`` less the margin); ``final_arc_margin_deg`` the
     same on the last arc only, in replans (guidance ``replan``; None: the model's default,
-    :data:`~auv_bangbang.replanning.FINAL_ARC_MARGIN_DEG`); ``max_time_factor``: the mission
+    :data:`~auv_bangbang.receding_horizon.FINAL_ARC_MARGIN_DEG`); ``max_time_factor``: the mission
     ends unsurfaced after that many planned durations (plus 10 s); ``max_pitch_deg`` the plans'
     pitch bound (deg; None: the model's default, 30 on remus100; 0: none;
     :func:`~auv_bangbang.auv_models.max_pitch_for`);

@@ -110,7 +110,7 @@ from .planning import (
     with_estimate,
     with_filter_estimate,
 )
-from .replanning import fallback_options, final_arc_margin_deg, RecedingHorizon
+from .receding_horizon import fallback_options, final_arc_margin_deg, RecedingHorizon
 from .ros_common import (
     diagnostic_array,
     ERROR,

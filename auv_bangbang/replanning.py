@@ -11,7 +11,6 @@ same function.  Units: SI, radians.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
 import time
 from typing import Optional
@@ -29,42 +28,11 @@ __all__ = [
     'shift_schedule',
     'replan_surfacing',
     'ReplanResult',
-    'RecedingHorizon',
-    'FINAL_ARC_MARGIN_DEG',
-    'final_arc_margin_deg',
-    'fallback_options',
 ]
-
-#: the final-arc margin each model replans with by default (deg).  Measured on nominal missions
-#: with replanning every 1-2 s: REMUS arrives 1.9 deg too steep with none (its last arc is
-#: 4 s of full fin) and within 0.3 deg with 1-3 deg, for 0.1 % in time; on vehicles that are not
-#: the model (Monte-Carlo, 50 draws) 3 deg succeeds in 76 % of them against 62 % with 1 deg.
-#: The paper's last arc is 15 s long, so a 1 deg margin costs it 3.5 % in time, and it arrives
-#: within 0.1 deg without.
-FINAL_ARC_MARGIN_DEG = {'paper': 0.0, 'remus100': 3.0}
 
 #: a warm replan is checked by compiled RK4 at this fraction of the step it was refined with (the
 #: global search's plans by the adaptive DOP853, which costs a REMUS replan 90 ms of its 170)
 VERIFY_STEP_FRACTION = 0.5
-
-
-def fallback_options(options: dict, period: float) -> dict:
-    """
-    Return the global search options a replan falls back to.
-
-    Its time budget is cut to the replan period (at least 1 s): a search that outlasts the
-    period answers for a state long gone, while the plan in force flies on.
-    """
-    budget = options.get('time_budget')
-    cut = max(1.0, float(period))
-    return {**options, 'time_budget': cut if budget is None else min(float(budget), cut)}
-
-
-def final_arc_margin_deg(model_name: str, value: Optional[float] = None) -> float:
-    """Return ``value``, or the model's default final-arc margin (deg) when None or < 0."""
-    if value is None or value < 0:
-        return FINAL_ARC_MARGIN_DEG.get(model_name, 0.0)
-    return float(value)
 
 
 class ReplanResult(OptimizeResult):
@@ -348,57 +316,3 @@ def _replan_result(found, message, method, pitch_deg, nfev, started, warm_messag
         warm_message=warm_message,
         trajectory=trajectory,
     )
-
-
-@dataclass
-class RecedingHorizon:
-    """
-    When to replan, and the plan in force (the rule ``planner_node`` and the offline loop share).
-
-    A replan is due every ``period`` s (of the mission clock) from the stamp of the last plan
-    or replan attempt, while a plan is in force, the vehicle is below the surface and more than
-    ``freeze`` s of the plan are left.  ``period`` 0 never replans.  The plan in force is
-    ``(stamp s, arcs s, controls rad, t_f s)``.
-    """
-
-    period: float = 0.0
-    freeze: float = 3.0
-
-    def __post_init__(self):
-        for name in ('period', 'freeze'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f'replan {name} must be a finite number of seconds >= 0')
-        self.plan = None
-        self.last_attempt = None
-
-    def adopt(self, stamp: float, arcs, controls, t_f: float) -> None:
-        """Take the plan in force: its schedule starts at ``stamp`` (s) and lasts ``t_f`` s."""
-        self.plan = (
-            float(stamp),
-            np.asarray(arcs, dtype=float),
-            np.asarray(controls, dtype=float),
-            float(t_f),
-        )
-        self.last_attempt = float(stamp)
-
-    def drop(self) -> None:
-        """Stop replanning (no plan in force)."""
-        self.plan = self.last_attempt = None
-
-    def elapsed(self, stamp: float) -> float:
-        """Seconds of the plan in force flown at ``stamp``."""
-        return float(stamp) - self.plan[0]
-
-    def due(self, stamp: float, depth: float) -> bool:
-        """Return whether a replan from a measurement at ``stamp`` (s), ``depth`` (m) is due."""
-        if self.period <= 0 or self.plan is None or not depth > 0:
-            return False
-        return (
-            stamp - self.last_attempt >= self.period - 1e-9
-            and self.plan[3] - self.elapsed(stamp) > self.freeze
-        )
-
-    def attempted(self, stamp: float) -> None:
-        """Record a replan attempt at ``stamp`` (a failed one keeps the plan in force)."""
-        self.last_attempt = float(stamp)

@@ -24,6 +24,7 @@ from scipy.optimize import minimize, OptimizeResult
 
 from .integrate import is_compiled, shared_step_propagator, step_counts
 
+
 #: SciPy releases whose private SLSQP step :func:`_exact_slsqp` drives the way their own
 #: ``_minimize_slsqp`` does (checked against it by the tests); any other release uses
 #: ``scipy.optimize.minimize`` throughout, with the same iterations, only slower.

@@ -31,3 +31,9 @@ def test_the_simulator_loads_its_kernels_without_the_optimizers():
         'TruthSimulator(make_model("paper")).advance(0.05)'
     )
     assert loaded['numba'] and not (loaded['scipy.optimize'] or loaded['scipy.integrate'])
+
+
+def test_the_planner_node_process_runs_without_the_optimizers():
+    # (the replanning rule and the estimators run there; the solves in its solver process)
+    loaded = imported_after('import auv_bangbang.planner_node')
+    assert loaded['numba'] and not (loaded['scipy.optimize'] or loaded['scipy.integrate'])

@@ -4,7 +4,8 @@ import math
 
 from auv_bangbang.auv_models import is_hold, make_model, simulate_schedule, surfacing_problem
 from auv_bangbang.planning import PLANNER_SEARCH, PlanWorker, ReplanRequest, SurfacingRequest
-from auv_bangbang.replanning import RecedingHorizon, replan_surfacing, shift_schedule
+from auv_bangbang.receding_horizon import RecedingHorizon
+from auv_bangbang.replanning import replan_surfacing, shift_schedule
 from auv_bangbang.solver import solve_bangbang, SolverOptions
 import numpy as np
 import pytest

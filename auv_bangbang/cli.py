@@ -224,18 +224,32 @@ def _cmd_demo(args) -> int:
     if not (math.isfinite(args.rtf) and 0.1 <= args.rtf <= 100):
         raise CliError(f'--rtf must be in [0.1, 100], got {args.rtf}')
     out = args.out or f'out/demo-{args.model}'
+    mode, tune, pid_parameters = _demo_controller(args)
     return run_demo(
         args.model,
         args.depth,
         args.rtf,
         out,
-        mode=args.mode,
-        tune=not args.no_tune,
+        mode=mode,
+        tune=tune,
         seed=args.seed,
         print_fn=lambda line: print(line, flush=True),
         sim_parameters=_demo_truth(args),
         planner_parameters=_demo_guidance(args),
+        pid_parameters=pid_parameters,
     )
+
+
+def _demo_controller(args) -> tuple:
+    """Return the demo's (pid_node mode, whether to tune, pid_node parameters)."""
+    if args.gains is None:
+        return args.mode, not args.no_tune, None
+    gains = _parse_vector(args.gains, '--gains')
+    if gains.size != 3:
+        raise CliError(f'--gains takes KP,KI,KD, got {args.gains!r}')
+    mode = 'feedforward_pid' if args.mode == 'auto' else args.mode  # as a campaign flies them
+    kp, ki, kd = (float(g) for g in gains)
+    return mode, False, {'kp': kp, 'ki': ki, 'kd': kd, 'reference_rate': True}
 
 
 def _add_max_pitch(parser) -> None:
@@ -672,6 +686,12 @@ def build_parser() -> argparse.ArgumentParser:
         '--no-tune',
         action='store_true',
         help="keep pid_node's configured gains (paper model, pid)",
+    )
+    demo.add_argument(
+        '--gains',
+        metavar='KP,KI,KD',
+        help='fly these pid_node gains instead of tuning them (with --mode; auto: '
+        "feedforward_pid, as a campaign flies them), e.g. a montecarlo run's -3,0,0",
     )
     demo.add_argument(
         '--seed', type=int, default=0, help='seed of the PID tuning (the planner has its own)'

@@ -584,13 +584,15 @@ def run_demo(
     print_fn=print,
     sim_parameters: Optional[dict] = None,
     planner_parameters: Optional[dict] = None,
+    pid_parameters: Optional[dict] = None,
 ) -> int:
     """
     Run the ``auv-bangbang demo`` command.
 
     Run the ``auv-bangbang demo`` command; return the exit status (0: surfaced within tolerance).
     ``sim_parameters``: the simulated vehicle's differences (truth_constants, current, noise);
-    ``planner_parameters``: e.g. ``replan_period`` (guidance ``replan``).
+    ``planner_parameters``: e.g. ``replan_period`` (guidance ``replan``); ``pid_parameters``:
+    e.g. fixed gains (with ``tune`` False).
     """
     out_dir = FilePath(out)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -604,6 +606,7 @@ def run_demo(
             progress=print_fn,
             sim_parameters=sim_parameters,
             planner_parameters=planner_parameters,
+            pid_parameters=pid_parameters,
             record=str(out_dir / 'mission.mcap'),
         ) as mission:
             mission.plan()

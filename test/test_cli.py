@@ -100,11 +100,25 @@ def test_a_negative_vector_is_taken_in_the_natural_form():
         (['demo', '--truth-constants', 'M_uud*0.9'], 'unknown constant'),
         (['demo', '--model', 'remus100', '--current', '0,0.1,0'], 'NORTH,DOWN'),
         (['demo', '--latency', '-1'], 'latency'),
+        (['demo', '--gains', '-3,0'], 'KP,KI,KD'),
     ],
 )
 def test_demo_truth_options_are_checked_before_any_node_starts(args, words):
     out = run(*args)
     assert out.returncode == 2 and words in out.stderr, out.stderr
+
+
+def test_demo_flies_given_gains_as_a_campaign_does():
+    from auv_bangbang.cli import _demo_controller, build_parser
+
+    parser = build_parser()
+    mode, tune, pid = _demo_controller(parser.parse_args(['demo', '--gains=-3,0,0']))
+    assert (mode, tune) == ('feedforward_pid', False)
+    assert pid == {'kp': -3.0, 'ki': 0.0, 'kd': 0.0, 'reference_rate': True}
+    assert _demo_controller(parser.parse_args(['demo', '--gains=-3,0,0', '--mode', 'pid']))[0] == (
+        'pid'
+    )
+    assert _demo_controller(parser.parse_args(['demo'])) == ('auto', True, None)
 
 
 def test_plan_surfacing_with_a_pitch_bound_rides_it_on_a_hold_arc():

@@ -244,12 +244,17 @@ def _demo_controller(args) -> tuple:
     """Return the demo's (pid_node mode, whether to tune, pid_node parameters)."""
     if args.gains is None:
         return args.mode, not args.no_tune, None
-    gains = _parse_vector(args.gains, '--gains')
-    if gains.size != 3:
-        raise CliError(f'--gains takes KP,KI,KD, got {args.gains!r}')
+    kp, ki, kd = _parse_gains(args.gains)
     mode = 'feedforward_pid' if args.mode == 'auto' else args.mode  # as a campaign flies them
-    kp, ki, kd = (float(g) for g in gains)
     return mode, False, {'kp': kp, 'ki': ki, 'kd': kd, 'reference_rate': True}
+
+
+def _parse_gains(text: str) -> tuple:
+    """Return ``--gains KP,KI,KD`` as three floats; raises CliError with the reason."""
+    gains = _parse_vector(text, '--gains')
+    if gains.size != 3:
+        raise CliError(f'--gains takes KP,KI,KD, got {text!r}')
+    return tuple(float(g) for g in gains)
 
 
 def _add_max_pitch(parser) -> None:
@@ -488,10 +493,7 @@ def _campaign_tracker(args):
         return None
     if args.gains is None:
         return (args.pid_mode, *CAMPAIGN_TRACKER[1:4], args.reference_rate == 'on')
-    gains = _parse_vector(args.gains, '--gains')
-    if gains.size != 3:
-        raise CliError(f'--gains takes KP,KI,KD, got {args.gains!r}')
-    return (args.pid_mode, *(float(g) for g in gains), args.reference_rate == 'on')
+    return (args.pid_mode, *_parse_gains(args.gains), args.reference_rate == 'on')
 
 
 def _cmd_montecarlo(args) -> int:

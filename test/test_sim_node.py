@@ -31,15 +31,16 @@ def offline(start, fin, duration):
 
 def test_odometry_rate_frames_and_start_state(launch, probe):
     launch('sim_node', odom_rate=20.0, real_time_factor=4.0)
-    odom = probe.subscribe('/auv/odom', Odometry)
+    # a deep queue: a probe that falls behind for a moment must not lose a message here
+    odom = probe.subscribe('/auv/odom', Odometry, qos=200)
     assert probe.spin_until(lambda: len(odom) > 0, STARTUP)
     first = len(odom)
     probe.spin_for(3.0)
     arrivals = probe.arrivals['/auv/odom'][first:]
     wall_rate = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0])
-    assert wall_rate == pytest.approx(20.0 * 4.0, rel=0.2)
-    stamps = np.array([t_of(m.header.stamp) for m in odom])
-    assert np.allclose(np.diff(stamps), 0.05, atol=1e-6)
+    assert wall_rate == pytest.approx(20.0 * 4.0, rel=0.2), f'{len(arrivals)} messages'
+    steps = np.diff([t_of(m.header.stamp) for m in odom])
+    assert np.allclose(steps, 0.05, atol=1e-6), f'stamp steps {sorted(set(steps.round(6)))}'
     msg = odom[0]
     assert msg.header.frame_id == 'odom_ned' and msg.child_frame_id == 'base_link_frd'
     # the vehicle started at the configured state with a neutral fin: compare with the model

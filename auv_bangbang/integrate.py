@@ -10,7 +10,8 @@ Two integrators serve two purposes:
   compiled pointwise form (:class:`CompiledDynamics`) the
   loop runs compiled; otherwise a numpy loop calls the batched ``f(X, u)``.
 * :func:`simulate_arcs` - adaptive DOP853 (rtol 1e-11) with dense output, used
-  to verify every answer and to sample trajectories.
+  to verify every answer and to sample trajectories (compiled, :mod:`.dop853`, for compiled
+  dynamics; SciPy's ``solve_ivp`` otherwise).
 """
 
 from __future__ import annotations
@@ -573,6 +574,47 @@ def _direct(dynamics):
     return f
 
 
+def _dop853_arc(dynamics, rtol: float, atol: float):
+    """
+    Return ``arc(x0, u, t0, t1) -> (ok, message, t_end, dense, x_end)``: one DOP853 arc.
+
+    Compiled dynamics run the compiled twin of SciPy's DOP853 (:mod:`.dop853`, the model's
+    right-hand side inlined); any other dynamics SciPy's ``solve_ivp`` itself.  ``dense(t)``
+    gives the states at times ``t`` of the arc, shape ``(n, len(t))``.
+    """
+    if is_compiled(dynamics):
+        from .dop853 import DenseArc, STATUS_MESSAGES, tableau
+
+        kernel = kernels_for(dynamics.pointwise).dop853
+        params, coefficients = dynamics.params, tableau()
+
+        def compiled(x0, u, t0, t1):
+            status, ts, ys, F = kernel(params, x0, u, t0, t1, rtol, atol, *coefficients)
+            return (
+                status == 0,
+                STATUS_MESSAGES.get(status, ''),
+                ts[-1],
+                DenseArc(ts, ys, F),
+                ys[-1],
+            )
+
+        return compiled
+    from scipy.integrate import solve_ivp  # here: the simulator's start-up does without it
+
+    f = _direct(dynamics)
+
+    def scipy_arc(x0, u, t0, t1):
+        def rhs(_t, y):
+            return f(y.reshape(1, -1), u)[0]
+
+        sol = solve_ivp(
+            rhs, (t0, t1), x0, method='DOP853', rtol=rtol, atol=atol, dense_output=True
+        )
+        return sol.status >= 0, sol.message, sol.t[-1], sol.sol, sol.y[:, -1]
+
+    return scipy_arc
+
+
 class ArcTrajectory:
     """
     Accurate trajectory of one arc sequence, sampled on demand.
@@ -582,34 +624,26 @@ class ArcTrajectory:
     """
 
     def __init__(self, problem, arcs, controls, rtol=1e-11, atol=1e-12):
-        from scipy.integrate import solve_ivp  # here: the simulator's start-up does without it
-
         self.problem = problem
         self.arcs = np.asarray(arcs, dtype=float)
         self.controls = np.asarray(controls, dtype=float)
         self.boundaries = np.concatenate([[0.0], np.cumsum(self.arcs)])
         self._segments = []
         x = problem.x0.copy()
-        f = _direct(problem.dynamics)  # DOP853 calls it thousands of times
+        arc = _dop853_arc(problem.dynamics, float(rtol), float(atol))
         for k, (dt, u) in enumerate(zip(self.arcs, self.controls)):
             t0 = self.boundaries[k]
             if dt <= 0.0:
                 self._segments.append((t0, t0, None, x.copy()))
                 continue
-
-            def rhs(_t, y, _u=float(u)):
-                return f(y.reshape(1, -1), _u)[0]
-
-            sol = solve_ivp(
-                rhs, (t0, t0 + dt), x, method='DOP853', rtol=rtol, atol=atol, dense_output=True
-            )
-            if sol.status < 0 or not np.all(np.isfinite(sol.y[:, -1])):
+            ok, message, t_end, dense, x_end = arc(x, float(u), t0, t0 + dt)
+            if not ok or not np.all(np.isfinite(x_end)):
                 raise DivergenceError(
                     f'{problem.name}: integration failed on arc {k + 1} at '
-                    f't = {sol.t[-1]:.3f} s ({sol.message})'
+                    f't = {t_end:.3f} s ({message})'
                 )
-            x = sol.y[:, -1].copy()
-            self._segments.append((t0, t0 + dt, sol.sol, x.copy()))
+            x = x_end.copy()
+            self._segments.append((t0, t0 + dt, dense, x.copy()))
         self.final_state = x
 
     @property

@@ -1,14 +1,16 @@
 """Per-model compiled kernels: the same numbers as the generic code, cached across processes."""
 
 import json
+import math
 import os
 from pathlib import Path
 import subprocess
 import sys
 import textwrap
 
+from auv_bangbang.auv_models import hold_control, make_model, surfacing_problem
 from auv_bangbang.benchmarks import make_problem
-from auv_bangbang.integrate import _propagate_batched, propagate_batch
+from auv_bangbang.integrate import _direct, _dop853_arc, _propagate_batched, propagate_batch
 from auv_bangbang.kernels import kernel_cache_dir
 import numpy as np
 import pytest
@@ -115,6 +117,47 @@ def test_compiled_kernel_matches_the_numpy_integrator(name, free_last):
     )
     for got, want in zip(compiled, reference):
         assert np.allclose(got, want, rtol=1e-12, atol=1e-12)
+
+
+def _dop853_cases():
+    fin = math.radians(7.0)
+    paper = surfacing_problem(make_model('paper'))
+    remus = surfacing_problem(make_model('remus100'), max_pitch_deg=30.0)
+    van_der_pol = make_problem('vanderpol')
+    return {
+        'vanderpol': (van_der_pol, [1.2, 0.9, 1.0], van_der_pol.controls(2, 1)),
+        'paper': (paper, [13.866, 8.001], [-fin, fin]),
+        'remus100 hold arc': (remus, [69.369, 2.289], [hold_control(math.radians(30.0)), fin]),
+    }
+
+
+@pytest.mark.parametrize('case', ['vanderpol', 'paper', 'remus100 hold arc'])
+def test_the_compiled_dop853_takes_scipys_steps(case):
+    # the accurate check runs compiled; SciPy's solve_ivp on the same right-hand side is the
+    # reference: as many steps, the same states and dense output to far below the tolerance
+    problem, arcs, controls = _dop853_cases()[case]
+    compiled = _dop853_arc(problem.dynamics, 1e-11, 1e-12)
+    reference = _dop853_arc(_direct(problem.dynamics), 1e-11, 1e-12)
+    x, t0 = problem.x0.copy(), 0.0
+    for dt, u in zip(arcs, controls):
+        ok, _, t_end, dense, x_end = compiled(x, float(u), t0, t0 + dt)
+        ok_ref, _, _, dense_ref, x_ref = reference(x, float(u), t0, t0 + dt)
+        assert ok and ok_ref and t_end == pytest.approx(t0 + dt, abs=1e-12)
+        # as many steps (the step-size control divides error estimates of 1e-11, so rounding
+        # in the order of the sums moves each step a little)
+        assert abs(dense.ts.size - dense_ref.ts.size) <= 2
+        assert np.allclose(x_end, x_ref, rtol=1e-9, atol=1e-10)
+        times = np.linspace(t0, t0 + dt, 97)  # (between steps placed apart, 1e-9 on REMUS's q)
+        assert np.allclose(dense(times), dense_ref(times), rtol=1e-8, atol=1e-8)
+        x, t0 = x_end, t0 + dt
+
+
+def test_the_compiled_dop853_reports_a_diverging_arc():
+    # from a state far out, Van der Pol's (1 - x^2) y overflows: no step can be taken
+    problem = make_problem('vanderpol')
+    compiled = _dop853_arc(problem.dynamics, 1e-11, 1e-12)
+    ok, message, _, _, _ = compiled(np.array([1e150, 1e150]), 1.0, 0.0, 10.0)
+    assert not ok and 'step size' in message
 
 
 def test_generated_module_is_readable_python():

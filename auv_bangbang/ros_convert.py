@@ -46,9 +46,12 @@ def time_msg(t: float) -> Time:
     return Time(sec=sec, nanosec=min(int(round((t - sec) * 1e9)), 999_999_999))
 
 
-def duration_msg(t: float) -> Duration:
-    sec = int(math.floor(t))
-    return Duration(sec=sec, nanosec=min(int(round((t - sec) * 1e9)), 999_999_999))
+def _split_seconds(times):
+    """(whole seconds, nanoseconds) lists of ``times`` (s), as :func:`time_msg` splits each."""
+    t = np.asarray(times, dtype=float)
+    sec = np.floor(t)
+    nanosec = np.minimum(np.round((t - sec) * 1e9), 999_999_999)
+    return sec.astype(np.int64).tolist(), nanosec.astype(np.int64).tolist()
 
 
 def seconds(stamp) -> float:
@@ -63,7 +66,12 @@ def pitch_of(q) -> float:
 
 
 def pose_of(x: float, z: float, theta: float) -> Pose:
-    pose = Pose()
+    return _set_pose(Pose(), x, z, theta)
+
+
+def _set_pose(pose: Pose, x: float, z: float, theta: float) -> Pose:
+    """Fill ``pose`` (a new one: y and the roll and yaw parts stay 0) with (x, z, pitch)."""
+    theta = float(theta)
     pose.position.x, pose.position.z = float(x), float(z)
     pose.orientation.w, pose.orientation.y = math.cos(theta / 2), math.sin(theta / 2)
     return pose
@@ -89,11 +97,14 @@ def path_message(t0: float, times, states, frame: str) -> Path:
     path = Path()
     path.header.stamp = time_msg(t0)
     path.header.frame_id = frame
-    for t, x in zip(times, states):
-        ps = PoseStamped(pose=pose_of(x[4], x[5], x[3]))
-        ps.header.stamp = time_msg(t0 + float(t))
+    poses = []  # (built field by field and assigned once: a long plan has thousands of poses)
+    for sec, nanosec, x in zip(*_split_seconds(t0 + np.asarray(times, dtype=float)), states):
+        ps = PoseStamped()
+        ps.header.stamp.sec, ps.header.stamp.nanosec = sec, nanosec
         ps.header.frame_id = frame
-        path.poses.append(ps)
+        _set_pose(ps.pose, x[4], x[5], x[3])
+        poses.append(ps)
+    path.poses = poses
     return path
 
 
@@ -116,10 +127,10 @@ def schedule_message(t0: float, times, fins, frame: str) -> JointTrajectory:
     msg = JointTrajectory(joint_names=[FIN_JOINT])
     msg.header.stamp = time_msg(t0)
     msg.header.frame_id = frame
-    for t, fin in zip(times, fins):
-        msg.points.append(
-            JointTrajectoryPoint(positions=[float(fin)], time_from_start=duration_msg(float(t)))
-        )
+    msg.points = [
+        JointTrajectoryPoint(positions=[float(fin)], time_from_start=Duration(sec=s, nanosec=n))
+        for s, n, fin in zip(*_split_seconds(times), fins)
+    ]
     return msg
 
 

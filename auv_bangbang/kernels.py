@@ -5,10 +5,10 @@ The integrators (:mod:`.integrate`, :mod:`.dop853`) and the closed-loop PID simu
 (:mod:`.pid_loop`) are written once, generic in the right-hand side ``rhs(x, u, out, p)``.
 Passing ``rhs`` to a compiled function at every call costs numba a type resolution (about
 7 us a call, a fifth of a search's integration time), and a function that takes a function
-cannot be cached on disk.
-So each right-hand side gets its own small module of kernels that call it as a global:
-:func:`kernels_for` writes that module once to the kernel cache directory and numba caches its
-compiled code next to it, so a fresh process loads the kernels instead of compiling them.
+cannot be cached on disk.  So each right-hand side gets its own small module of kernels that
+call it as a global: :func:`kernels_for` writes that module once to the kernel cache directory
+and numba caches its compiled code next to it, so a fresh process loads the kernels instead of
+compiling them.
 
 The module's name carries a fingerprint of everything compiled into it: the source files of
 this package's kernel implementations and the source file that defines ``rhs``, with the numba

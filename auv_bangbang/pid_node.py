@@ -7,7 +7,8 @@
 * subscribes ``auv/odom`` (the measured pitch); a message with a non-finite pitch is ignored;
 * publishes ``auv/fin_cmd`` (``std_msgs/Float64``, rad) at ``control_rate`` Hz of ROS time
   (simulated time with ``use_sim_time:=true``);
-* publishes its state on ``/diagnostics`` once a second (wall clock) and on every change.
+* publishes its state on ``/diagnostics`` once a second (wall clock), on every change and
+  whenever it takes a path or a fin schedule (``plan_stamp``, ``schedule_stamp``: s).
 
 Modes (parameter ``mode``): ``pid`` (the paper), ``feedforward`` (the schedule alone),
 ``feedforward_pid`` (schedule plus PID).  The fin is ``idle_fin_deg`` (0) before any plan, after
@@ -193,6 +194,7 @@ class PidNode(Node):
             f'{"new" if replacing else "plan"}: {len(times)} poses, t_f {times[-1]:.3f} s, '
             f'starting at t = {seconds(msg.header.stamp):.3f} s'
         )
+        self._publish_diagnostics()  # (a client can tell the plan has been taken)
 
     def _on_schedule(self, msg: JointTrajectory):
         try:
@@ -201,6 +203,8 @@ class PidNode(Node):
                 self.tracker.set_schedule(seconds(msg.header.stamp), times, fins)
         except (ValueError, IndexError) as exc:
             self.get_logger().warn(f'ignoring fin schedule: {exc}')
+            return
+        self._publish_diagnostics()
 
     def _on_odom(self, msg: Odometry):
         pose = msg.pose.pose
@@ -258,8 +262,11 @@ class PidNode(Node):
             'fin_deg': math.degrees(tracker.fin),
             'integral': tracker.pid.integral,
         }
+        # stamps to the nanosecond (s, as text): a client matches them with its plan's
         if tracker.plan is not None:
-            values.update(plan_stamp=tracker.plan[0], plan_t_f=float(tracker.plan[1][-1]))
+            values.update(plan_stamp=f'{tracker.plan[0]:.9f}', plan_t_f=float(tracker.plan[1][-1]))
+        if tracker.schedule is not None:
+            values['schedule_stamp'] = f'{tracker.schedule[0]:.9f}'
         self.diag_pub.publish(
             diagnostic_array(
                 self.get_clock().now().to_msg(),

@@ -300,15 +300,15 @@ class Mission:
                 ]
         return []
 
-    def _pid_has_plan(self) -> bool:
-        """Whether pid_node's latest status reports the current plan's path and schedule."""
+    def _pid_tracks_plan(self) -> bool:
+        """Whether pid_node's latest status is tracking the current plan's path and schedule."""
         if self.plan_stamp is None:
             return False
         for message in reversed(self.diagnostics):
             for status in message.status:
                 if status.name == 'auv_bangbang: pid_node':
                     values = {kv.key: kv.value for kv in status.values}
-                    return all(
+                    return status.message == 'tracking' and all(
                         abs(float(values.get(key, 'nan')) - self.plan_stamp) < 1e-6
                         for key in ('plan_stamp', 'schedule_stamp')
                     )
@@ -390,13 +390,14 @@ class Mission:
         """
         Unfreeze the simulated clock: the vehicle starts and the PID tracks.
 
-        First waits (up to ``timeout`` s) until pid_node reports both halves of the current
-        plan taken, so the vehicle never starts on an idle fin however loaded the machine.
+        First waits (up to ``timeout`` s) until pid_node reports tracking both halves of the
+        current plan: it has then answered the paused simulator's odometry with the plan's
+        fin, so the vehicle never starts on an idle fin however loaded the machine.
         """
         from std_srvs.srv import SetBool
 
-        if not self.probe.spin_until(self._pid_has_plan, timeout):
-            raise MissionError(f'pid_node did not take the plan within {timeout:g} s')
+        if not self.probe.spin_until(self._pid_tracks_plan, timeout):
+            raise MissionError(f'pid_node did not take up the plan within {timeout:g} s')
         if not self.probe.call(SetBool, '/auv/sim/pause', SetBool.Request(data=False)).success:
             raise MissionError('sim_node did not resume')
         self.say('go', 'simulated time running')

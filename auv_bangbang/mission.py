@@ -301,14 +301,21 @@ class Mission:
         return []
 
     def _pid_tracks_plan(self) -> bool:
-        """Whether pid_node's latest status is tracking the current plan's path and schedule."""
+        """
+        Whether pid_node's latest status holds the current plan's path and schedule.
+
+        With ``control_on_odometry`` also whether it is tracking: it has answered an odometry
+        with the plan's fin (a timer-driven pid_node answers once simulated time runs).
+        """
         if self.plan_stamp is None:
             return False
+        on_odometry = bool(self._parameters('pid_node').get('control_on_odometry'))
         for message in reversed(self.diagnostics):
             for status in message.status:
                 if status.name == 'auv_bangbang: pid_node':
                     values = {kv.key: kv.value for kv in status.values}
-                    return status.message == 'tracking' and all(
+                    answered = status.message == 'tracking' or not on_odometry
+                    return answered and all(
                         abs(float(values.get(key, 'nan')) - self.plan_stamp) < 1e-6
                         for key in ('plan_stamp', 'schedule_stamp')
                     )
@@ -390,9 +397,10 @@ class Mission:
         """
         Unfreeze the simulated clock: the vehicle starts and the PID tracks.
 
-        First waits (up to ``timeout`` s) until pid_node reports tracking both halves of the
-        current plan: it has then answered the paused simulator's odometry with the plan's
-        fin, so the vehicle never starts on an idle fin however loaded the machine.
+        First waits (up to ``timeout`` s) until pid_node reports both halves of the current
+        plan and, answering odometry, tracking them: it has then answered the paused
+        simulator's odometry with the plan's fin, so the lockstep vehicle never starts on an
+        idle fin however loaded the machine.
         """
         from std_srvs.srv import SetBool
 

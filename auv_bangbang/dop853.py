@@ -55,12 +55,12 @@ def _rms_scaled(v, scale):
     return math.sqrt(s / n)
 
 
-def _combine(y, h, a, row, count, K, out):
-    """``out = y + h * sum_j a[row, j] K[j]`` over the first ``count`` stages."""
+def _combine(y, h, a, row, K, out):
+    """``out = y + h * sum_i a[row, i] K[i]`` over the stages before ``row``."""
     n = y.shape[0]
     for j in range(n):
         s = 0.0
-        for i in range(count):
+        for i in range(row):
             s += a[row, i] * K[i, j]
         out[j] = y[j] + h * s
 
@@ -128,9 +128,9 @@ def _dop853_arc(rhs, p, x0, u, t0, t1, rtol, atol, a, e3, e5, d):
             for j in range(n):
                 K[0, j] = f[j]
             for s in range(1, _N_STAGES):
-                _combine(y, h, a, s, s, K, work)
+                _combine(y, h, a, s, K, work)
                 rhs(work, u, K[s], p)
-            _combine(y, h, a, _N_STAGES, _N_STAGES, K, y_new)  # B is row 12 of A
+            _combine(y, h, a, _N_STAGES, K, y_new)  # B is row 12 of A
             rhs(y_new, u, K[_N_STAGES], p)
             for j in range(n):
                 scale[j] = atol + max(abs(y[j]), abs(y_new[j])) * rtol
@@ -165,7 +165,7 @@ def _dop853_arc(rhs, p, x0, u, t0, t1, rtol, atol, a, e3, e5, d):
                 rejected = True
         # dense output of the accepted step (three more stages)
         for s in range(_N_STAGES + 1, _N_EXTENDED):
-            _combine(y, h, a, s, s, K, work)
+            _combine(y, h, a, s, K, work)
             rhs(work, u, K[s], p)
         if m == cap:
             cap *= 2

@@ -300,16 +300,16 @@ class Mission:
                 ]
         return []
 
-    def _pid_tracks_plan(self) -> bool:
+    def _pid_tracks_plan(self, on_odometry: bool) -> bool:
         """
         Whether pid_node's latest status holds the current plan's path and schedule.
 
-        With ``control_on_odometry`` also whether it is tracking: it has answered an odometry
-        with the plan's fin (a timer-driven pid_node answers once simulated time runs).
+        ``on_odometry`` (its ``control_on_odometry``): also whether it is tracking, i.e. has
+        answered an odometry with the plan's fin (a timer-driven pid_node answers once
+        simulated time runs).
         """
         if self.plan_stamp is None:
             return False
-        on_odometry = bool(self._parameters('pid_node').get('control_on_odometry'))
         for message in reversed(self.diagnostics):
             for status in message.status:
                 if status.name == 'auv_bangbang: pid_node':
@@ -404,7 +404,8 @@ class Mission:
         """
         from std_srvs.srv import SetBool
 
-        if not self.probe.spin_until(self._pid_tracks_plan, timeout):
+        on_odometry = bool(self._parameters('pid_node').get('control_on_odometry'))
+        if not self.probe.spin_until(lambda: self._pid_tracks_plan(on_odometry), timeout):
             raise MissionError(f'pid_node did not take up the plan within {timeout:g} s')
         if not self.probe.call(SetBool, '/auv/sim/pause', SetBool.Request(data=False)).success:
             raise MissionError('sim_node did not resume')

@@ -419,13 +419,18 @@ _pool = {'executor': None, 'size': 0}
 _pool_lock = threading.Lock()
 
 
-def _thread_pool(threads: int) -> ThreadPoolExecutor:
-    """Return the process's propagation thread pool, with at least ``threads`` workers."""
+def thread_pool(threads: int) -> ThreadPoolExecutor:
+    """
+    Return the process's solver thread pool, with at least ``threads`` workers.
+
+    The swarm's propagation shares and the structure search's waves run on it; a task on it
+    never waits for another task of it, so one pool serves both.
+    """
     with _pool_lock:
         if _pool['size'] < threads:
             old = _pool['executor']
             _pool.update(
-                executor=ThreadPoolExecutor(threads, thread_name_prefix='propagate'),
+                executor=ThreadPoolExecutor(threads, thread_name_prefix='solver'),
                 size=threads,
             )
             if old is not None:
@@ -498,7 +503,7 @@ def propagate_batch(
         # interleaved rows balance the load (neighbouring particles are alike); this thread
         # integrates the first share itself
         shares = [np.ascontiguousarray(zeta[i::threads]) for i in range(threads)]
-        pool = _thread_pool(threads - 1)
+        pool = thread_pool(threads - 1)
         futures = [
             pool.submit(kernel, params, args[0], share, *args[2:], _NO_COUNTS)
             for share in shares[1:]

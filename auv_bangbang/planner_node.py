@@ -64,7 +64,7 @@
   as states over the whole flight instead, and replans plan on them.
 
 The solve runs in a worker process (:mod:`auv_bangbang.planning`), so it does not compete for
-the interpreter lock; the swarm's integrations run on ``solver_threads`` threads there. The
+the interpreter lock; the structure search runs on ``solver_threads`` threads there. The
 node spins a single-threaded executor; requests and replans are coroutines that await the
 worker, so odometry, parameter requests and diagnostics keep being served meanwhile. (rclpy's
 multi-threaded executor kept a core busy re-building its wait set and dropped odometry at 40
@@ -361,7 +361,7 @@ PLANNER_PARAMS = MODEL_PARAMS + (
     Param(
         'solver_threads',
         2,
-        "Threads the swarm's integrations are split over (the same plans; capped at the cores).",
+        'Threads the structure search runs on (the same plans; capped at the cores).',
         1,
         64,
     ),

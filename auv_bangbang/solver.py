@@ -5,8 +5,9 @@ IPSO-SQP time-optimal bang-bang solver with the paper's structure search.
 first control sign): IPSO on the penalised cost (Eq. 13) over arc durations,
 then SLSQP from the best few distinct personal bests.  :func:`solve_bangbang`
 runs the paper's Steps 1-7 over the number of switches for both first control
-signs, collapses zero-length arcs, polishes the collapsed answer with SLSQP and
-verifies it with an adaptive high-accuracy integrator.
+signs (in waves of structures that may run on several threads), collapses zero-length arcs,
+polishes the collapsed answer with SLSQP and verifies it with an adaptive high-accuracy
+integrator.
 """
 
 from __future__ import annotations
@@ -18,7 +19,13 @@ from typing import Optional
 import numpy as np
 from scipy.optimize import OptimizeResult
 
-from .integrate import DivergenceError, propagate_batch, simulate_arcs, simulate_arcs_fixed
+from .integrate import (
+    DivergenceError,
+    propagate_batch,
+    simulate_arcs,
+    simulate_arcs_fixed,
+    thread_pool,
+)
 from .ipso import as_generator, ipso_minimize
 from .sqp import penalty_fitness, PENALTY_FORMS, refine_arcs, screen_arcs, SQP_MODES
 
@@ -64,8 +71,9 @@ class SolverOptions:
     ``shooting_polish``, for a problem with a ``shooting_segment``: ``"pulse"`` (default)
     polishes the answer by multiple shooting and also tries it with one more pulse
     (:func:`~.shooting.insert_pulse`; seconds), ``"polish"`` only the former, ``"off"`` none.
-    ``threads``: the swarm's integrations are split over this many threads (the same answer;
-    1 where processes already share the cores, as in a campaign).
+    ``threads``: the structures of a wave of the structure search run on this many threads, and
+    a structure searched alone splits its swarm's integrations over them (the same answer for
+    any count; 1 where processes already share the cores, as in a campaign).
     """
 
     n_particles: int = 30
@@ -469,6 +477,115 @@ def _swarm(fitness, lower, upper, options, rng, t_max):
     return swarm
 
 
+def _sign_search(sign: int, options: SolverOptions):
+    """
+    Run Steps 2-7 of the paper for one first control sign, as a coroutine.
+
+    It yields the structures ``(n_switches, sign)`` it needs and is sent their entries (None
+    for one the time budget stopped); it returns the best entry (None when the first was not
+    run).  The start's neighbours (one switch fewer and one more) are asked for with the start
+    itself, since they are searched whatever the start finds; each further ring only when the
+    last one improved on the best.
+    """
+    n0, top = options.initial_switches, options.max_switches
+
+    def ring(i):
+        return [(n, sign) for n in (n0 - i, n0 + i) if 0 <= n <= top]
+
+    first, *neighbours = yield [(n0, sign)] + ring(1)
+    best, i = first, 1
+    while best is not None:
+        candidates = [e for e in neighbours if e is not None and e['feasible']]
+        if not candidates:
+            break
+        challenger = min(candidates, key=lambda e: e['t_f'])
+        if not challenger['t_f'] < best['t_f'] - options.improve_tol:
+            break
+        best, i = challenger, i + 1
+        if not ring(i):
+            break
+        neighbours = yield ring(i)
+    return best
+
+
+def _search_structures(problem, options: SolverOptions, generator, started: float):
+    """
+    Search the switch structures in waves; returns ``(tried, per_sign, budget_hit)``.
+
+    The problem's extra structures come first, then each first sign's search
+    (:func:`_sign_search`).  Until one structure is feasible the structures are searched one at
+    a time; then each wave holds every structure asked for so far, all cut at the best final
+    time found before the wave (an improvement must beat it by ``cut_fraction``).  With
+    ``options.threads`` > 1 a wave's structures run on that many threads, each swarm on one;
+    every structure has its own random stream (spawned from ``generator`` in the wave's order),
+    so the answer does not depend on the thread count.  ``tried`` maps each key searched
+    (``(n_switches, sign)`` or ``('extra', controls)``) to its entry, in the order searched.
+    """
+    tried: dict = {}
+    done: dict = {}
+    budget_hit = False
+    exact = options.sqp_mode == 'exact'
+    searches = {sign: _sign_search(sign, options) for sign in options.first_signs}
+    asked = {sign: search.send(None) for sign, search in searches.items()}
+    extras = {('extra', tuple(c)): np.asarray(c, dtype=float) for c in problem.extra_structures}
+    pending = list(extras) + [key for keys in asked.values() for key in keys]
+    best: dict = {}
+
+    def arc_count(key):
+        return extras[key].size if key in extras else key[0] + 1
+
+    def search(key, cut, rng, threads):
+        n, sign = (None, None) if key in extras else key
+        run_options = options if threads == options.threads else replace(options, threads=threads)
+        entry = solve_structure(
+            problem, n, sign, run_options, rng, t_max=cut, controls=extras.get(key)
+        )
+        entry['cut'] = cut
+        return entry
+
+    while pending:
+        found = [e['t_f'] for e in tried.values() if e['feasible']]
+        wave = pending if found else pending[:1]
+        if options.time_budget is not None and time.perf_counter() - started > options.time_budget:
+            budget_hit = True
+            done.update((key, None) for key in wave)
+        else:
+            cut = min(found) * (1.0 - options.cut_fraction) if found and exact else None
+            streams = generator.spawn(len(wave))
+            if len(wave) > 1 and options.threads > 1:
+                # the most arcs (the longest searches) first, so the threads end together
+                order = sorted(range(len(wave)), key=lambda i: -arc_count(wave[i]))
+                runs = thread_pool(options.threads).map(
+                    search,
+                    [wave[i] for i in order],
+                    [cut] * len(wave),
+                    [streams[i] for i in order],
+                    [1] * len(wave),
+                )
+                entries = [None] * len(wave)
+                for i, entry in zip(order, runs):
+                    entries[i] = entry
+            else:
+                entries = [search(k, cut, g, options.threads) for k, g in zip(wave, streams)]
+            for key, entry in zip(wave, entries):
+                tried[key] = done[key] = entry
+        pending = [key for key in pending if key not in done]
+        for sign in list(asked):
+            if any(key not in done for key in asked[sign]):
+                continue
+            try:
+                asked[sign] = searches[sign].send([done[key] for key in asked[sign]])
+            except StopIteration as stop:
+                del asked[sign]
+                best[sign] = stop.value
+            else:
+                pending += asked[sign]
+    per_sign = {('extra', i): done.get(key) for i, key in enumerate(extras)}
+    per_sign.update((sign, best.get(sign)) for sign in searches)
+    per_sign = {key: entry for key, entry in per_sign.items() if entry is not None}
+    return tried, per_sign, budget_hit
+
+
 def verify_arcs(problem, arcs, controls, step=None):
     """
     Check an arc sequence: (trajectory, terminal error, path ok).
@@ -510,49 +627,8 @@ def solve_bangbang(
     started = time.perf_counter()
     options = replace(options or SolverOptions(), **overrides)
     generator = as_generator(rng if rng is not None else seed)
-    tried: dict = {}
-    budget_hit = False
+    tried, per_sign, budget_hit = _search_structures(problem, options, generator, started)
     exact = options.sqp_mode == 'exact'
-
-    def run(n, sign, controls=None):
-        # Every structure after the first only looks for an improvement on the
-        # incumbent: its search is cut at the best final time found so far.
-        nonlocal budget_hit
-        key = (n, sign) if controls is None else ('extra', tuple(controls))
-        if key not in tried:
-            if (
-                options.time_budget is not None
-                and time.perf_counter() - started > options.time_budget
-            ):
-                budget_hit = True
-                return None
-            found = [e['t_f'] for e in tried.values() if e['feasible']]
-            cut = min(found) * (1.0 - options.cut_fraction) if found and exact else None
-            tried[key] = solve_structure(
-                problem, n, sign, options, generator, t_max=cut, controls=controls
-            )
-            tried[key]['cut'] = cut
-        return tried[key]
-
-    # the extra structures first: their answer cuts the bang-bang search
-    extra = [run(None, None, seq) for seq in problem.extra_structures]
-    per_sign = {('extra', i): e for i, e in enumerate(extra) if e is not None}
-    for sign in options.first_signs:
-        n0 = options.initial_switches
-        best = run(n0, sign)
-        i = 1
-        while best is not None:
-            candidates = [run(n, sign) for n in (n0 - i, n0 + i) if 0 <= n <= options.max_switches]
-            candidates = [c for c in candidates if c is not None and c['feasible']]
-            if not candidates:
-                break
-            challenger = min(candidates, key=lambda c: c['t_f'])
-            if challenger['t_f'] < best['t_f'] - options.improve_tol:
-                best, i = challenger, i + 1
-            else:
-                break
-        if best is not None:
-            per_sign[sign] = best
 
     structures = [
         {

@@ -9,6 +9,7 @@ from a naive guess (structure free: u in [u_min, u_max]): RK4 multiple shooting 
 intervals (the reference the ratio column divides by) and trapezoidal collocation with 100.
 
     .venv/bin/python bench/bench_solver.py [--seeds 20] [--problems vanderpol,rayleigh,f8]
+        [--threads 1]
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from auv_bangbang.sqp import refine_arcs
 import numpy as np
 
 
-def ipso_sqp(name, seeds):
+def ipso_sqp(name, seeds, threads=1):
     opt = KNOWN_OPTIMA[name]['t_f']
     problem = make_problem(name)
     solve_bangbang(
@@ -31,7 +32,7 @@ def ipso_sqp(name, seeds):
     )  # compile
     hits, times, nfev = 0, [], []
     for seed in range(seeds):
-        r = solve_bangbang(problem, seed=seed)
+        r = solve_bangbang(problem, seed=seed, threads=threads)
         hits += bool(r.success and abs(r.t_f - opt) < 1e-4)
         times.append(r.wall_time)
         nfev.append(r.nfev)
@@ -150,15 +151,21 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--seeds', type=int, default=20)
     ap.add_argument('--problems', default='vanderpol,rayleigh,f8')
+    ap.add_argument(
+        '--threads', type=int, default=1, help='SolverOptions.threads (the same answers)'
+    )
     args = ap.parse_args()
     rows = []
     for name in args.problems.split(','):
-        hits, med, worst, nfev = ipso_sqp(name, args.seeds)
+        hits, med, worst, nfev = ipso_sqp(name, args.seeds, args.threads)
         ms_hits, ms_starts = multistart_slsqp(name, args.seeds, budget=med)
         shooting = casadi_local(name, 'shooting', 400)
         collocation = casadi_local(name, 'collocation', 100)
         rows.append((name, hits, med, worst, nfev, ms_hits, ms_starts, shooting, collocation))
-    print(f'IPSO-SQP full structure search, {args.seeds} seeds, default options')
+    print(
+        f'IPSO-SQP full structure search, {args.seeds} seeds, default options, '
+        f'{args.threads} thread{"s" if args.threads > 1 else ""}'
+    )
     print(
         '| problem | optimum t_f | IPSO-SQP hits | median / max time (s) | median integrations '
         '| multi-start SLSQP hits (same time, structure given) | median starts '

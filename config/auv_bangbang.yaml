@@ -47,7 +47,7 @@ planner_node:
     n_cuts: 0
     seed: 0
     time_budget: 30.0         # s of wall time per solve
-    solver_threads: 2         # the swarm's integrations split over threads (same plans)
+    solver_threads: 2         # threads of the structure search (same plans)
 
 pid_node:
   ros__parameters:

@@ -135,7 +135,7 @@ def test_path_bounds_are_penalised():
     assert free[0] == 0.0
 
 
-def test_threads_split_the_swarm_without_changing_a_digit():
+def test_threads_split_the_swarm_and_the_structures_without_changing_a_digit():
     p = make_problem('f8')
     rng = np.random.default_rng(3)
     zeta = rng.uniform(0.0, 2.0, size=(37, 4))
@@ -146,9 +146,15 @@ def test_threads_split_the_swarm_without_changing_a_digit():
     for a, b in zip(one, split):
         np.testing.assert_array_equal(a, b)
     a = solve_bangbang(p, seed=2)
-    b = solve_bangbang(p, seed=2, threads=2)
+    b = solve_bangbang(p, seed=2, threads=2)  # each wave's structures on two threads
     np.testing.assert_array_equal(a.arcs, b.arcs)
     assert a.nfev == b.nfev and a.t_f == pytest.approx(KNOWN_OPTIMA['f8']['t_f'], abs=1e-4)
+    assert a.structures == b.structures
+    # one at a time until one is feasible, then a wave of several under that one's cut
+    first = next(i for i, s in enumerate(a.structures) if s['feasible'])
+    cuts = [s['t_max'] for s in a.structures]
+    assert set(cuts[: first + 1]) == {None}
+    assert cuts[first + 1] == cuts[first + 2] == cuts[first + 3] < a.structures[first]['t_f']
 
 
 def test_step_counts_put_groups_that_share_steps_in_one_call():

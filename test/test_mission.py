@@ -256,9 +256,11 @@ def test_ros_mission_agrees_with_the_offline_campaign_loop(tmp_path, model):
         assert mission.wait_surfaced(sim_timeout=2.0 * mission.planned_t_f + 10)
         summary = mission.summary()
     v = summary.values
+    # the same flight to the digits the diagnostics carry (1e-4): a first step flown on the idle
+    # fin, a step late, moved the paper run by 0.05 s and 0.11 deg
     assert v['planned_t_f'] == pytest.approx(offline['planned_t_f'], rel=1e-6)
-    assert v['surfacing_time'] == pytest.approx(offline['surfacing_time'], rel=0.01)
-    assert v['pitch_at_surface_deg'] == pytest.approx(offline['pitch_at_surface_deg'], abs=0.5)
+    assert v['surfacing_time'] == pytest.approx(offline['surfacing_time'], abs=2e-3)
+    assert v['pitch_at_surface_deg'] == pytest.approx(offline['pitch_at_surface_deg'], abs=0.01)
 
 
 def replan_statuses(mission, since: int = 0):

@@ -642,6 +642,9 @@ SURFACING_SEARCH = {
     'n_screen': 4,
     'n_cuts': 0,
     'first_signs': (-1, 1),
+    # both signs' one-switch structures side by side first: without cuts, one searched without
+    # an incumbent costs what it does under one
+    'parallel_starts': True,
     # no multiple-shooting polish: it never improves the planner's one-switch REMUS plan and
     # its pulse search takes seconds
     'shooting_polish': 'off',

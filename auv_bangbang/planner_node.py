@@ -564,6 +564,7 @@ class PlannerNode(Node):
             'time_budget': p['time_budget'],
             'first_signs': tuple(int(v) for v in p['first_signs']),
             'shooting_polish': PLANNER_SEARCH['shooting_polish'],
+            'parallel_starts': PLANNER_SEARCH['parallel_starts'],
             'threads': min(p['solver_threads'], os.cpu_count() or 1),
         }
         return SurfacingRequest(

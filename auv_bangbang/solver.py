@@ -74,6 +74,10 @@ class SolverOptions:
     ``threads``: the structures of a wave of the structure search run on this many threads, and
     a structure searched alone splits its swarm's integrations over them (the same answer for
     any count; 1 where processes already share the cores, as in a campaign).
+    ``parallel_starts``: the first wave holds every first sign's start structure, all searched
+    without a cut, instead of one structure (after the extra structures, which come first either
+    way); for searches without successive cuts (``n_cuts`` 0), where a search without a cut costs
+    about what one under a cut does.
     """
 
     n_particles: int = 30
@@ -102,6 +106,7 @@ class SolverOptions:
     time_budget: Optional[float] = None
     shooting_polish: str = 'pulse'
     threads: int = 1
+    parallel_starts: bool = False
 
     def __post_init__(self):
         checks = [
@@ -514,7 +519,8 @@ def _search_structures(problem, options: SolverOptions, generator, started: floa
 
     The problem's extra structures come first, then each first sign's search
     (:func:`_sign_search`).  Until one structure is feasible the structures are searched one at
-    a time; then each wave holds every structure asked for so far, all cut at the best final
+    a time (with ``parallel_starts``, the signs' starts in one wave first); then each wave
+    holds every structure asked for so far, all cut at the best final
     time found before the wave (an improvement must beat it by ``cut_fraction``).  With
     ``options.threads`` > 1 a wave's structures run on that many threads, each swarm on one;
     every structure has its own random stream (spawned from ``generator`` in the wave's order),
@@ -527,6 +533,7 @@ def _search_structures(problem, options: SolverOptions, generator, started: floa
     exact = options.sqp_mode == 'exact'
     searches = {sign: _sign_search(sign, options) for sign in options.first_signs}
     asked = {sign: search.send(None) for sign, search in searches.items()}
+    starts = {keys[0] for keys in asked.values()}
     extras = {('extra', tuple(c)): np.asarray(c, dtype=float) for c in problem.extra_structures}
     pending = list(extras) + [key for keys in asked.values() for key in keys]
     best: dict = {}
@@ -545,7 +552,12 @@ def _search_structures(problem, options: SolverOptions, generator, started: floa
 
     while pending:
         found = [e['t_f'] for e in tried.values() if e['feasible']]
-        wave = pending if found else pending[:1]
+        if found:
+            wave = pending
+        elif options.parallel_starts:
+            wave = [key for key in pending if key in starts or key in extras] or pending[:1]
+        else:
+            wave = pending[:1]
         if options.time_budget is not None and time.perf_counter() - started > options.time_budget:
             budget_hit = True
             done.update((key, None) for key in wave)

@@ -157,6 +157,23 @@ def test_threads_split_the_swarm_and_the_structures_without_changing_a_digit():
     assert cuts[first + 1] == cuts[first + 2] == cuts[first + 3] < a.structures[first]['t_f']
 
 
+def test_parallel_starts_search_both_signs_first_with_the_same_plan_on_any_thread_count():
+    from auv_bangbang.auv_models import make_model, surfacing_problem
+    from auv_bangbang.planning import PLANNER_SEARCH
+
+    p = surfacing_problem(make_model('paper'))
+    options = SolverOptions(**PLANNER_SEARCH)  # parallel_starts, as the planner searches
+    one = solve_bangbang(p, options=options, seed=4)
+    two = solve_bangbang(p, options=options, seed=4, threads=2)
+    np.testing.assert_array_equal(one.arcs, two.arcs)
+    assert one.structures == two.structures and one.nfev == two.nfev
+    assert one.t_f == pytest.approx(21.8674, abs=1e-4) and one.first_control == -1
+    keys = [(s['n_switches'], s['first_control'], s['t_max']) for s in one.structures]
+    assert keys[:2] == [(1, -1, None), (1, 1, None)]  # both starts, no incumbent yet
+    cut = one.structures[0]['t_f'] * (1 - options.cut_fraction)
+    assert [k[2] for k in keys[2:]] == pytest.approx([cut] * 4)  # then one wave under its cut
+
+
 def test_step_counts_put_groups_that_share_steps_in_one_call():
     from auv_bangbang.integrate import shared_step_propagator, step_counts
 

@@ -551,6 +551,7 @@ class PlannerNode(Node):
     def _request(self, x0, pitch_deg, depth, tolerance) -> SurfacingRequest:
         p = self.params.values
         options = {
+            **PLANNER_SEARCH,  # what no parameter sets (shooting_polish, parallel_starts)
             'n_particles': p['n_particles'],
             'c1': p['c1'],
             'c2': p['c2'],
@@ -563,8 +564,6 @@ class PlannerNode(Node):
             'n_cuts': p['n_cuts'],
             'time_budget': p['time_budget'],
             'first_signs': tuple(int(v) for v in p['first_signs']),
-            'shooting_polish': PLANNER_SEARCH['shooting_polish'],
-            'parallel_starts': PLANNER_SEARCH['parallel_starts'],
             'threads': min(p['solver_threads'], os.cpu_count() or 1),
         }
         return SurfacingRequest(

@@ -563,24 +563,18 @@ def _search_structures(problem, options: SolverOptions, generator, started: floa
             done.update((key, None) for key in wave)
         else:
             cut = min(found) * (1.0 - options.cut_fraction) if found and exact else None
-            streams = generator.spawn(len(wave))
+            streams = dict(zip(wave, generator.spawn(len(wave))))
             if len(wave) > 1 and options.threads > 1:
                 # the most arcs (the longest searches) first, so the threads end together
-                order = sorted(range(len(wave)), key=lambda i: -arc_count(wave[i]))
+                longest_first = sorted(wave, key=arc_count, reverse=True)
                 runs = thread_pool(options.threads).map(
-                    search,
-                    [wave[i] for i in order],
-                    [cut] * len(wave),
-                    [streams[i] for i in order],
-                    [1] * len(wave),
+                    lambda key: search(key, cut, streams[key], 1), longest_first
                 )
-                entries = [None] * len(wave)
-                for i, entry in zip(order, runs):
-                    entries[i] = entry
+                entries = dict(zip(longest_first, runs))
             else:
-                entries = [search(k, cut, g, options.threads) for k, g in zip(wave, streams)]
-            for key, entry in zip(wave, entries):
-                tried[key] = done[key] = entry
+                entries = {key: search(key, cut, streams[key], options.threads) for key in wave}
+            for key in wave:
+                tried[key] = done[key] = entries[key]
         pending = [key for key in pending if key not in done]
         for sign in list(asked):
             if any(key not in done for key in asked[sign]):

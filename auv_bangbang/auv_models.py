@@ -645,6 +645,9 @@ SURFACING_SEARCH = {
     # both signs' one-switch structures side by side first: without cuts, one searched without
     # an incumbent costs what it does under one
     'parallel_starts': True,
+    # a structure under the cut of a neighbour's schedule also screens from that schedule with
+    # zero arcs added: the narrow basins of a short pulse are found without a long swarm
+    'screen_incumbent': True,
     # no multiple-shooting polish: it never improves the planner's one-switch REMUS plan and
     # its pulse search takes seconds
     'shooting_polish': 'off',

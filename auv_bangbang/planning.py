@@ -44,7 +44,10 @@ def _planner_search() -> dict:
         c2=2.1,
         max_iterations=200,
         stall_tol=1e-4,
-        stall_iterations=10,
+        # with the screening of the incumbent (SURFACING_SEARCH), 4 iterations find every
+        # optimum 10 do (surfacing from 15-80 m, from states along the plans, on perturbed
+        # vehicles), in half the integrations
+        stall_iterations=4,
         **SURFACING_SEARCH,
         time_budget=30.0,
     )

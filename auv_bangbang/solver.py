@@ -37,6 +37,7 @@ __all__ = [
     'solve_structure',
     'collapse_arcs',
     'verify_arcs',
+    'embed_schedule',
 ]
 
 
@@ -77,7 +78,10 @@ class SolverOptions:
     ``parallel_starts``: the first wave holds every first sign's start structure, all searched
     without a cut, instead of one structure (after the extra structures, which come first either
     way); for searches without successive cuts (``n_cuts`` 0), where a search without a cut costs
-    about what one under a cut does.
+    about what one under a cut does.  ``screen_incumbent``: a structure searched under the cut
+    of another's schedule also screens from that schedule wherever it is this structure's with
+    zero arcs added (:func:`embed_schedule`): a better schedule just off it (a short pulse, a
+    narrow basin the swarm's particles may miss) is then found without a long swarm.
     """
 
     n_particles: int = 30
@@ -107,6 +111,7 @@ class SolverOptions:
     shooting_polish: str = 'pulse'
     threads: int = 1
     parallel_starts: bool = False
+    screen_incumbent: bool = False
 
     def __post_init__(self):
         checks = [
@@ -237,6 +242,46 @@ def collapse_arcs(arcs, controls, tol: float):
     return np.asarray(out_arcs), np.asarray(out_controls)
 
 
+def embed_schedule(arcs, controls, into, zero: float = 0.0, max_zero: int = 2) -> list:
+    """
+    Return the ways a schedule is one of structure ``into`` with some arcs of zero length.
+
+    Each result (arc durations, s, one per control of ``into``) flies the schedule ``arcs``,
+    ``controls``: at most ``max_zero`` of its arcs last ``zero`` s, and an arc of the schedule
+    that ``into`` splits in pieces (around zero arcs) is shared between them equally.  A
+    structure with one switch more holds its neighbour's schedule with a zero arc first or
+    last; one with two more also with a zero arc inside an arc.  Empty: ``into`` cannot hold it.
+    """
+    arcs = [float(a) for a in arcs]
+    controls = [float(c) for c in controls]
+    into = [float(c) for c in into]
+    found = []
+
+    def extend(i, j, pieces, labels):
+        # labels[m]: the schedule arc that arc m of ``into`` flies, or None for a zero arc
+        if len(labels) - pieces > max_zero:
+            return
+        if i == len(into):
+            if j == len(arcs) - 1 and labels and j in labels:
+                found.append(list(labels))
+            return
+        if into[i] == controls[j] and (not labels or labels[-1] in (j, None)):
+            extend(i + 1, j, pieces + 1, labels + [j])  # (a second piece only past a zero arc)
+        if j + 1 < len(arcs) and j in labels and into[i] == controls[j + 1]:
+            extend(i + 1, j + 1, pieces + 1, labels + [j + 1])
+        extend(i + 1, j, pieces, labels + [None])
+
+    if arcs and len(arcs) == len(controls) and len(into) > len(arcs):
+        extend(0, 0, 0, [])
+    out = []
+    for labels in found:
+        shares = {j: labels.count(j) for j in range(len(arcs))}
+        if any(a is None and b is None for a, b in zip(labels, labels[1:])):
+            continue  # two zero arcs side by side hold nothing one does not
+        out.append(np.array([zero if j is None else arcs[j] / shares[j] for j in labels]))
+    return out
+
+
 def _distinct_starts(positions, costs, count, scale):
     order = np.argsort(costs, kind='stable')
     chosen = []
@@ -274,6 +319,7 @@ def solve_structure(
     rng=None,
     t_max: Optional[float] = None,
     controls=None,
+    incumbent=None,
 ) -> dict:
     """
     IPSO then SLSQP for one structure, with successive cuts; returns a dict.
@@ -284,7 +330,11 @@ def solve_structure(
     After a feasible answer with final time ``t``, the search is repeated (up to
     ``options.n_cuts`` times) with the cut ``sum(zeta) <= t * (1 - cut_fraction)``,
     which removes that answer's basin so the swarm can only land in a better
-    one.  ``t_max`` (s) imposes a cut from the start (e.g. a known incumbent).
+    one.  ``t_max`` (s) imposes a cut from the start (e.g. a known incumbent).  ``incumbent``
+    (arcs, controls) is a schedule of another structure (the one the cut comes from): where this
+    structure holds it with zero arcs added (:func:`embed_schedule`), the first pass screens
+    from there too, so that a better schedule just off it (a short pulse) is found whether or
+    not a particle came near.
 
     Keys: ``n_switches``, ``first_control``, ``t_f`` (s, inf if infeasible),
     ``arcs``, ``feasible``, ``terminal_error``, ``swarm_fitness``,
@@ -313,7 +363,8 @@ def solve_structure(
         options.n_cuts + 1 if options.sqp_mode == 'exact' else 1
     )  # a cut needs a feasible answer
     for npass in range(passes):
-        found = _structure_pass(problem, controls, options, rng, cut)
+        embedded = embed_schedule(*incumbent, controls) if incumbent and npass == 0 else []
+        found = _structure_pass(problem, controls, options, rng, cut, embedded)
         entry['nfev'] += found.pop('nfev')
         entry['cuts'] = npass + 1
         if npass == 0:
@@ -331,7 +382,7 @@ def solve_structure(
     return entry
 
 
-def _structure_pass(problem, controls, options, rng, t_max):
+def _structure_pass(problem, controls, options, rng, t_max, embedded=()):
     k = controls.size
     lo, hi = problem.arc_bounds
     lower, upper = np.full(k, lo), np.full(k, hi)
@@ -393,7 +444,8 @@ def _structure_pass(problem, controls, options, rng, t_max):
     # every distinct personal best, so that a narrow basin found by one particle
     # is not lost; the best few screened points get the accurate refinement.
     # (exact mode: all screens in lockstep, their integrations batched; the same answers)
-    screen_starts = _distinct_starts(starts[0], starts[1], options.n_screen, upper - lower)
+    screen_starts = [np.clip(z, lower, upper) for z in embedded]
+    screen_starts += _distinct_starts(starts[0], starts[1], options.n_screen, upper - lower)
     screen = {
         'max_iterations': options.screen_iterations,
         't_max': t_max,
@@ -541,11 +593,18 @@ def _search_structures(problem, options: SolverOptions, generator, started: floa
     def arc_count(key):
         return extras[key].size if key in extras else key[0] + 1
 
-    def search(key, cut, rng, threads):
+    def search(key, cut, incumbent, rng, threads):
         n, sign = (None, None) if key in extras else key
         run_options = options if threads == options.threads else replace(options, threads=threads)
         entry = solve_structure(
-            problem, n, sign, run_options, rng, t_max=cut, controls=extras.get(key)
+            problem,
+            n,
+            sign,
+            run_options,
+            rng,
+            t_max=cut,
+            controls=extras.get(key),
+            incumbent=incumbent,
         )
         entry['cut'] = cut
         return entry
@@ -563,16 +622,22 @@ def _search_structures(problem, options: SolverOptions, generator, started: floa
             done.update((key, None) for key in wave)
         else:
             cut = min(found) * (1.0 - options.cut_fraction) if found and exact else None
+            incumbent = None
+            if cut is not None and options.screen_incumbent:
+                leader = min((e for e in tried.values() if e['feasible']), key=lambda e: e['t_f'])
+                incumbent = collapse_arcs(leader['arcs'], leader['controls'], options.collapse_tol)
             streams = dict(zip(wave, generator.spawn(len(wave))))
             if len(wave) > 1 and options.threads > 1:
                 # the most arcs (the longest searches) first, so the threads end together
                 longest_first = sorted(wave, key=arc_count, reverse=True)
                 runs = thread_pool(options.threads).map(
-                    lambda key: search(key, cut, streams[key], 1), longest_first
+                    lambda key: search(key, cut, incumbent, streams[key], 1), longest_first
                 )
                 entries = dict(zip(longest_first, runs))
             else:
-                entries = {key: search(key, cut, streams[key], options.threads) for key in wave}
+                entries = {
+                    key: search(key, cut, incumbent, streams[key], options.threads) for key in wave
+                }
             for key in wave:
                 tried[key] = done[key] = entries[key]
         pending = [key for key in pending if key not in done]

@@ -31,7 +31,8 @@ planner_node:
     world_frame: odom_ned
     max_pitch_deg: -1.0       # deg: |pitch| bound along plans (a hold arc rides it); 0 = none, -1 = the model's (remus100 30)
     replan_pitch_relax_deg: 0.0  # deg a replan may move its aim when the target is out of reach
-    # IPSO-SQP (paper: swarm 30, c1 = c2 = 2.1, arcs [1e-6, 30] s, stall 1e-4 over 10 iterations)
+    # IPSO-SQP (paper: swarm 30, c1 = c2 = 2.1, arcs [1e-6, 30] s; the stop: 1e-4 over 4
+    # iterations, where the full search waits 10: the incumbent's schedule is screened too)
     n_particles: 30
     c1: 2.1
     c2: 2.1
@@ -40,7 +41,7 @@ planner_node:
     initial_switches: 1       # the paper starts at 4; 1 is the known answer's structure
     max_switches: 3
     stall_tol: 1.0e-4
-    stall_iterations: 10
+    stall_iterations: 4
     max_iterations: 200
     first_signs: [-1.0, 1.0]  # -1: nose-up fin first (the surfacing answer), then +1
     n_screen: 4

@@ -174,6 +174,46 @@ def test_parallel_starts_search_both_signs_first_with_the_same_plan_on_any_threa
     assert [k[2] for k in keys[2:]] == pytest.approx([cut] * 4)  # then one wave under its cut
 
 
+def test_embed_schedule_adds_zero_arcs_where_a_structure_holds_a_schedule():
+    from auv_bangbang.solver import embed_schedule
+
+    def embed(into):
+        return [z.tolist() for z in embed_schedule([50.0, 4.0], [-1, 1], into, zero=1e-6)]
+
+    assert embed([1, -1, 1]) == [[1e-6, 50.0, 4.0]]  # one switch more: a zero arc first
+    assert embed([-1, 1, -1]) == [[50.0, 4.0, 1e-6]]  # or last
+    # two more: a zero arc inside an arc, which its two pieces share
+    assert embed([-1, 1, -1, 1]) == [[50.0, 2.0, 1e-6, 2.0], [25.0, 1e-6, 25.0, 4.0]]
+    assert embed([1, -1, 1, -1]) == [[1e-6, 50.0, 4.0, 1e-6]]
+    assert embed([1, -1]) == [] and embed([-1]) == []  # no more arcs: no way to hold it
+    assert embed_schedule([1.0, 2.0], [1, -1], [1, -1] * 4, max_zero=2) == []  # 3 zeros needed
+
+
+def test_screening_the_incumbent_finds_a_narrow_basin_a_short_swarm_misses():
+    """From a state along REMUS's unbounded climb, a 0.37 s pulse first saves 1.6 s."""
+    from dataclasses import replace
+
+    from auv_bangbang.auv_models import make_model
+    from auv_bangbang.planning import PLANNER_SEARCH, solve_surfacing, SurfacingRequest
+
+    model = make_model('remus100')
+    request = SurfacingRequest(
+        model='remus100',
+        constants=(),
+        fin_limit=model.fin_limit,
+        start=(1.4708, 0.102, 0.0855, 0.7039, 9.0524, 47.5953),
+        pitch_deg=10.0,
+        options=dict(PLANNER_SEARCH, threads=1),  # 4 stall iterations, the incumbent screened
+        max_pitch_deg=None,
+    )
+    for seed in range(4):
+        plan = solve_surfacing(replace(request, seed=seed))
+        assert plan['t_f'] == pytest.approx(55.7096, abs=1e-3), seed
+        assert plan['arcs'][0] == pytest.approx(0.367, abs=1e-3) and plan['controls'][0] > 0
+    alone = replace(request, seed=1, options=dict(request.options, screen_incumbent=False))
+    assert solve_surfacing(alone)['t_f'] == pytest.approx(57.314, abs=1e-3)  # the swarm alone
+
+
 def test_step_counts_put_groups_that_share_steps_in_one_call():
     from auv_bangbang.integrate import shared_step_propagator, step_counts
 

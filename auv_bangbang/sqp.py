@@ -351,23 +351,27 @@ class _StallWatch:
     """
     Tell when SLSQP's infeasibility has stagnated above ``above`` for ``iterations`` iterations.
 
-    The infeasibility is ``sqrt(|e|^2 + violation)``: the terminal error and the path bounds'
-    violation (squared excess integrated over time), so that a schedule that reaches the
-    target only by breaking a path bound (an unbounded plan under a pitch bound) stalls too.
+    The infeasibility is ``sqrt(|e|^2 + violation + excess^2)``: the terminal error, the path
+    bounds' violation (squared excess integrated over time), so that a schedule that reaches the
+    target only by breaking a path bound (an unbounded plan under a pitch bound) stalls too, and
+    the final time's excess over the cut ``t_max`` (s), so that a run that sits on a schedule
+    the cut excludes (the incumbent itself, screened from) stalls as well.
     Called once per SLSQP iteration with its iterate; ``stalled`` once it has said stop.
     """
 
     MESSAGE = 'infeasibility stalled: the structure does not reach the target from here'
 
-    def __init__(self, ev, iterations: int, above: float):
+    def __init__(self, ev, iterations: int, above: float, t_max=None):
         self.ev, self.iterations, self.above = ev, int(iterations), float(above)
+        self.t_max = t_max
         self.errors = []
         self.stalled = False
 
     def __call__(self, x) -> bool:
         e, violation = self.ev.values(x)
         errors, n = self.errors, self.iterations
-        errors.append(float(np.sqrt(e @ e + max(float(violation), 0.0))))
+        excess = 0.0 if self.t_max is None else max(float(np.sum(x)) - self.t_max, 0.0)
+        errors.append(float(np.sqrt(e @ e + max(float(violation), 0.0) + excess * excess)))
         self.stalled = (
             len(errors) > n
             and errors[-1] > self.above
@@ -522,7 +526,7 @@ def _slsqp(
         else [{'type': 'ineq', 'fun': lambda z: t_max - float(np.sum(z)), 'jac': lambda z: -ones}]
     )
     watch = (
-        _StallWatch(ev, stall_iterations, stall_above)
+        _StallWatch(ev, stall_iterations, stall_above, t_max)
         if mode == 'exact' and stall_iterations > 0
         else None
     )
@@ -626,7 +630,7 @@ def screen_arcs(
     evaluators = [ArcEvaluator(problem, controls, step) for _ in starts]
     lo, hi = problem.arc_bounds
     watches = [
-        _StallWatch(ev, stall_iterations, stall_above) if stall_iterations > 0 else None
+        _StallWatch(ev, stall_iterations, stall_above, t_max) if stall_iterations > 0 else None
         for ev in evaluators
     ]
     runs = [

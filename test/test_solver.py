@@ -37,6 +37,25 @@ def test_screening_stops_on_structures_that_cannot_reach_the_target():
         SolverOptions(screen_stall=-1)
 
 
+def test_screening_from_a_schedule_the_cut_excludes_stalls():
+    """A screening SLSQP that sits on the incumbent, above its cut, stops as a miss does."""
+    from auv_bangbang.auv_models import make_model, surfacing_problem
+    from auv_bangbang.sqp import screen_arcs
+
+    problem = surfacing_problem(make_model('paper'))
+    controls = problem.controls(1, -1)
+    best = solve_bangbang(problem, seed=0, initial_switches=1, max_switches=1, first_signs=(-1,))
+    assert best.t_f == pytest.approx(21.8674, abs=1e-4)
+    screen = {'max_iterations': 40, 'stall_iterations': 5, 'stall_above': 1e-3}
+    [free] = screen_arcs(problem, controls, [best.arcs], problem.swarm_step, **screen)
+    assert 'stalled' not in free.message and free.terminal_error < 1e-9  # no cut: on target
+    [cut] = screen_arcs(
+        problem, controls, [best.arcs], problem.swarm_step, t_max=0.999 * best.t_f, **screen
+    )
+    assert not cut.success and 'stalled' in cut.message and cut.nit <= 10  # not 40 iterations
+    assert cut.terminal_error < 1e-9  # on the target all along: the cut is what it misses
+
+
 def test_result_trajectory_and_dict():
     result = solve_bangbang(make_problem('vanderpol'), seed=3)
     p = result.problem

@@ -257,29 +257,26 @@ def embed_schedule(arcs, controls, into, zero: float = 0.0, max_zero: int = 2) -
     into = [float(c) for c in into]
     found = []
 
-    def extend(i, j, pieces, labels):
+    def extend(i, j, labels):
         # labels[m]: the schedule arc that arc m of ``into`` flies, or None for a zero arc
-        if len(labels) - pieces > max_zero:
-            return
         if i == len(into):
-            if j == len(arcs) - 1 and labels and j in labels:
-                found.append(list(labels))
+            if j == len(arcs) - 1 and j in labels:
+                found.append(labels)
             return
         if into[i] == controls[j] and (not labels or labels[-1] in (j, None)):
-            extend(i + 1, j, pieces + 1, labels + [j])  # (a second piece only past a zero arc)
+            extend(i + 1, j, labels + [j])  # (a second piece only past a zero arc)
         if j + 1 < len(arcs) and j in labels and into[i] == controls[j + 1]:
-            extend(i + 1, j + 1, pieces + 1, labels + [j + 1])
-        extend(i + 1, j, pieces, labels + [None])
+            extend(i + 1, j + 1, labels + [j + 1])
+        # a zero arc, never two side by side (they hold nothing one does not)
+        if labels.count(None) < max_zero and (not labels or labels[-1] is not None):
+            extend(i + 1, j, labels + [None])
 
     if arcs and len(arcs) == len(controls) and len(into) > len(arcs):
-        extend(0, 0, 0, [])
-    out = []
-    for labels in found:
-        shares = {j: labels.count(j) for j in range(len(arcs))}
-        if any(a is None and b is None for a, b in zip(labels, labels[1:])):
-            continue  # two zero arcs side by side hold nothing one does not
-        out.append(np.array([zero if j is None else arcs[j] / shares[j] for j in labels]))
-    return out
+        extend(0, 0, [])
+    return [
+        np.array([zero if j is None else arcs[j] / labels.count(j) for j in labels])
+        for labels in found
+    ]
 
 
 def _distinct_starts(positions, costs, count, scale):
@@ -610,7 +607,7 @@ def _search_structures(problem, options: SolverOptions, generator, started: floa
         return entry
 
     while pending:
-        found = [e['t_f'] for e in tried.values() if e['feasible']]
+        found = [e for e in tried.values() if e['feasible']]
         if found:
             wave = pending
         elif options.parallel_starts:
@@ -621,10 +618,10 @@ def _search_structures(problem, options: SolverOptions, generator, started: floa
             budget_hit = True
             done.update((key, None) for key in wave)
         else:
-            cut = min(found) * (1.0 - options.cut_fraction) if found and exact else None
+            leader = min(found, key=lambda e: e['t_f']) if found and exact else None
+            cut = None if leader is None else leader['t_f'] * (1.0 - options.cut_fraction)
             incumbent = None
-            if cut is not None and options.screen_incumbent:
-                leader = min((e for e in tried.values() if e['feasible']), key=lambda e: e['t_f'])
+            if leader is not None and options.screen_incumbent:
                 incumbent = collapse_arcs(leader['arcs'], leader['controls'], options.collapse_tol)
             streams = dict(zip(wave, generator.spawn(len(wave))))
             if len(wave) > 1 and options.threads > 1:

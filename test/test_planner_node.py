@@ -203,9 +203,10 @@ def test_parameters_out_of_range_are_rejected(launch, probe):
     assert not results[0].successful and 'c1' in results[0].reason
     results = probe.set_parameters('planner_node', {'initial_switches': 5})
     assert not results[0].successful and 'max_switches' in results[0].reason
-    # a large swarm: the solve below outlasts the parameter request made during it
-    results = probe.set_parameters('planner_node', {'n_particles': 400})
-    assert results[0].successful
+    # a large swarm that never stops early: the solve below takes seconds, far longer than
+    # the parameter request made during it
+    slow = {'n_particles': 400, 'stall_tol': 0.0, 'stall_iterations': 1000, 'max_iterations': 100}
+    assert all(r.successful for r in probe.set_parameters('planner_node', slow))
     # while a solve runs, the node still answers parameter requests
     client = probe.node.create_client(GetPlan, '/auv/plan_surfacing')
     assert probe.spin_until(client.service_is_ready, STARTUP)

@@ -12,7 +12,6 @@ from __future__ import annotations
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 import math
-import os
 from typing import Optional
 
 import numpy as np
@@ -242,6 +241,7 @@ def tune_pid(
     stall_rtol: float = 0.0,
     polish_ftol: float = 1e-4,
     polish_eps: float = 1e-4,
+    polish_iterations: int = 100,
     control_period: float = 0.05,
     step: float = 0.005,
     derivative_tau: float = 0.0,
@@ -263,7 +263,8 @@ def tune_pid(
     ``step``.  The default (None) tunes at ``step`` throughout.  The swarm stops when its best
     ISE fell by less than ``stall_tol + stall_rtol * ISE`` (rad^2 s) over ``stall_iterations``.
     SLSQP then polishes on the gains scaled to the box: ``polish_ftol`` is relative to the
-    swarm's ISE, ``polish_eps`` the finite-difference step as a fraction of the box.
+    swarm's ISE, ``polish_eps`` the finite-difference step as a fraction of the box,
+    ``polish_iterations`` its iteration limit.
     """
     lower = np.array([b[0] for b in bounds], dtype=float)
     upper = np.array([b[1] for b in bounds], dtype=float)
@@ -336,13 +337,14 @@ def tune_pid(
         (swarm.x - lower) / scale,
         method='SLSQP',
         bounds=[(0.0, 1.0)] * 3,
-        options={'maxiter': 100, 'ftol': polish_ftol, 'eps': polish_eps},
+        options={'maxiter': polish_iterations, 'ftol': polish_ftol, 'eps': polish_eps},
     )
     best = lower + np.clip(local.x, 0.0, 1.0) * scale
-    best_ise = scaled(np.clip(local.x, 0.0, 1.0)) * unit
-    if not best_ise <= swarm.fun:  # SLSQP never makes it worse
-        best, best_ise = swarm.x, float(swarm.fun)
     ise, worst = tracking_cost(model, reference, best[None, :], **kwargs)
+    nfev += 1
+    if not ise[0] <= swarm.fun:  # SLSQP never makes it worse
+        best = swarm.x
+        ise, worst = tracking_cost(model, reference, best[None, :], **kwargs)
     success = bool(np.isfinite(ise[0]))
     return PIDTuningResult(
         success=success,
@@ -369,6 +371,7 @@ CONTROLLER_SWARM = {
     'max_iterations': 30,
     'stall_iterations': 6,
     'stall_rtol': 0.01,
+    'polish_iterations': 3,
 }
 
 
@@ -395,9 +398,9 @@ def choose_controller(
     the winner's :class:`PIDTuningResult` with ``miss`` and ``candidates`` (mode, rate, miss, ISE).
     Each variant is tuned with :data:`CONTROLLER_SWARM`, updated by ``swarm`` (keyword
     arguments of :func:`tune_pid`): a smaller swarm than the paper's (15 particles, not 30)
-    that stops once its best ISE fell by less than 1 % in 6 iterations.  On the demo's plans the
-    winners' ISE is the same as with the paper's swarm within the spread between seeds, in a
-    fifth of the closed-loop runs.
+    that stops once its best ISE fell by less than 1 % in 6 iterations, and at most 3 iterations
+    of SLSQP's polish.  On the demo's plans the winners' ISE is the same as with the paper's
+    swarm within the spread between seeds, in a fifth of the closed-loop runs.
     """
     options = {**CONTROLLER_SWARM, **(swarm or {})}
     target_pitch = math.degrees(float(reference.pitch[-1]))
@@ -434,10 +437,12 @@ def choose_controller(
         )
         return miss, tuned.ise, tuned
 
-    # the variants are independent and the closed loop runs without the interpreter lock:
-    # one thread per core, the same answers as one after the other
+    # the variants are independent and the closed loop runs without the interpreter lock: one
+    # thread each, the same answers as one after the other.  They take unequal times (on
+    # remus100 0.4-1.1 s each), so the cores share them all to the end rather than leaving the
+    # last one to run alone
     variants = [(mode, rate) for mode in modes for rate in (True, False)]
-    with ThreadPoolExecutor(max_workers=max(1, min(len(variants), os.cpu_count() or 1))) as pool:
+    with ThreadPoolExecutor(max_workers=len(variants)) as pool:
         candidates = list(pool.map(lambda v: candidate(*v), variants))
     closest = min(c[0] for c in candidates)
     miss, _, best = min(

@@ -2,16 +2,22 @@
 Wall time of the demo's PID tuning (``choose_controller``) and of each variant it tunes.
 
     .venv/bin/python bench/bench_tuning.py [--models paper,remus100] [--seed 0] [--paper-swarm]
+        [--seeds N] [--recording out/demo-remus100/mission.mcap]
 
 For each model: the nominal surfacing plan from its start, then every variant the demo tunes
 (``pid`` and ``feedforward_pid``, with and without the plan's pitch rate in the derivative)
 one after the other with ``choose_controller``'s swarm (and with ``--paper-swarm`` also with
 the paper's), then ``choose_controller`` as the demo runs it (variants in parallel threads).
 Prints each variant's time, swarm iterations, closed-loop runs, ISE and gains, and the total;
-kernels are loaded before any timing.
+kernels are loaded before any timing.  With ``--seeds N``, ``choose_controller`` then runs on
+seeds 0..N-1 and the median and largest times and winners' ISE are printed.  With
+``--recording`` the plan and the start are the demo's as they arrived over topics (the first
+``/auv/plan/path``, ``/auv/plan/fin_schedule`` and ``/auv/state`` of its ``mission.mcap``; the
+model is the demo's, named by ``--models``).
 """
 
 import argparse
+import statistics
 import time
 
 from auv_bangbang.auv_models import make_model
@@ -28,6 +34,28 @@ def reference_for(name):
     return model, Reference.from_plan(plan)
 
 
+def recorded_reference(path):
+    """Return (reference, start) of the first plan and state in a demo's recording."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    import numpy as np
+
+    from auv_bangbang.ros_convert import path_profile, schedule_of
+
+    first = {}
+    wanted = ('/auv/plan/path', '/auv/plan/fin_schedule', '/auv/state')
+    with open(path, 'rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        for _, channel, _, msg in reader.iter_decoded_messages(topics=list(wanted)):
+            first.setdefault(channel.topic, msg)
+            if len(first) == len(wanted):
+                break
+    times, pitch, _ = path_profile(first['/auv/plan/path'])
+    starts, fins = schedule_of(first['/auv/plan/fin_schedule'])
+    start = np.array(first['/auv/state'].data[1:7])
+    return Reference(times=times, pitch=pitch, switch_times=starts, fins=fins), start
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--models', default='paper,remus100')
@@ -37,6 +65,8 @@ def main(argv=None) -> int:
         action='store_true',
         help="also tune every variant with the paper's swarm (30 particles, up to 60 iterations)",
     )
+    parser.add_argument('--seeds', type=int, default=0, help='choose_controller on seeds 0..N-1')
+    parser.add_argument('--recording', help="a demo's mission.mcap: tune on its plan and start")
     args = parser.parse_args(argv)
     swarms = [('controller swarm', CONTROLLER_SWARM)]
     if args.paper_swarm:
@@ -47,7 +77,12 @@ def main(argv=None) -> int:
     )
     print('|---|---|---|---|---|---|---|---|')
     for name in args.models.split(','):
-        model, reference = reference_for(name)
+        if args.recording:
+            model = make_model(name)
+            reference, start = recorded_reference(args.recording)
+        else:
+            model, reference = reference_for(name)
+            start = model.start
         tune_pid(model, reference, max_iterations=1, n_particles=2, seed=0)  # load the kernels
         for label, swarm in swarms:
             total = 0.0
@@ -57,7 +92,7 @@ def main(argv=None) -> int:
                     tuned = tune_pid(
                         model,
                         reference,
-                        start=model.start,
+                        start=start,
                         mode=mode,
                         seed=args.seed,
                         reference_rate=rate,
@@ -73,13 +108,26 @@ def main(argv=None) -> int:
                     )
             print(f'| {name} | {label} | all four in sequence | {total:.2f} | | | | |')
         started = time.perf_counter()
-        chosen = choose_controller(model, reference, start=model.start, seed=args.seed)
+        chosen = choose_controller(model, reference, start=start, seed=args.seed)
         elapsed = time.perf_counter() - started
         print(
             f'| {name} | controller swarm | choose_controller (threads): {chosen.mode}'
             f'{" + plan rate" if chosen.reference_rate else ""} | {elapsed:.2f} | | |'
             f' {chosen.ise:.3e} | |'
         )
+        if args.seeds:
+            seconds, ises = [], []
+            for seed in range(args.seeds):
+                started = time.perf_counter()
+                chosen = choose_controller(model, reference, start=start, seed=seed)
+                seconds.append(time.perf_counter() - started)
+                ises.append(chosen.ise)
+            print(
+                f'{name}: choose_controller on seeds 0-{args.seeds - 1}: median'
+                f' {statistics.median(seconds):.2f} s, max {max(seconds):.2f} s,'
+                f' {sum(t > 2.0 for t in seconds)} over 2 s; winners\' ISE median'
+                f' {statistics.median(ises):.3e}, max {max(ises):.3e} rad^2 s'
+            )
     return 0
 
 

@@ -125,7 +125,7 @@ def main(argv=None) -> int:
             print(
                 f'{name}: choose_controller on seeds 0-{args.seeds - 1}: median'
                 f' {statistics.median(seconds):.2f} s, max {max(seconds):.2f} s,'
-                f' {sum(t > 2.0 for t in seconds)} over 2 s; winners\' ISE median'
+                f' {sum(t > 2.0 for t in seconds)} over 2 s; winning ISE median'
                 f' {statistics.median(ises):.3e}, max {max(ises):.3e} rad^2 s'
             )
     return 0

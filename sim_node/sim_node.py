@@ -62,6 +62,8 @@ from std_srvs.srv import SetBool, Trigger
 
 
 STATE_LAYOUT = 't,u,w,q,theta,x,z,fin'
+#: Wall time (s) between republished states while the simulation is paused.
+PAUSED_PUBLISH_PERIOD = 0.1
 
 SIM_PARAMS = MODEL_PARAMS + (
     Param(
@@ -202,7 +204,6 @@ class SimNode(Node):
         self.paused = self.params['start_paused']
         self.commanded = False
         self.last_step_wall = time.monotonic()
-        self.last_paused_publish = 0.0
         self.ticks = 0  # simulated time = ticks * period
         self.time_offset = 0.0  # simulated time at the last period change
         # compile the integrator before the clock starts
@@ -234,7 +235,12 @@ class SimNode(Node):
     def _start_timer(self):
         if self.timer is not None:
             self.destroy_timer(self.timer)
-        self.timer = self.create_timer(self.period / self.params['real_time_factor'], self._tick)
+        # paused, nothing is integrated: the timer only republishes the state and the clock, at
+        # 10 Hz, instead of waking the node every step (0.005 s at 20 Hz and 10x)
+        period = PAUSED_PUBLISH_PERIOD if self.paused else self.period
+        if not self.paused:
+            period /= self.params['real_time_factor']
+        self.timer = self.create_timer(period, self._tick)
 
     def _on_change(self, names):
         self.sim.stop_at_surface = self.params['stop_at_surface']
@@ -256,7 +262,9 @@ class SimNode(Node):
         return response
 
     def _on_pause(self, request, response):
-        self.paused = bool(request.data)
+        if self.paused != bool(request.data):
+            self.paused = bool(request.data)
+            self._start_timer()
         response.success = True
         response.message = f'{"paused" if self.paused else "running"} at t = {self.sim_time:.3f} s'
         self.get_logger().info(response.message)
@@ -275,10 +283,8 @@ class SimNode(Node):
         self.commanded = True
 
     def _tick(self):
-        if self.paused:  # simulated time stands still; state and clock are republished at 10 Hz
-            if time.monotonic() - self.last_paused_publish >= 0.1:
-                self.last_paused_publish = time.monotonic()
-                self._publish_state()
+        if self.paused:  # simulated time stands still; state and clock are republished
+            self._publish_state()
             return
         if self.params['lockstep'] and not self.commanded:
             if time.monotonic() - self.last_step_wall < self.params['lockstep_timeout']:

@@ -237,9 +237,10 @@ class SimNode(Node):
             self.destroy_timer(self.timer)
         # paused, nothing is integrated: the timer only republishes the state and the clock, at
         # 10 Hz, instead of waking the node every step (0.005 s at 20 Hz and 10x)
-        period = PAUSED_PUBLISH_PERIOD if self.paused else self.period
-        if not self.paused:
-            period /= self.params['real_time_factor']
+        if self.paused:
+            period = PAUSED_PUBLISH_PERIOD
+        else:
+            period = self.period / self.params['real_time_factor']
         self.timer = self.create_timer(period, self._tick)
 
     def _on_change(self, names):

@@ -111,8 +111,11 @@ class RosProbe:
         ``resend_every`` (s) sends the request again while no answer has come, for a server
         that was just restarted: a client finds a service ready as soon as it has matched
         any server, the killed one included while it lingers, and a request sent before the
-        new server has matched the client reaches only the dead one.  Use it only for
-        requests that are safe to repeat.
+        new server has matched the client reaches only the dead one.  It also recovers a
+        response the middleware dropped: a new client is ready once it has matched the server,
+        but the server may not yet have matched the client's response reader, and Fast DDS then
+        drops the answer ("failed to send response (timeout)") on a busy machine.  Use it only
+        for requests that are safe to repeat.
         """
         if resend_every is not None and not resend_every > 0.0:
             raise ValueError(f'resend_every must be positive, got {resend_every!r}')

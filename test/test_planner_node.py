@@ -33,8 +33,14 @@ def pose_request(depth=50.0, pitch_deg=0.0, x=0.0, goal=None):
 
 
 def plan(probe, request):
+    # a plan request is safe to repeat: sent again if no answer came in 10 s (a dropped one)
     return probe.call(
-        GetPlan, '/auv/plan_surfacing', request, timeout=SOLVE, wait_service=STARTUP
+        GetPlan,
+        '/auv/plan_surfacing',
+        request,
+        timeout=SOLVE,
+        wait_service=STARTUP,
+        resend_every=10.0,
     ).plan
 
 

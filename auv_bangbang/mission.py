@@ -332,11 +332,9 @@ class Mission:
     def tune(self, seed: int = 0):
         """Tune the PID on the current plan (IPSO-SQP, ISE) and set the gains on pid_node."""
         from .auv_models import make_model
-        from .pid import Reference
         from .pid_tuning import choose_controller
-        from .ros_convert import path_profile, schedule_of, seconds
+        from .ros_convert import plan_reference, seconds
 
-        times, pitch, _ = path_profile(self.plan_path)
         if not self.probe.spin_until(
             lambda: any(
                 abs(seconds(m.header.stamp) - self.plan_stamp) < 1e-6 for m in self.schedules
@@ -349,9 +347,8 @@ class Mission:
             for m in reversed(self.schedules)
             if abs(seconds(m.header.stamp) - self.plan_stamp) < 1e-6
         )
-        starts, fins = schedule_of(schedule)
         start = np.array(self.last_state()[1:7])
-        reference = Reference(times=times, pitch=pitch, switch_times=starts, fins=fins)
+        reference = plan_reference(self.plan_path, schedule)
         started = time.perf_counter()
         # "auto": both controllers, with and without the plan's pitch rate in the derivative.
         # lockstep and control_on_odometry close the loop without delay: tune for that loop

@@ -17,6 +17,8 @@ import numpy as np
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from .pid import Reference
+
 
 __all__ = [
     'FIN_JOINT',
@@ -31,6 +33,7 @@ __all__ = [
     'path_profile',
     'schedule_message',
     'schedule_of',
+    'plan_reference',
 ]
 
 FIN_JOINT = 'stern_plane'
@@ -142,3 +145,10 @@ def schedule_of(msg: JointTrajectory):
     times = np.array([seconds(p.time_from_start) for p in msg.points])
     fins = np.array([p.positions[j] for p in msg.points])
     return times, fins
+
+
+def plan_reference(path: Path, schedule: JointTrajectory) -> Reference:
+    """Return the PID's reference of a plan as published: its Path's pitch, its fin schedule."""
+    times, pitch, _ = path_profile(path)
+    starts, fins = schedule_of(schedule)
+    return Reference(times=times, pitch=pitch, switch_times=starts, fins=fins)

@@ -40,7 +40,7 @@ def recorded_reference(path):
     from mcap_ros2.decoder import DecoderFactory
     import numpy as np
 
-    from auv_bangbang.ros_convert import path_profile, schedule_of
+    from auv_bangbang.ros_convert import plan_reference
 
     first = {}
     wanted = ('/auv/plan/path', '/auv/plan/fin_schedule', '/auv/state')
@@ -50,10 +50,8 @@ def recorded_reference(path):
             first.setdefault(channel.topic, msg)
             if len(first) == len(wanted):
                 break
-    times, pitch, _ = path_profile(first['/auv/plan/path'])
-    starts, fins = schedule_of(first['/auv/plan/fin_schedule'])
-    start = np.array(first['/auv/state'].data[1:7])
-    return Reference(times=times, pitch=pitch, switch_times=starts, fins=fins), start
+    reference = plan_reference(first['/auv/plan/path'], first['/auv/plan/fin_schedule'])
+    return reference, np.array(first['/auv/state'].data[1:7])
 
 
 def main(argv=None) -> int:

@@ -76,57 +76,54 @@ def _grid(reference: Reference, period: float, extra_time: float):
     )
 
 
-def _run(
-    model,
-    reference,
-    gains,
-    start,
-    mode,
-    period,
-    step,
-    tau,
-    record,
-    extra_time=0.0,
-    delayed=False,
-    reference_rate=True,
-    ceiling=None,
-):
-    if mode not in MODES:
-        raise ValueError(f'PID mode must be one of {MODES}, got {mode!r}')
-    if not (period > 0 and step > 0):
-        raise ValueError('control_period and step must be > 0')
-    if not is_compiled(model.dynamics):  # pragma: no cover - models are always compiled with numba
-        raise ValueError('closed-loop simulation needs compiled model dynamics')
-    t, ref_pitch, ref_fin, n_plan = _grid(reference, period, extra_time)
-    ref_rate = np.ascontiguousarray(
-        np.where(t <= reference.final_time, reference.pitch_rate_at(t), 0.0)
-        if reference_rate
-        else np.zeros_like(t)
-    )
-    x0 = np.ascontiguousarray(model.start if start is None else start, dtype=float)
-    substeps = max(1, int(np.ceil(period / step - 1e-9)))
-    gains = np.ascontiguousarray(np.atleast_2d(gains), dtype=float)
-    ceiling = np.ascontiguousarray(
-        np.broadcast_to(np.inf if ceiling is None else ceiling, gains.shape[:1]), dtype=float
-    )
-    with np.errstate(all='ignore'):
-        return kernels_for(model.dynamics.pointwise).closed_loop(
-            model.dynamics.params,
-            x0,
-            ref_pitch,
-            ref_rate,
-            ref_fin,
-            n_plan,
-            gains,
-            float(model.fin_limit),
-            float(period),
-            substeps,
-            float(tau),
-            MODE_CODE[mode],
-            record,
-            bool(delayed),
-            ceiling,
+class _Loop:
+    """
+    Hold one closed loop's fixed inputs, prepared once for many gain sets.
+
+    The control grid, the reference sampled on it, the start and the model's compiled kernel;
+    called with gain sets ``(B, 3)``.
+    """
+
+    def __init__(
+        self,
+        model,
+        reference,
+        start,
+        mode,
+        period,
+        step,
+        tau,
+        extra_time=0.0,
+        delayed=False,
+        reference_rate=True,
+    ):
+        if mode not in MODES:
+            raise ValueError(f'PID mode must be one of {MODES}, got {mode!r}')
+        if not (period > 0 and step > 0):
+            raise ValueError('control_period and step must be > 0')
+        if not is_compiled(model.dynamics):  # pragma: no cover - models are always compiled
+            raise ValueError('closed-loop simulation needs compiled model dynamics')
+        t, ref_pitch, ref_fin, n_plan = _grid(reference, period, extra_time)
+        ref_rate = np.ascontiguousarray(
+            np.where(t <= reference.final_time, reference.pitch_rate_at(t), 0.0)
+            if reference_rate
+            else np.zeros_like(t)
         )
+        x0 = np.ascontiguousarray(model.start if start is None else start, dtype=float)
+        substeps = max(1, int(np.ceil(period / step - 1e-9)))
+        self.kernel = kernels_for(model.dynamics.pointwise).closed_loop
+        self.head = (model.dynamics.params, x0, ref_pitch, ref_rate, ref_fin, n_plan)
+        self.tail = (float(model.fin_limit), float(period), substeps, float(tau), MODE_CODE[mode])
+        self.delayed = bool(delayed)
+
+    def __call__(self, gains, record=False, ceiling=None):
+        """Return (ise, max |e|, trajectory of member 0 when ``record``) of each gain set."""
+        gains = np.ascontiguousarray(np.atleast_2d(gains), dtype=float)
+        ceiling = np.ascontiguousarray(
+            np.broadcast_to(np.inf if ceiling is None else ceiling, gains.shape[:1]), dtype=float
+        )
+        with np.errstate(all='ignore'):
+            return self.kernel(*self.head, gains, *self.tail, record, self.delayed, ceiling)
 
 
 def tracking_cost(
@@ -150,20 +147,18 @@ def tracking_cost(
     then reports the partial ISE (above the ceiling) and max |e|; None runs every gain set to
     the end.
     """
-    ise, worst, _ = _run(
+    loop = _Loop(
         model,
         reference,
-        gains,
         start,
         mode,
         control_period,
         step,
         derivative_tau,
-        False,
         delayed=delayed,
         reference_rate=reference_rate,
-        ceiling=ceiling,
     )
+    ise, worst, _ = loop(gains, ceiling=ceiling)
     return ise, worst
 
 
@@ -189,20 +184,18 @@ def simulate_tracking(
     ``delayed``: the controller sees the pitch one control period late, as over topics;
     ``reference_rate``: the derivative term includes the plan's pitch rate (pid_node's default).
     """
-    ise, worst, traj = _run(
+    ise, worst, traj = _Loop(
         model,
         reference,
-        gains,
         start,
         mode,
         control_period,
         step,
         derivative_tau,
-        True,
         extra_time,
         delayed,
         reference_rate,
-    )
+    )(gains, record=True)
     return TrackingRun(
         times=traj[:, 0],
         states=traj[:, 1:7],
@@ -270,28 +263,32 @@ def tune_pid(
     upper = np.array([b[1] for b in bounds], dtype=float)
     if lower.shape != (3,) or np.any(upper <= lower):
         raise ValueError('tune_pid: bounds must be three (low, high) pairs with low < high')
-    kwargs = {
-        'start': start,
-        'mode': mode,
-        'control_period': control_period,
-        'step': step,
-        'derivative_tau': derivative_tau,
-        'delayed': delayed,
-        'reference_rate': reference_rate,
+    generator = as_generator(rng if rng is not None else seed)
+    coarse = step
+    if swarm_step is not None and swarm_step > step:  # a whole number of steps a period
+        coarse = control_period / max(1, round(control_period / swarm_step))
+    # every run of one tuning shares its grid and reference: prepared once per loop step
+    loops = {
+        h: _Loop(
+            model,
+            reference,
+            start,
+            mode,
+            control_period,
+            h,
+            derivative_tau,
+            delayed=delayed,
+            reference_rate=reference_rate,
+        )
+        for h in {step, coarse}
     }
     nfev = 0
 
     def objective(gains, step=step, ceiling=None):
         nonlocal nfev
         nfev += len(gains)
-        return tracking_cost(model, reference, gains, **{**kwargs, 'step': step}, ceiling=ceiling)[
-            0
-        ]
+        return loops[step](gains, ceiling=ceiling)[0]
 
-    generator = as_generator(rng if rng is not None else seed)
-    coarse = step
-    if swarm_step is not None and swarm_step > step:  # a whole number of steps a period
-        coarse = control_period / max(1, round(control_period / swarm_step))
     seed_state = generator.bit_generator.state
 
     def run_swarm(integration_step):
@@ -340,11 +337,11 @@ def tune_pid(
         options={'maxiter': polish_iterations, 'ftol': polish_ftol, 'eps': polish_eps},
     )
     best = lower + np.clip(local.x, 0.0, 1.0) * scale
-    ise, worst = tracking_cost(model, reference, best[None, :], **kwargs)
+    ise, worst, _ = loops[step](best[None, :])
     nfev += 1
     if not ise[0] <= swarm.fun:  # SLSQP never makes it worse
         best = swarm.x
-        ise, worst = tracking_cost(model, reference, best[None, :], **kwargs)
+        ise, worst, _ = loops[step](best[None, :])
     success = bool(np.isfinite(ise[0]))
     return PIDTuningResult(
         success=success,

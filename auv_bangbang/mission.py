@@ -16,6 +16,7 @@ import csv
 import json
 import math
 from pathlib import Path as FilePath
+import threading
 import time
 from typing import Callable, Optional
 
@@ -600,6 +601,17 @@ class MissionSummary:
         mission_plot(self.values, self.run, self.plan, path)
 
 
+def _load_tuning(model: str) -> None:
+    """Import the PID tuner and load ``model``'s compiled closed loop (run in the background)."""
+    try:
+        from .auv_models import make_model
+        from .pid_tuning import load_kernels
+
+        load_kernels(make_model(model))
+    except Exception:  # the tuning itself loads them again, and reports what fails
+        pass
+
+
 def run_demo(
     model: str = 'paper',
     depth: float = 50.0,
@@ -623,6 +635,9 @@ def run_demo(
     """
     out_dir = FilePath(out)
     out_dir.mkdir(parents=True, exist_ok=True)
+    if tune and mode != 'feedforward':
+        # the tuner's imports and the model's compiled closed loop load while the nodes start
+        threading.Thread(target=_load_tuning, args=(model,), daemon=True).start()
     try:
         with Mission(
             model,

@@ -35,6 +35,7 @@ __all__ = [
     'tracking_cost',
     'tune_pid',
     'choose_controller',
+    'load_kernels',
     'CONTROLLER_SWARM',
 ]
 
@@ -204,6 +205,19 @@ def simulate_tracking(
         ise=float(ise[0]),
         max_abs_error=float(worst[0]),
     )
+
+
+def load_kernels(model) -> None:
+    """
+    Load ``model``'s compiled closed loop now (from the kernel cache, else compiled).
+
+    The first closed-loop run in a process loads it (about 0.2 s from the cache); a caller with
+    time to spare, such as the demo while its nodes start, calls this beforehand (from any thread).
+    """
+    reference = Reference(
+        times=np.array([0.0, 0.1]), pitch=np.zeros(2), switch_times=np.zeros(1), fins=np.zeros(1)
+    )
+    simulate_tracking(model, reference, (0.0, 0.0, 0.0))
 
 
 class PIDTuningResult(OptimizeResult):

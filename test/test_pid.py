@@ -2,11 +2,18 @@
 
 import json
 import math
+import subprocess
+import sys
 
 from auv_bangbang.auv_models import make_model, surfacing_problem, SURFACING_SEARCH
 from auv_bangbang.cli import main as cli_main
 from auv_bangbang.pid import PAPER_GAINS, PitchPID, Reference
-from auv_bangbang.pid_tuning import choose_controller, simulate_tracking, tracking_cost, tune_pid
+from auv_bangbang.pid_tuning import (
+    choose_controller,
+    simulate_tracking,
+    tracking_cost,
+    tune_pid,
+)
 from auv_bangbang.solver import solve_bangbang, SolverOptions
 import numpy as np
 import pytest
@@ -171,3 +178,34 @@ def test_a_coarse_swarm_step_falls_back_on_the_stiff_remus100_loop():
     assert coarse.swarm_step == fine.swarm_step == 0.005
     assert coarse.gains == fine.gains and coarse.ise == fine.ise
     assert coarse.nfev > fine.nfev  # the coarse swarm, then the accurate one
+
+
+LOAD_PROBE = """
+import numpy as np
+from auv_bangbang.auv_models import make_model
+from auv_bangbang.kernels import kernels_for
+from auv_bangbang.pid import Reference
+from auv_bangbang.pid_tuning import load_kernels, tracking_cost
+
+model = make_model('remus100')
+closed_loop = kernels_for(model.dynamics.pointwise).closed_loop
+counts = [len(closed_loop.signatures)]
+load_kernels(model)
+counts.append(len(closed_loop.signatures))
+times = np.linspace(0.0, 2.0, 41)
+reference = Reference(times=times, pitch=0.1 * times, switch_times=np.zeros(1),
+                      fins=np.array([-0.12]))
+ise, _ = tracking_cost(model, reference, np.array([[-100.0, 0.0, -10.0]]), ceiling=1.0)
+counts.append(len(closed_loop.signatures))
+print(counts, float(ise[0]) > 0)
+"""
+
+
+def test_load_kernels_loads_the_very_closed_loop_a_tuning_runs():
+    # in a fresh process: nothing loaded, then one signature, and a tuning's run adds none
+    # (the ahead-of-time load matches a tuning's argument types, so it compiles nothing)
+    out = subprocess.run(
+        [sys.executable, '-c', LOAD_PROBE], capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split('\n')[0] == '[0, 1, 1] True'

@@ -211,7 +211,7 @@ def load_kernels(model) -> None:
     """
     Load ``model``'s compiled closed loop now (from the kernel cache, else compiled).
 
-    The first closed-loop run in a process loads it (about 0.2 s from the cache); a caller with
+    The first closed-loop run in a process loads it (0.2-0.3 s from the cache); a caller with
     time to spare, such as the demo while its nodes start, calls this beforehand (from any thread).
     """
     reference = Reference(

@@ -24,7 +24,7 @@ from auv_bangbang.auv_models import make_model
 from auv_bangbang.campaign import planner_request
 from auv_bangbang.closed_loop import MissionSetup
 from auv_bangbang.pid import Reference
-from auv_bangbang.pid_tuning import choose_controller, CONTROLLER_SWARM, tune_pid
+from auv_bangbang.pid_tuning import choose_controller, CONTROLLER_SWARM, load_kernels, tune_pid
 from auv_bangbang.planning import solve_surfacing
 
 
@@ -81,7 +81,7 @@ def main(argv=None) -> int:
         else:
             model, reference = reference_for(name)
             start = model.start
-        tune_pid(model, reference, max_iterations=1, n_particles=2, seed=0)  # load the kernels
+        load_kernels(model)
         for label, swarm in swarms:
             total = 0.0
             for mode in ('pid', 'feedforward_pid'):

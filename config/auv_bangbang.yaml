@@ -56,8 +56,9 @@ planner_node:
 pid_node:
   ros__parameters:
     use_sim_time: true        # control rate and timeouts in simulated time (sim_node's /clock)
-    # mode, kp, ki, kd and reference_rate default to the guidance's controller: closed_loop
-    # flies the fin schedule plus a low-gain pitch loop (feedforward_pid, kp -3, ki 0, kd 0);
+    # mode, kp, ki, kd, reference_rate and pitch_filter_tau default to the guidance's
+    # controller: closed_loop flies the fin schedule plus a low-gain pitch loop on the filtered
+    # pitch (feedforward_pid, kp -3, ki 0, kd 0, pitch_filter_tau 0.5 s);
     # open_loop a PID with the gains `auv-bangbang tune-pid` finds on the paper plan (pid,
     # -313.2759, -694.9364, -974.6753). Set them here to fly others, e.g. from
     # `auv-bangbang tune-pid --write FILE.yaml`.

@@ -1,5 +1,7 @@
 """AUV depth-plane models: the documented behaviour of NOTES.md."""
 
+from dataclasses import replace
+
 from auv_bangbang.solver.integrate import DivergenceError
 from auv_bangbang.solver.search import solve_bangbang
 from auv_bangbang.vehicle.dynamics import hold_control, hold_pitch, is_hold
@@ -159,3 +161,23 @@ def test_on_the_bound_the_hold_law_is_the_fin_that_keeps_the_pitch(remus_pitch_b
     assert model.dynamics(above, hold_control(bound))[0, 2] < 0.0  # pushed back to the bound
     assert model.dynamics(below, hold_control(bound))[0, 2] > 0.0
     assert model.applied_fin(state, 0.05)[0] == 0.05  # a fin applies itself
+
+
+def test_a_lower_hold_bandwidth_enters_the_bound_more_gently(remus_pitch_bounded):
+    # a replan's start a little off the bound (0.2 deg over, 0.5 deg/s away): the first plan's
+    # law answers with a swing of degrees of fin, a gentler one with less; on the bound both
+    # are the fin that keeps the pitch there
+    bound = np.deg2rad(30.0)
+    model = make_model('remus100')
+    gentle = replace(model, hold_bandwidth=0.7, dynamics=None)
+    on = remus_pitch_bounded.sample([30.0])
+    on[0, 2], on[0, 3] = 0.0, bound
+    off = on.copy()
+    off[0, 2], off[0, 3] = np.deg2rad(0.5), bound + np.deg2rad(0.2)
+    keep = model.applied_fin(on, hold_control(bound))[0]
+    assert gentle.applied_fin(on, hold_control(bound))[0] == pytest.approx(keep, abs=1e-12)
+    swing = abs(model.applied_fin(off, hold_control(bound))[0] - keep)
+    gentle_swing = abs(gentle.applied_fin(off, hold_control(bound))[0] - keep)
+    assert np.degrees(swing) > 1.0 and gentle_swing < swing / 2.5
+    with pytest.raises(ValueError, match='hold_bandwidth'):
+        replace(model, hold_bandwidth=0.0, dynamics=None)

@@ -119,8 +119,16 @@ def test_demo_flies_given_gains_as_a_campaign_does():
     assert _demo_controller(parser.parse_args(['demo', '--gains=-3,0,0', '--mode', 'pid']))[0] == (
         'pid'
     )
-    # the default guidance, closed_loop, flies its own controller: the low-gain loop
-    closed = {'mode': 'feedforward_pid', 'kp': -3.0, 'ki': 0.0, 'kd': 0.0, 'reference_rate': True}
+    # the default guidance, closed_loop, flies its own controller: the low-gain loop on the
+    # filtered pitch (given gains keep the filter: pid_node's default is the guidance's)
+    closed = {
+        'mode': 'feedforward_pid',
+        'kp': -3.0,
+        'ki': 0.0,
+        'kd': 0.0,
+        'reference_rate': True,
+        'pitch_filter_tau': 0.5,
+    }
     assert _demo_controller(parser.parse_args(['demo'])) == ('feedforward_pid', False, closed)
     # open_loop, the paper's scheme, tunes a PID on the plan; --no-tune flies its fixed gains
     open_loop = parser.parse_args(['demo', '--guidance', 'open_loop'])

@@ -12,7 +12,12 @@ from auv_bangbang.guidance.guidance import (
     StateFeedback,
 )
 from auv_bangbang.guidance.observers import ConstantsEstimator
-from auv_bangbang.guidance.planning import PLANNER_SEARCH, ReplanRequest, SurfacingRequest
+from auv_bangbang.guidance.planning import (
+    PLANNER_SEARCH,
+    ReplanRequest,
+    request_model,
+    SurfacingRequest,
+)
 from auv_bangbang.guidance.presets import (
     controller_preset,
     DEFAULT_GUIDANCE,
@@ -20,7 +25,9 @@ from auv_bangbang.guidance.presets import (
     guidance_settings,
     GuidanceSettings,
     PRESETS,
+    REPLAN_HOLD_BANDWIDTH,
 )
+from auv_bangbang.vehicle.dynamics import HOLD_BANDWIDTH
 from auv_bangbang.vehicle.models import make_model
 from auv_bangbang.vehicle.truth import DEFAULT_NOISE, SensorModel, TruthSimulator
 import numpy as np
@@ -65,7 +72,11 @@ def test_the_presets_carry_the_same_names_everywhere():
         'ki': 0.0,
         'kd': 0.0,
         'reference_rate': True,
+        'pitch_filter_tau': 0.5,
     }
+    assert closed_loop.replan_hold_bandwidth == REPLAN_HOLD_BANDWIDTH < HOLD_BANDWIDTH
+    assert open_loop.replan_hold_bandwidth == 0.0
+    assert controller_preset('open_loop').pitch_filter_tau == 0.0
     assert controller_preset('open_loop').tuned and controller_preset('open_loop').mode == 'pid'
     # research options change a preset, None keeps its value; bad ones say why
     changed = guidance_settings('closed_loop', replan_period=2.0, estimator=None)
@@ -81,6 +92,7 @@ def test_the_presets_carry_the_same_names_everywhere():
         {'pitch_relax_deg': 40.0},
         {'final_arc_margin_deg': -2.0},
         {'estimate_constants': 'sometimes'},
+        {'replan_hold_bandwidth': -0.5},
     ):
         with pytest.raises(ValueError, match=next(iter(bad))):
             GuidanceSettings(**bad)
@@ -123,11 +135,16 @@ def test_a_replan_is_due_every_period_and_asks_what_the_plan_in_force_asked():
     job = replan.request
     assert isinstance(job, ReplanRequest) and guidance.replans == 1
     # from the measurement (no estimator), the plan in force's target, bounds and search, its
-    # budget cut to the period; warm-started from the schedule 2 s into it; remus100's
-    # default final-arc margin
+    # budget cut to the period, the hold arcs' gentler law; warm-started from the schedule 2 s
+    # into it; remus100's default final-arc margin
     assert job.base == replace(
-        base, start=tuple(state(38.0)), options={**base.options, 'time_budget': 2.0}
+        base,
+        start=tuple(state(38.0)),
+        options={**base.options, 'time_budget': 2.0},
+        hold_bandwidth=REPLAN_HOLD_BANDWIDTH,
     )
+    assert request_model(job.base).hold_bandwidth == REPLAN_HOLD_BANDWIDTH
+    assert request_model(base).hold_bandwidth == HOLD_BANDWIDTH
     assert job.arcs == (10.0, 5.0) and job.controls == (-0.12, 0.12) and job.elapsed == 2.0
     assert job.final_arc_margin == pytest.approx(math.radians(3.0))
     assert not replan.filtered and replan.estimated_constants == ()

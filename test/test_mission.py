@@ -47,7 +47,7 @@ def test_full_mission(tmp_path, guidance, t_f, planner):
     sim = {'fin_time_constant': 0.0} if planner else {}
     # REMUS with its 0.1 s fin servo (sim_node's default for the model); closed_loop at 2x, as
     # the demo flies it: a replan takes 20-200 ms of wall time, which at 10x is up to 2 s of
-    # mission time flown on the plan it replaces (the fin then travelled 187 deg; a vehicle
+    # mission time flown on the plan it replaces (the fin then travelled 202 deg; a vehicle
     # flies at 1x)
     with Mission(
         'remus100',
@@ -71,9 +71,10 @@ def test_full_mission(tmp_path, guidance, t_f, planner):
     check_surfaced(summary)
     assert v['max_abs_pitch_error_deg'] < 2.0
     # through the servo, the actual fin travels at most half as much again as the plan's own
-    # schedule (a PID tuned without the servo in its loop chattered over 1000 deg through it)
+    # schedule (a PID tuned without the servo in its loop chattered over 1000 deg through it);
+    # closed_loop's replans plan the last arc 3 deg inside the fin limit, so it may travel less
     if not sim:
-        assert own < v['fin_travel_deg'] <= 1.5 * own
+        assert 0.8 * own < v['fin_travel_deg'] <= 1.5 * own
     if guidance == 'open_loop':
         assert not replans and v['plans_in_force'] == 1
         assert v['planned_t_f'] == pytest.approx(t_f, abs=0.01)

@@ -58,3 +58,51 @@ def test_held_fin_is_the_mean_of_the_schedule_over_each_hold():
     expected += [(0.01 * -1.0 + 0.02 * 0.5 + 0.02 * 2.0) / 0.05]
     np.testing.assert_allclose(held, expected, rtol=1e-12)
     assert held[1] == 1.0  # within one step: exactly its fin
+
+
+def _filtered_run(tau, noise=0.0, with_rate=True, seed=0):
+    """Fly the tracker's pitch filter over 20 s of a 0.2 rad, 0.3 rad/s sine at 20 Hz."""
+    rng = np.random.default_rng(seed)
+    tracker = PitchTracker(TrackerSettings(pitch_filter_tau=tau))
+    t = np.arange(0.0, 20.0, 0.05)
+    truth = 0.2 * np.sin(0.3 * t)
+    rate = 0.06 * np.cos(0.3 * t)
+    seen = []
+    for k in range(t.size):
+        measured = truth[k] + noise * rng.standard_normal()
+        tracker.measured(t[k], measured, 20.0, rate[k] if with_rate else None)
+        seen.append(tracker.theta)
+    return truth, np.array(seen)
+
+
+def test_the_pitch_filter_is_the_measured_pitch_without_noise_and_quieter_with_it():
+    truth, seen = _filtered_run(0.5)
+    np.testing.assert_allclose(seen, truth, atol=1e-6)  # no lag: the rate carries the motion
+    noise = np.radians(0.2)
+    _, raw = _filtered_run(0.0, noise)
+    _, filtered = _filtered_run(0.5, noise)
+    raw_error, filtered_error = np.std(raw - truth), np.std(filtered[40:] - truth[40:])
+    assert raw_error == pytest.approx(noise, rel=0.15)
+    # white noise through a first-order blend of 0.5 s at 20 Hz: sqrt(dt / (2 tau)) of it
+    assert filtered_error < noise / 3.5
+    # without a rate it is a low-pass filter: it lags the sine
+    _, lagging = _filtered_run(0.5, with_rate=False)
+    assert np.max(np.abs(lagging - truth)) > 0.02
+
+
+def test_the_pitch_filter_restarts_after_a_gap_or_a_stamp_back_and_refuses_bad_input():
+    tracker = PitchTracker(TrackerSettings(pitch_filter_tau=1.0, odom_timeout=0.5))
+    tracker.measured(0.0, 0.1, 20.0, 0.0)
+    tracker.measured(0.05, 0.2, 20.0, 0.0)
+    assert tracker.theta == pytest.approx(0.1 + 0.1 * 0.05 / 1.05)
+    assert tracker.measured_theta == 0.2
+    tracker.measured(0.05, 0.3, 20.0, 0.0)  # the same instant again: nothing new to blend
+    assert tracker.theta == pytest.approx(0.1 + 0.1 * 0.05 / 1.05)
+    tracker.measured(1.0, 0.4, 20.0, 0.0)  # after 0.95 s of silence: the measurement itself
+    assert tracker.theta == 0.4
+    tracker.measured(0.9, 0.5, 20.0, 0.0)  # a stamp that goes back
+    assert tracker.theta == 0.5
+    with pytest.raises(ValueError, match='pitch rate'):
+        tracker.measured(1.0, 0.5, 20.0, float('nan'))
+    with pytest.raises(ValueError, match='pitch_filter_tau'):
+        TrackerSettings(pitch_filter_tau=-1.0)

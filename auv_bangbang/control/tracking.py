@@ -5,6 +5,13 @@ Plan tracking: the controller ``pid_node`` hosts and the offline mission loop st
 their stamps), the :class:`~auv_bangbang.control.pid.PitchPID`, and the rules of when the fin is
 idle (no odometry, stale odometry, no plan, surfaced, before or after the plan).  It knows no ROS:
 times are seconds of the mission clock (simulated time on the nodes), angles radians.
+
+With ``pitch_filter_tau`` > 0 the controller sees a filtered pitch, not the measured one: a
+complementary filter that integrates the measured pitch rate (a gyro, quiet and unbiased over
+seconds) and pulls the result towards the measured pitch (an AHRS angle, noisier) with that time
+constant.  Its estimate has no lag from the filter, so noise-free it is the measured pitch to
+within the rate's integration error (trapezoidal, O(dt^3)); the default odometry noise (0.2 deg
+of pitch, 0.1 deg/s of rate at 20 Hz) reaches the fin about 4.5 times weaker at 0.5 s.
 """
 
 from __future__ import annotations
@@ -37,10 +44,15 @@ class TrackerSettings:
     odom_timeout: float = 0.5
     surface_depth: float = 0.0
     average_feedforward: bool = True  # the schedule's mean over the hold, not its value now
+    pitch_filter_tau: float = 0.0  # s, the complementary pitch filter's (0: the raw pitch)
 
     def __post_init__(self):
         if self.mode not in MODES:
             raise ValueError(f'mode must be one of {MODES}, got {self.mode!r}')
+        if not (math.isfinite(self.pitch_filter_tau) and 0.0 <= self.pitch_filter_tau <= 60.0):
+            raise ValueError(
+                f'pitch_filter_tau must be in [0, 60] s (0: none), got {self.pitch_filter_tau}'
+            )
         if abs(self.idle_fin_deg) > self.fin_limit_deg:
             raise ValueError('idle_fin_deg must be within the fin limit')
 
@@ -53,7 +65,9 @@ class PitchTracker:
         self.plan = None  # (stamp s, times s, pitch rad, pitch rate rad/s)
         self.schedule = None  # (stamp s, start times s, fins rad)
         self.complete = None  # the latest (plan, schedule) pair with matching stamps
-        self.theta = None  # last valid measured pitch (rad)
+        self.theta = None  # the pitch the controller uses (rad): measured, or filtered
+        self.measured_theta = None  # last valid measured pitch (rad)
+        self.pitch_rate = None  # last measured pitch rate (rad/s), None if not given
         self.depth = None
         self.odom_time = None  # time (s) of the last valid odometry
         self.last_tick = None
@@ -99,11 +113,33 @@ class PitchTracker:
             raise ValueError('a fin schedule needs one finite fin per arc start')
         self.schedule = (float(stamp), starts, fins)
 
-    def measured(self, stamp: float, theta: float, depth: float) -> None:
-        """Odometry at ``stamp`` (s): pitch (rad) and depth (m)."""
-        if not (math.isfinite(theta) and math.isfinite(depth) and math.isfinite(stamp)):
-            raise ValueError('odometry pitch, depth and stamp must be finite')
-        self.theta, self.depth, self.odom_time = float(theta), float(depth), float(stamp)
+    def measured(
+        self, stamp: float, theta: float, depth: float, pitch_rate: Optional[float] = None
+    ) -> None:
+        """
+        Take odometry at ``stamp`` (s): pitch (rad), depth (m), pitch rate (rad/s) if known.
+
+        With ``pitch_filter_tau`` the controller's pitch is the complementary filter's (see the
+        module docstring): restarted from the measurement after a gap longer than
+        ``odom_timeout``, a stamp that goes back, or without a rate (a low-pass filter then).
+        """
+        values = (theta, depth, stamp) + (() if pitch_rate is None else (pitch_rate,))
+        if not all(math.isfinite(v) for v in values):
+            raise ValueError('odometry pitch, depth, pitch rate and stamp must be finite')
+        theta, stamp = float(theta), float(stamp)
+        rate = None if pitch_rate is None else float(pitch_rate)
+        tau = self.settings.pitch_filter_tau
+        dt = None if self.odom_time is None else stamp - self.odom_time
+        if tau <= 0.0 or dt is None or dt < 0.0 or dt > self.settings.odom_timeout:
+            self.theta = theta
+        elif dt > 0.0:
+            mean_rate = 0.0 if rate is None else rate
+            if rate is not None and self.pitch_rate is not None:
+                mean_rate = 0.5 * (rate + self.pitch_rate)
+            predicted = self.theta + mean_rate * dt
+            self.theta = predicted + dt / (tau + dt) * (theta - predicted)
+        self.measured_theta, self.pitch_rate = theta, rate
+        self.depth, self.odom_time = float(depth), stamp
 
     def wants_command(self) -> bool:
         """Return whether the newest odometry is not yet answered (control on odometry)."""

@@ -339,8 +339,9 @@ class Guidance:
 
         The request starts from :meth:`start_state`, keeps the plan in force's target and
         search (its time budget cut to the period: :func:`~auv_bangbang.guidance.receding_horizon.
-        fallback_options`), plans on what the estimator learned, and is warm-started from
-        the plan in force with the final-arc margin and the pitch relaxation of the settings.
+        fallback_options`), plans on what the estimator learned with the settings' hold-arc
+        bandwidth, and is warm-started from the plan in force with the final-arc margin and the
+        pitch relaxation of the settings.
         """
         if self.request is None or self.horizon.plan is None:
             raise RuntimeError('no plan in force to replan')
@@ -353,6 +354,7 @@ class Guidance:
             self.request,
             start=tuple(float(v) for v in x0),
             options=fallback_options(self.request.options, self.horizon.period),
+            hold_bandwidth=self.settings.replan_hold_bandwidth,
         )
         seen = self.estimator.disturbance
         base = self.estimator.plan_on(base)

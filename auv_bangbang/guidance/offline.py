@@ -238,7 +238,7 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
             new = solve_replan(guidance.replan(y.stamp, y.state).request)
             if guidance.adopt(y.stamp, new):
                 stamp, plan_times, plan_depth = _follow(tracker, y.stamp, new)
-        tracker.measured(y.stamp, y.state[3], y.state[5])
+        tracker.measured(y.stamp, y.state[3], y.state[5], y.state[2])
         if tracker.wants_command():
             sim.set_fin(tracker.control(y.stamp))
         if record:

@@ -77,6 +77,7 @@ class SurfacingRequest:
     seed: int = 0
     spacing: float = 0.1  # s between returned samples
     max_pitch_deg: Optional[float] = None  # |pitch| bound along the plan (None: none)
+    hold_bandwidth: float = 0.0  # rad/s of a hold arc's pitch law (0: the model's own)
 
 
 @dataclass(frozen=True)
@@ -135,6 +136,7 @@ def _model(request: SurfacingRequest):
         request.fin_limit,
         tuple(request.current),
         tuple(request.disturbance),
+        request.hold_bandwidth,
     )
     if key not in _MODELS:
         model = make_model(request.model, fin_limit=request.fin_limit).with_constants(
@@ -144,6 +146,8 @@ def _model(request: SurfacingRequest):
             model = replace(
                 model, current=request.current, disturbance=request.disturbance, dynamics=None
             )
+        if request.hold_bandwidth > 0.0:
+            model = replace(model, hold_bandwidth=request.hold_bandwidth, dynamics=None)
         while len(_MODELS) >= 16:  # replans on estimated models: keep the latest few
             _MODELS.pop(next(iter(_MODELS)))
         _MODELS[key] = model

@@ -37,6 +37,7 @@ __all__ = [
     'ESTIMATORS',
     'ESTIMATE_CONSTANTS',
     'FINAL_ARC_MARGIN_DEG',
+    'REPLAN_HOLD_BANDWIDTH',
     'guidance_settings',
     'controller_preset',
     'estimates_constants',
@@ -62,6 +63,16 @@ ESTIMATE_CONSTANTS = {'paper': False, 'remus100': True}
 #: The paper's last arc is 15 s long, so a 1 deg margin costs it 3.5 % in time, and it arrives
 #: within 0.1 deg without.
 FINAL_ARC_MARGIN_DEG = {'paper': 0.0, 'remus100': 3.0}
+
+#: The pitch law's bandwidth (rad/s) of ``closed_loop``'s replans on a hold arc.  A replan on
+#: the hold starts a little off the bound (odometry noise, the vehicle's drift over a period),
+#: and the first plan's law (2 rad/s, its pitch-rate loop 8 rad/s) answers that offset with a
+#: swing of several degrees of fin, every second.  Measured offline on the nominal REMUS with
+#: the fin servo and the default odometry noise (3 noise seeds, the filtered pitch loop): the fin
+#: travels 115 deg a mission against 203 with 2 rad/s, for 0.1 s of surfacing time noise-free
+#: (71.88 s against 71.76 s; plan 71.66 s); 0.4 rad/s travels 107 deg but costs 0.4 s and fails
+#: more replans.
+REPLAN_HOLD_BANDWIDTH = 0.7
 
 
 def _finite(value) -> bool:
@@ -109,7 +120,10 @@ class GuidanceSettings:
     ``estimator_window`` (s): the research constants estimator's window.
     ``final_arc_margin_deg``: replans plan their last arc this far inside the fin limit (None:
     the model's default, :data:`FINAL_ARC_MARGIN_DEG`); ``pitch_relax_deg``: how far a replan
-    may move its aim when the target pitch is out of reach (0: never).
+    may move its aim when the target pitch is out of reach (0: never);
+    ``replan_hold_bandwidth`` (rad/s; 0: the first plan's,
+    :data:`~auv_bangbang.vehicle.dynamics.HOLD_BANDWIDTH`): the pitch law of the replans' hold
+    arcs (:data:`REPLAN_HOLD_BANDWIDTH`).
     """
 
     replan_period: float = 0.0
@@ -123,6 +137,7 @@ class GuidanceSettings:
     estimator_window: float = 30.0
     final_arc_margin_deg: Optional[float] = None
     pitch_relax_deg: float = 0.0
+    replan_hold_bandwidth: float = 0.0
 
     def __post_init__(self):
         checks = (
@@ -163,6 +178,11 @@ class GuidanceSettings:
                 _finite(self.pitch_relax_deg) and 0 <= self.pitch_relax_deg <= 30,
                 f'pitch_relax_deg must be in [0, 30] deg, got {self.pitch_relax_deg}',
             ),
+            (
+                _finite(self.replan_hold_bandwidth) and 0 <= self.replan_hold_bandwidth <= 100,
+                "replan_hold_bandwidth must be in [0, 100] rad/s (0: the first plan's), "
+                f'got {self.replan_hold_bandwidth}',
+            ),
         )
         for ok, message in checks:
             if not ok:
@@ -180,7 +200,8 @@ class ControllerPreset:
     The pitch controller a guidance flies (``pid_node``'s parameters).
 
     ``mode`` (``pid``, ``feedforward``, ``feedforward_pid``), the gains ``kp`` (rad of fin per
-    rad of pitch error), ``ki`` (1/s), ``kd`` (s), ``reference_rate``; with ``tuned``, a host
+    rad of pitch error), ``ki`` (1/s), ``kd`` (s), ``reference_rate``, ``pitch_filter_tau`` (s;
+    the complementary pitch filter, :mod:`~auv_bangbang.control.tracking`); with ``tuned``, a host
     that can tune (the demo, a campaign) tunes the controller on the plan by IPSO-SQP instead,
     and these gains are what ``pid_node`` flies when nobody does.
     """
@@ -191,6 +212,7 @@ class ControllerPreset:
     kd: float
     reference_rate: bool = True
     tuned: bool = False
+    pitch_filter_tau: float = 0.0
 
     def parameters(self) -> dict:
         """Return the ``pid_node`` parameters of this controller."""
@@ -200,6 +222,7 @@ class ControllerPreset:
             'ki': self.ki,
             'kd': self.kd,
             'reference_rate': self.reference_rate,
+            'pitch_filter_tau': self.pitch_filter_tau,
         }
 
 
@@ -209,15 +232,26 @@ class ControllerPreset:
 TUNED_PAPER_PID = ControllerPreset('pid', -313.2759, -694.9364, -974.6753, True, tuned=True)
 
 #: The campaign's controller: the planned fin schedule plus a low-gain pitch loop (3 deg of fin
-#: per deg of error).  Under odometry noise the replans do the correcting; gains tuned on the
-#: noise-free nominal plan turn the noise into a saturating fin.
-LOW_GAIN_FEEDFORWARD = ControllerPreset('feedforward_pid', -3.0, 0.0, 0.0, True)
+#: per deg of error) on the pitch filtered with the measured rate over 0.5 s.  Under odometry
+#: noise the replans do the correcting; gains tuned on the noise-free nominal plan turn the
+#: noise into a saturating fin.  The filter: on the nominal REMUS with the fin servo and the
+#: default noise (offline, 3 noise seeds) the fin travels 203 deg a mission against 381
+#: unfiltered, about as little as with the true pitch in the loop (196 deg); 1 and 2 s change
+#: nothing (``bench/bench_noise_travel.py``).
+LOW_GAIN_FEEDFORWARD = ControllerPreset(
+    'feedforward_pid', -3.0, 0.0, 0.0, True, pitch_filter_tau=0.5
+)
 
 #: The presets: (guidance, controller) by name.
 PRESETS = {
     'open_loop': (GuidanceSettings(), TUNED_PAPER_PID),
     'closed_loop': (
-        GuidanceSettings(replan_period=1.0, replan_freeze=1.0, estimator='kalman'),
+        GuidanceSettings(
+            replan_period=1.0,
+            replan_freeze=1.0,
+            estimator='kalman',
+            replan_hold_bandwidth=REPLAN_HOLD_BANDWIDTH,
+        ),
         LOW_GAIN_FEEDFORWARD,
     ),
 }

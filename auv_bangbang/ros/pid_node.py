@@ -4,7 +4,8 @@
 * subscribes ``auv/plan/path`` and ``auv/plan/fin_schedule`` (latched, from planner_node):
   theta_d(t) is interpolated from the path's stamped poses, the schedule gives the bang-bang fin
   for the feed-forward modes (used when its stamp matches the path's);
-* subscribes ``auv/odom`` (the measured pitch); a message with a non-finite pitch is ignored;
+* subscribes ``auv/odom`` (the measured pitch and pitch rate, filtered together with
+  ``pitch_filter_tau``); a message with a non-finite pitch is ignored, a non-finite rate unused;
 * publishes ``auv/fin_cmd`` (``std_msgs/Float64``, rad) at ``control_rate`` Hz of ROS time
   (simulated time with ``use_sim_time:=true``);
 * publishes its state on ``/diagnostics`` once a second (wall clock), on every change and
@@ -96,6 +97,16 @@ PID_PARAMS = (
         0.0,
         10.0,
     ),
+    Param(
+        'pitch_filter_tau',
+        0.0,
+        "Time constant (s) of the complementary pitch filter: the odometry's pitch rate "
+        'integrated and pulled towards its pitch over this time (quieter than the measured '
+        'pitch, no lag); 0 = the measured pitch.',
+        0.0,
+        60.0,
+        default_from=_preset('pitch_filter_tau'),
+    ),
     Param('fin_limit_deg', 7.0, 'Fin command limit (deg).', 0.5, 45.0),
     Param(
         'idle_fin_deg',
@@ -143,6 +154,7 @@ TRACKER_FIELDS = (
     'kd',
     'reference_rate',
     'derivative_tau',
+    'pitch_filter_tau',
     'fin_limit_deg',
     'idle_fin_deg',
     'control_rate',
@@ -240,8 +252,12 @@ class PidNode(Node):
         stamp = seconds(msg.header.stamp)
         with self.lock:
             # age from the message's own stamp (simulated time); unstamped: from its arrival
+            rate = msg.twist.twist.angular.y  # the pitch rate in the depth plane (rad/s)
             self.tracker.measured(
-                stamp if stamp > 0 else self._now(), pitch_of(pose.orientation), pose.position.z
+                stamp if stamp > 0 else self._now(),
+                pitch_of(pose.orientation),
+                pose.position.z,
+                rate if math.isfinite(rate) else None,
             )
             answer = self.params['control_on_odometry'] and self.tracker.wants_command()
         if answer:

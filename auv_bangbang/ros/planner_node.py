@@ -78,7 +78,13 @@ from ..vehicle.truth import SensorModel
 
 
 #: the parameters a running guidance takes up (the estimator's are read-only)
-_LIVE_GUIDANCE = {'replan_period', 'replan_freeze', 'final_arc_margin_deg', 'pitch_relax_deg'}
+_LIVE_GUIDANCE = {
+    'replan_period',
+    'replan_freeze',
+    'final_arc_margin_deg',
+    'pitch_relax_deg',
+    'replan_hold_bandwidth',
+}
 
 
 #: the /diagnostics status names: service requests, and receding-horizon replans

@@ -170,6 +170,15 @@ GUIDANCE_PARAMS = (
         30.0,
         default_from=_preset('pitch_relax_deg'),
     ),
+    Param(
+        'replan_hold_bandwidth',
+        0.0,
+        "Bandwidth (rad/s) of the replans' hold-arc pitch law: lower enters the pitch bound "
+        "more gently from a state a little off it; 0 = the first plan's (2).",
+        0.0,
+        100.0,
+        default_from=_preset('replan_hold_bandwidth'),
+    ),
 )
 
 PLANNER_PARAMS = MODEL_PARAMS + (
@@ -302,6 +311,7 @@ def guidance_from_parameters(values: dict) -> GuidanceSettings:
         estimator_window=values['estimator_window'],
         final_arc_margin_deg=None if margin < 0 else margin,
         pitch_relax_deg=values['pitch_relax_deg'],
+        replan_hold_bandwidth=values['replan_hold_bandwidth'],
     )
 
 

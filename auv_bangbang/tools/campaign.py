@@ -247,8 +247,15 @@ def prepare_setups(config: CampaignConfig, seed: int = 0) -> tuple:
             own = controller_preset(name)
             controller, ise = (own.mode, own.kp, own.ki, own.kd, own.reference_rate), None
         mode, kp, ki, kd, rate = controller
+        pitch_filter_tau = controller_preset(name).pitch_filter_tau
         tracker = TrackerSettings(
-            mode=mode, kp=kp, ki=ki, kd=kd, reference_rate=rate, control_rate=base.odom_rate
+            mode=mode,
+            kp=kp,
+            ki=ki,
+            kd=kd,
+            reference_rate=rate,
+            control_rate=base.odom_rate,
+            pitch_filter_tau=pitch_filter_tau,
         )
         setups[name] = replace(base, guidance=config.settings(name), tracker=tracker)
         reports[name] = {
@@ -256,6 +263,7 @@ def prepare_setups(config: CampaignConfig, seed: int = 0) -> tuple:
             'mode': mode,
             'gains': {'kp': kp, 'ki': ki, 'kd': kd},
             'reference_rate': rate,
+            'pitch_filter_tau': pitch_filter_tau,
             'ise': ise,
         }
     return setups, reports

@@ -48,7 +48,8 @@ HOLD_CODE = 4.0
 HOLD_THRESHOLD = 2.0
 
 
-#: Bandwidth (rad/s) of the hold arc's pitch law (see :func:`_hold_fin`).
+#: Bandwidth (rad/s) of the hold arc's pitch law (see :func:`_hold_fin`); a model's own
+#: (``AUVModel.hold_bandwidth``) may differ: replans enter the hold more gently.
 HOLD_BANDWIDTH = 2.0
 
 
@@ -203,19 +204,23 @@ _PAPER_RHS = CompiledDynamics(_paper_pointwise)
 _REMUS_RHS = CompiledDynamics(_remus_pointwise)
 
 
-def _paper_constants(params: dict, current, disturbance, fin_limit) -> np.ndarray:
+def _paper_constants(
+    params: dict, current, disturbance, fin_limit, hold_bandwidth=HOLD_BANDWIDTH
+) -> np.ndarray:
     return np.concatenate(
         [
             np.asarray(params['table'], dtype=float).ravel(),
             [float(params['thrust'])],
             np.asarray(current, dtype=float),
             np.asarray(disturbance, dtype=float),
-            [float(fin_limit), HOLD_BANDWIDTH],
+            [float(fin_limit), float(hold_bandwidth)],
         ]
     )
 
 
-def _remus_constants(p: dict, current, disturbance, fin_limit) -> np.ndarray:
+def _remus_constants(
+    p: dict, current, disturbance, fin_limit, hold_bandwidth=HOLD_BANDWIDTH
+) -> np.ndarray:
     m = p['W'] / 9.81
     zg, Iyy = p['zg'], p['Iyy']
     mass = np.array(
@@ -232,7 +237,7 @@ def _remus_constants(p: dict, current, disturbance, fin_limit) -> np.ndarray:
             [p[name] for name in _REMUS_FORCES],
             np.asarray(current, dtype=float),
             np.asarray(disturbance, dtype=float),
-            [float(fin_limit), HOLD_BANDWIDTH],
+            [float(fin_limit), float(hold_bandwidth)],
         ]
     )
 

@@ -27,6 +27,7 @@ from .dynamics import (
     _REMUS_RHS,
     ABSURD_SPEED,
     applied_fin,
+    HOLD_BANDWIDTH,
 )
 from ..solver.integrate import CompiledDynamics
 
@@ -141,7 +142,9 @@ class AUVModel:
     state [u, w, q, theta, x, z]; ``current`` the constant water current [north, down] (m/s)
     added to the kinematics (u, w and q are relative to the water); ``disturbance`` constant
     accelerations [u' m/s^2, w' m/s^2, q' rad/s^2] added to the dynamics (what a disturbance
-    observer estimates the model misses).  ``dynamics`` is batched ``f(X, fin)``.
+    observer estimates the model misses); ``hold_bandwidth`` (rad/s) the pitch law of its hold
+    arcs (:data:`~auv_bangbang.vehicle.dynamics.HOLD_BANDWIDTH` unless changed).  ``dynamics``
+    is batched ``f(X, fin)``.
     """
 
     name: str
@@ -151,6 +154,7 @@ class AUVModel:
     description: str = ''
     current: tuple = (0.0, 0.0)
     disturbance: tuple = (0.0, 0.0, 0.0)
+    hold_bandwidth: float = HOLD_BANDWIDTH
     dynamics: CompiledDynamics = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
@@ -170,12 +174,20 @@ class AUVModel:
         if len(disturbance) != 3 or not all(np.isfinite(disturbance)):
             raise ValueError(f"{self.name}: disturbance must be three finite numbers [u', w', q']")
         object.__setattr__(self, 'disturbance', disturbance)
+        if not (np.isfinite(self.hold_bandwidth) and 0.0 < self.hold_bandwidth <= 100.0):
+            raise ValueError(
+                f'{self.name}: hold_bandwidth must be in (0, 100] rad/s, got {self.hold_bandwidth}'
+            )
         if self.dynamics is None:
             if self.name.startswith('paper'):
-                constants = _paper_constants(self.params, current, disturbance, self.fin_limit)
+                constants = _paper_constants(
+                    self.params, current, disturbance, self.fin_limit, self.hold_bandwidth
+                )
                 dynamics = _PAPER_RHS.with_params(constants)
             else:
-                constants = _remus_constants(self.params, current, disturbance, self.fin_limit)
+                constants = _remus_constants(
+                    self.params, current, disturbance, self.fin_limit, self.hold_bandwidth
+                )
                 dynamics = _REMUS_RHS.with_params(constants)
             object.__setattr__(self, 'dynamics', dynamics)
 

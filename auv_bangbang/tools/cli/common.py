@@ -205,6 +205,11 @@ def _add_guidance(parser, many: bool) -> None:
         help='replans plan their last arc this far inside the fin limit (deg; the model '
         'default: remus100 3, paper 0)',
     )
+    research.add_argument(
+        '--replan-hold-bandwidth',
+        type=float,
+        help="the replans' hold-arc pitch law (rad/s; 0: the first plan's, 2)",
+    )
 
 
 def _guidance_options(args) -> dict:
@@ -223,6 +228,7 @@ def _guidance_options(args) -> dict:
         ),
         'pitch_relax_deg': args.pitch_relax_deg,
         'final_arc_margin_deg': args.final_arc_margin_deg,
+        'replan_hold_bandwidth': args.replan_hold_bandwidth,
     }
     options = {k: v for k, v in options.items() if v is not None}
     try:

@@ -35,6 +35,10 @@ def _cmd_demo(args) -> int:
     out = args.out or f'out/demo-{args.model}'
     planner = _demo_guidance(args)
     mode, tune, pid_parameters = _demo_controller(args)
+    sim_parameters = _demo_truth(args)
+    if args.free_running:
+        sim_parameters['lockstep'] = False
+        pid_parameters = {**pid_parameters, 'control_on_odometry': False}
     return run_demo(
         args.model,
         args.depth,
@@ -44,7 +48,7 @@ def _cmd_demo(args) -> int:
         tune=tune,
         seed=args.seed,
         print_fn=lambda line: print(line, flush=True),
-        sim_parameters=_demo_truth(args),
+        sim_parameters=sim_parameters,
         planner_parameters=planner,
         pid_parameters=pid_parameters,
         guidance=args.guidance,
@@ -53,8 +57,8 @@ def _cmd_demo(args) -> int:
 
 #: The demo's real-time factors: a replan takes 20-200 ms of wall time, which the vehicle
 #: flies on the plan it replaces; at 10x that is up to 2 s of mission time (the REMUS mission
-#: with its servo then arrived 5.6 % late, its fin travelling 187 deg; at 2x: 0.16 % and
-#: 37 deg), so a replanning guidance flies at 2x and the plan-once scheme at 10x.
+#: with its servo then arrived 8.4 % late, its fin travelling 202 deg; at 2x: 0.3 % and
+#: 31 deg), so a replanning guidance flies at 2x and the plan-once scheme at 10x.
 DEMO_RTF = {'replanning': 2.0, 'plan once': 10.0}
 
 
@@ -182,4 +186,10 @@ def add_parsers(sub) -> None:
     )
     demo.add_argument('--noise-seed', type=int, default=0, help='seed of the odometry noise')
     demo.add_argument('--latency', type=float, default=0.0, help='odometry latency (s, default 0)')
+    demo.add_argument(
+        '--free-running',
+        action='store_true',
+        help='sim_node runs on its own clock and pid_node commands on its timer (lockstep and '
+        'control_on_odometry off), as on a vehicle; best with --rtf 1',
+    )
     demo.set_defaults(func=_cmd_demo)

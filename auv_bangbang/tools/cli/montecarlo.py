@@ -113,6 +113,11 @@ def _campaign_table(result) -> str:
             f'{name} controller ({origin}; nominal t_f {t["nominal_t_f"]:.3f} s): {t["mode"]}, '
             f'kp {t["gains"]["kp"]:.2f} ki {t["gains"]["ki"]:.2f} kd {t["gains"]["kd"]:.2f}, '
             f'reference rate {"on" if t["reference_rate"] else "off"}'
+            + (
+                f', pitch filtered over {t["pitch_filter_tau"]:g} s'
+                if t.get('pitch_filter_tau')
+                else ''
+            )
         )
     lines += [
         '',

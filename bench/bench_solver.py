@@ -96,20 +96,20 @@ def casadi_rhs(name):
     return f
 
 
-def casadi_local(name, method='shooting', n_intervals=400):
+def casadi_local(name, method='shooting', n_intervals=400, x0=None):
     """
     One IPOPT solve of the free-time problem from a naive guess; (t_f, seconds) or None.
 
     ``shooting``: multiple shooting, one RK4 step per interval (400 intervals); ``collocation``:
     trapezoidal collocation (pass ``n_intervals``).  The guess: the state held at the start,
     u = 0, t_f = 5 s.  The time covers the solve (IPOPT and CasADi's evaluations), not building
-    the problem.
+    the problem.  ``x0``: another start (default the paper's).
     """
     try:
         import casadi as ca
     except ImportError:
         return None
-    problem = make_problem(name)
+    problem = make_problem(name, x0)
     f = casadi_rhs(name)
     n = problem.n_states
     opti = ca.Opti()

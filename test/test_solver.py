@@ -362,3 +362,63 @@ def test_same_seed_same_answer_and_start_override():
 def test_bad_input_raises_value_error_naming_it(call, words):
     with pytest.raises(ValueError, match=words):
         call()
+
+
+@pytest.mark.parametrize('seed', [3, 4])
+def test_f8_from_an_untested_start_reaches_the_global_optimum_past_a_collapse(seed):
+    # from 20 deg of angle of attack these seeds ended on a collapsed 2-switch schedule, a local
+    # optimum 0.55 % above the 5-switch one (its first arc 2 ms): pulses re-inserted into the
+    # collapse find it (bench/bench_reliability.py measures random starts)
+    problem = make_problem('f8', x0=[np.deg2rad(20.0), 0.0, 0.0])
+    before = solve_bangbang(problem, seed=seed, reinsert_pulses=False, rescreen=0)
+    assert before.success and before.t_f == pytest.approx(3.51878, abs=1e-5)
+    assert before.n_switches == 2
+    result = solve_bangbang(problem, seed=seed)
+    assert result.success and result.t_f == pytest.approx(3.49964, abs=1e-5)
+    assert result.n_switches == 5 and result.arcs[0] < 0.01
+
+
+def test_a_structure_whose_screens_all_stalled_is_screened_on_not_called_infeasible():
+    # F8 from 20 deg, seed 3: every screen of the 4-switch structure starting at +1 stopped on
+    # the stall cut, which reported it infeasible; run on without the cut, it reaches the target
+    problem = make_problem('f8', x0=[np.deg2rad(20.0), 0.0, 0.0])
+
+    def first(result):
+        return next(
+            s for s in result.structures if (s['n_switches'], s['first_control']) == (4, 1)
+        )
+
+    stalled = first(solve_bangbang(problem, seed=3, rescreen=0, reinsert_pulses=False))
+    screened_on = first(solve_bangbang(problem, seed=3, reinsert_pulses=False))
+    assert not stalled['feasible'] and screened_on['feasible']
+    with pytest.raises(ValueError, match='rescreen'):
+        SolverOptions(rescreen=-1)
+
+
+def test_pulse_candidates_put_one_pulse_of_the_other_level_into_each_bang_arc():
+    from auv_bangbang.solver.reinsert import pulse_candidates
+
+    problem = make_problem('vanderpol')
+    arcs, controls = np.array([1.0, 2.0]), np.array([-1.0, 1.0])
+    found = pulse_candidates(problem, arcs, controls, pulse=0.1, positions=2, max_arcs=4)
+    assert found
+    for trial_arcs, trial_controls in found:
+        assert trial_arcs.sum() == pytest.approx(3.0)  # the same duration, one pulse more
+        assert trial_arcs.size in (3, 4) and np.all(trial_arcs > 0)
+        assert np.all(trial_controls[1:] != trial_controls[:-1])  # levels alternate
+    # a pulse at an arc's start is a new first arc; at its end it only moves a switch: left out
+    assert any(c[0] == 1.0 and a[0] == pytest.approx(0.1) for a, c in found)
+    assert all(a.size > 2 for a, _ in found)
+    assert not pulse_candidates(problem, arcs, controls, pulse=0.1, positions=2, max_arcs=2)
+
+
+def test_a_reinserted_pulse_is_kept_only_as_the_verification_confirms_it():
+    # F8 from 25.9 deg, seed 0: the search collapsed to 2 switches at 4.32296 s; a re-inserted
+    # pulse reaches 3.76794 s, whose schedule the adaptive verification confirms once its last
+    # arcs are corrected on it (kept as refined, it missed the target by 6.6e-6)
+    problem = make_problem('f8', x0=[0.4518, 0.0, 0.0])
+    before = solve_bangbang(problem, seed=0, reinsert_pulses=False)
+    assert before.success and before.t_f == pytest.approx(4.32296, abs=1e-5)
+    result = solve_bangbang(problem, seed=0)
+    assert result.success and result.terminal_error <= problem.terminal_tolerance
+    assert result.t_f == pytest.approx(3.76794, abs=1e-5) and result.n_switches == 3

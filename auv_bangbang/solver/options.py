@@ -40,7 +40,10 @@ class SolverOptions:
     runs from up to ``n_screen`` distinct personal bests and the ``n_refine``
     best screened points get the accurate SLSQP; a screening SLSQP whose terminal error,
     still 1000 tolerances off, has not fallen by 10 % in ``screen_stall`` iterations stops
-    (a structure that cannot reach the target; 0: run to ``screen_iterations``).  The
+    (a structure that cannot reach the target; 0: run to ``screen_iterations``); where every
+    screen of a structure stopped so, the ``rescreen`` closest run on from where they stopped
+    under a stall cut three times as patient (a stalled screen is no proof that the structure
+    cannot reach the target; 0: none).  The
     swarm scores particles with ``swarm_penalty`` ("norm": exact penalty, default;
     "squared": Eq. 13) and ``swarm_penalty_weight``.  Structure search: start at
     ``initial_switches``, explore down to 0 and up to ``max_switches``, for the
@@ -63,6 +66,9 @@ class SolverOptions:
     of another's schedule also screens from that schedule wherever it is this structure's with
     zero arcs added (:func:`embed_schedule`): a better schedule just off it (a short pulse, a
     narrow basin the swarm's particles may miss) is then found without a long swarm.
+    ``reinsert_pulses``: where the winner collapsed to fewer arcs (a smaller structure's
+    schedule), pulses of the other level are put back into it and polished
+    (:func:`~.reinsert.reinsert_pulses`; problems without a ``shooting_segment``).
     """
 
     n_particles: int = 30
@@ -80,6 +86,7 @@ class SolverOptions:
     n_screen: int = 30
     screen_iterations: int = 40
     screen_stall: int = 5
+    rescreen: int = 2
     initial_switches: int = 4
     max_switches: int = 8
     first_signs: tuple = (1, -1)
@@ -93,6 +100,7 @@ class SolverOptions:
     threads: int = 1
     parallel_starts: bool = False
     screen_incumbent: bool = False
+    reinsert_pulses: bool = True
 
     def __post_init__(self):
         checks = [
@@ -113,6 +121,7 @@ class SolverOptions:
                 'n_refine, n_screen and screen_iterations must be >= 1',
             ),
             (self.screen_stall >= 0, 'screen_stall must be >= 0'),
+            (self.rescreen >= 0, 'rescreen must be >= 0'),
             (
                 0 <= self.initial_switches <= self.max_switches,
                 'initial_switches must be in [0, max_switches]',

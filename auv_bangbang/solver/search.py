@@ -4,7 +4,8 @@ IPSO-SQP time-optimal bang-bang solver with the paper's structure search.
 :func:`solve_bangbang` runs the paper's Steps 1-7 over the number of switches for both first
 control signs (in waves of structures that may run on several threads), each structure solved
 by :func:`~.structure.solve_structure`; it collapses zero-length arcs, polishes the collapsed
-answer with SLSQP and verifies it with an adaptive high-accuracy integrator.  Its settings
+answer with SLSQP, looks for pulses re-inserted into it (:func:`~.reinsert.reinsert_pulses`)
+and verifies it with an adaptive high-accuracy integrator.  Its settings
 and answer are :class:`~.options.SolverOptions` and :class:`~.options.BangBangResult`.
 """
 
@@ -20,6 +21,7 @@ from .batch import thread_pool
 from .integrate import DivergenceError
 from .ipso import as_generator
 from .options import BangBangResult, SolverOptions
+from .reinsert import reinsert_pulses
 from .sqp import refine_arcs
 from .structure import (
     _feasible,
@@ -215,6 +217,20 @@ def solve_bangbang(
         nfev += polished.nfev
         if _feasible(problem, polished) and polished.t_f <= winner['t_f'] + 1e-9:
             arcs = polished.x
+        if options.reinsert_pulses and problem.shooting_segment is None:
+            # the structure's search ended on a smaller structure's schedule: its own
+            # optimum may hold short pulses the swarm did not land on
+            arcs, controls, more = reinsert_pulses(
+                problem,
+                arcs,
+                controls,
+                max_switches=options.max_switches,
+                improve_tol=options.improve_tol,
+                collapse_tol=options.collapse_tol,
+                screen_iterations=options.screen_iterations,
+                screen_stall=options.screen_stall,
+            )
+            nfev += more
     shooting = None
     if problem.shooting_segment is not None and exact and options.shooting_polish != 'off':
         deadline = None if options.time_budget is None else started + options.time_budget

@@ -19,11 +19,17 @@ from .batch import propagate_batch
 from .ipso import as_generator, ipso_minimize
 from .options import SolverOptions
 from .screening import screen_arcs
+from .slsqp import _StallWatch
 from .sqp import penalty_fitness, refine_arcs
 from .trajectory import simulate_arcs, simulate_arcs_fixed
 
 
 __all__ = ['solve_structure', 'collapse_arcs', 'embed_schedule', 'verify_arcs']
+
+
+#: A structure whose screens all stalled runs its closest ones on under a stall cut this many
+#: times as patient (``SolverOptions.rescreen``).
+RESCREEN_STALL = 3
 
 
 def collapse_arcs(arcs, controls, tol: float):
@@ -247,23 +253,43 @@ def _structure_pass(problem, controls, options, rng, t_max, embedded=()):
         'stall_iterations': options.screen_stall,
         'stall_above': 1e3 * problem.terminal_tolerance,
     }
-    if exact:
-        screens = screen_arcs(problem, controls, screen_starts, problem.swarm_step, **screen)
-    else:
-        screens = [
+
+    def run_screens(points, settings):
+        if exact:
+            return screen_arcs(problem, controls, points, problem.swarm_step, **settings)
+        return [
             refine_arcs(
                 problem,
                 controls,
-                start,
+                point,
                 mode=options.sqp_mode,
                 penalty_weight=options.penalty_weight,
                 steps=(problem.swarm_step,),
-                **screen,
+                **settings,
             )
-            for start in screen_starts
+            for point in points
         ]
+
+    screens = run_screens(screen_starts, screen)
     nfev += sum(r.nfev for r in screens)
     screened = [r for r in screens if acceptable(r, 1e3 * problem.terminal_tolerance)]
+    if not screened and options.rescreen > 0 and options.screen_stall > 0 and t_max is None:
+        # a stalled screen is no proof of infeasibility: where every screen stopped short, the
+        # closest stalled ones run on from where they stopped, under a more patient stall cut
+        # (not under a cut, where a screen stalls on the cut as often as on the target)
+        stalled = sorted(
+            (
+                r
+                for r in screens
+                if r.message == _StallWatch.MESSAGE and np.isfinite(r.terminal_error)
+            ),
+            key=lambda r: r.terminal_error,
+        )[: options.rescreen]
+        if stalled:
+            patient = {**screen, 'stall_iterations': RESCREEN_STALL * options.screen_stall}
+            more = run_screens([r.x for r in stalled], patient)
+            nfev += sum(r.nfev for r in more)
+            screened = [r for r in more if acceptable(r, 1e3 * problem.terminal_tolerance)]
     screened.sort(key=score)
     best = None
     for candidate in _distinct_starts(

@@ -164,6 +164,11 @@ SURFACING_SEARCH = {
     # a structure under the cut of a neighbour's schedule also screens from that schedule with
     # zero arcs added: the narrow basins of a short pulse are found without a long swarm
     'screen_incumbent': True,
+    # no re-screening of structures whose screens all stalled: several of the surfacing
+    # structures cannot reach the surface at all, and running their screens on cost the nominal
+    # plans 16-21 % more integrations (paper 1905 -> 2299, remus100 2376 -> 2749) for the same
+    # plans
+    'rescreen': 0,
     # no multiple-shooting polish: it never improves the planner's one-switch REMUS plan and
     # its pulse search takes seconds
     'shooting_polish': 'off',

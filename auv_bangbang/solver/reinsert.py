@@ -14,6 +14,8 @@ improves; a candidate is kept only once the adaptive integrator of the verificat
 
 from __future__ import annotations
 
+from typing import Optional
+
 import numpy as np
 
 from .integrate import DivergenceError
@@ -67,7 +69,7 @@ def reinsert_pulses(
     screen_iterations: int = 40,
     screen_stall: int = 5,
     positions: int = 6,
-    pulse: float = None,
+    pulse: Optional[float] = None,
     n_refine: int = 2,
     rounds: int = 3,
 ) -> tuple:
@@ -88,11 +90,8 @@ def reinsert_pulses(
     nfev = 0
     for _ in range(rounds):
         candidates = pulse_candidates(problem, arcs, controls, width, positions, max_switches + 1)
-        groups: dict = {}
-        for (
-            trial_arcs,
-            trial_controls,
-        ) in candidates:  # screened in lockstep, one structure a batch
+        groups: dict = {}  # screened in lockstep, one structure a batch
+        for trial_arcs, trial_controls in candidates:
             groups.setdefault(trial_controls.tobytes(), (trial_controls, []))[1].append(trial_arcs)
         screened = []
         for trial_controls, starts in groups.values():

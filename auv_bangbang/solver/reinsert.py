@@ -18,11 +18,9 @@ from typing import Optional
 
 import numpy as np
 
-from .integrate import DivergenceError
 from .screening import screen_arcs
-from .shooting import correct_final_arcs
 from .sqp import refine_arcs
-from .structure import _feasible, collapse_arcs, verify_arcs
+from .structure import _feasible, collapse_arcs, confirm_schedule
 
 
 __all__ = ['reinsert_pulses', 'pulse_candidates']
@@ -123,18 +121,12 @@ def reinsert_pulses(
                 continue
             # a short pulse is where the RK4 of the refinement and the adaptive verification
             # differ most: the last arcs are moved onto the verification's target first
-            kept_arcs, kept_controls = collapse_arcs(refined.x, trial_controls, collapse_tol)
-            fixed = correct_final_arcs(problem, kept_controls, kept_arcs)
+            fixed, kept_controls, _ = confirm_schedule(
+                problem, refined.x, trial_controls, collapse_tol, t_best - improve_tol
+            )
             nfev += 1
-            if fixed is None or not float(np.sum(fixed)) < t_best - improve_tol:
-                continue
-            try:
-                _, err, path_ok = verify_arcs(problem, fixed, kept_controls)
-            except DivergenceError:
-                continue
-            if err <= problem.terminal_tolerance and path_ok:
-                if better is None or float(np.sum(fixed)) < better[0]:
-                    better = (float(np.sum(fixed)), fixed, kept_controls)
+            if fixed is not None and (better is None or float(np.sum(fixed)) < better[0]):
+                better = (float(np.sum(fixed)), fixed, kept_controls)
         if better is None:
             break
         t_best, arcs, controls = better

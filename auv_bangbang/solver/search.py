@@ -27,6 +27,7 @@ from .structure import (
     _feasible,
     _first_control,
     collapse_arcs,
+    confirm_schedule,
     solve_structure,
     verify_arcs,
 )
@@ -297,7 +298,7 @@ def _shooting_polish(problem, arcs, controls, options, deadline=None):
     corrected on the verification integrator, passes the same check (terminal error and path
     bounds).
     """
-    from .shooting import correct_final_arcs, insert_pulse, refine_multiple_shooting
+    from .shooting import insert_pulse, refine_multiple_shooting
 
     t_before = float(np.sum(arcs))
     report = {'t_f_before': t_before, 'used': False, 'pulse': False, 'message': '', 'nfev': 0}
@@ -319,19 +320,14 @@ def _shooting_polish(problem, arcs, controls, options, deadline=None):
     for shot, trial, pulse in sorted(candidates, key=lambda c: c[0].t_f):
         if not (shot.success and shot.t_f < t_before - options.improve_tol):
             break
-        polished, polished_controls = collapse_arcs(shot.x, trial, options.collapse_tol)
-        fixed = correct_final_arcs(problem, polished_controls, polished)
-        if fixed is None or not np.sum(fixed) < t_before - options.improve_tol:
-            report['message'] = 'the polished schedule did not reach the target from the start'
-            continue
-        try:
-            _, err, path_ok = verify_arcs(problem, fixed, polished_controls)
-        except DivergenceError:
-            continue
-        if err <= problem.terminal_tolerance and path_ok:
+        fixed, polished_controls, why = confirm_schedule(
+            problem, shot.x, trial, options.collapse_tol, t_before - options.improve_tol
+        )
+        if fixed is not None:
             report.update(used=True, pulse=pulse)
             return fixed, polished_controls, report
-        report['message'] = 'the polished schedule did not pass the verification check'
+        if 'diverged' not in why:
+            report['message'] = why
     return arcs, controls, report
 
 

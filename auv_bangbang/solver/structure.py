@@ -24,7 +24,7 @@ from .sqp import penalty_fitness, refine_arcs
 from .trajectory import simulate_arcs, simulate_arcs_fixed
 
 
-__all__ = ['solve_structure', 'collapse_arcs', 'embed_schedule', 'verify_arcs']
+__all__ = ['solve_structure', 'collapse_arcs', 'embed_schedule', 'verify_arcs', 'confirm_schedule']
 
 
 #: A structure whose screens all stalled runs its closest ones on under a stall cut this many
@@ -381,3 +381,27 @@ def verify_arcs(problem, arcs, controls, step=None):
         )  # the end state itself may miss by the tolerance
         path_ok = bool(np.all(states >= lo - slack) and np.all(states <= hi + slack))
     return traj, err, path_ok
+
+
+def confirm_schedule(problem, arcs, controls, collapse_tol: float, faster_than: float):
+    """
+    Return the schedule as the verification confirms it, or ``(None, None, why)``.
+
+    The schedule is collapsed (``collapse_tol``), its last arcs moved onto the verification
+    trajectory's target (:func:`~.shooting.correct_final_arcs`), and kept only if it is still
+    faster than ``faster_than`` (s) and passes :func:`verify_arcs`.
+    """
+    from .integrate import DivergenceError
+    from .shooting import correct_final_arcs
+
+    kept, kept_controls = collapse_arcs(arcs, controls, collapse_tol)
+    fixed = correct_final_arcs(problem, kept_controls, kept)
+    if fixed is None or not np.sum(fixed) < faster_than:
+        return None, None, 'the polished schedule did not reach the target from the start'
+    try:
+        _, err, path_ok = verify_arcs(problem, fixed, kept_controls)
+    except DivergenceError:
+        return None, None, 'the polished schedule diverged'
+    if err <= problem.terminal_tolerance and path_ok:
+        return fixed, kept_controls, ''
+    return None, None, 'the polished schedule did not pass the verification check'

@@ -24,6 +24,9 @@
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>domain_coordinator</exec_depend>  <!-- the demo's private ROS_DOMAIN_ID -->
   <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>auv_bangbang_interfaces</exec_depend>  <!-- the Surface action (in this repository) -->
+  <exec_depend>action_msgs</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <!-- numba (compiles the integrators; the PID tuner and the simulator need it) has no rosdep key for
        Ubuntu 24.04: install it with apt (python3-numba) or pip, see README.md -->
 

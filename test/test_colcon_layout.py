@@ -16,6 +16,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from nav_msgs.srv import GetPlan
 import pytest
+from rclpy.action import get_action_names_and_types
 
 
 SOURCE = Path(__file__).resolve().parent.parent
@@ -46,12 +47,21 @@ def install_tree(tmp_path_factory):
         shutil.copytree(
             SOURCE, ws / 'src' / 'auv_bangbang', ignore=shutil.ignore_patterns('.venv', 'out')
         )
+    # the README's line: the interface package is in a subfolder, where colcon does not look
+    source = 'src/auv_bangbang'
+    venv = Path(sys.executable).parent.parent
     result = subprocess.run(
-        [colcon, 'build', '--packages-select', 'auv_bangbang'],
+        [colcon, 'build', '--base-paths', source, f'{source}/auv_bangbang_interfaces'],
         cwd=ws,
         capture_output=True,
         text=True,
         timeout=600,
+        env=dict(  # (on a Jazzy install: source /opt/ros/jazzy/setup.bash)
+            os.environ,
+            VIRTUAL_ENV=str(venv),
+            PATH=os.pathsep.join([str(venv / 'bin'), os.environ.get('PATH', '')]),
+            AMENT_PREFIX_PATH=str(venv),
+        ),
     )
     assert result.returncode == 0, result.stdout + result.stderr
     return ws / 'install'
@@ -72,15 +82,26 @@ def test_install_tree_has_the_ros2_run_layout(install_tree):
     assert (site / 'auv_bangbang' / 'ros' / 'planner_node.py').is_file() and (
         site / 'sim_node' / 'sim_node.py'
     ).is_file()
+    interfaces = install_tree / 'auv_bangbang_interfaces'
+    assert (
+        interfaces / 'share' / 'auv_bangbang_interfaces' / 'action' / 'Surface.action'
+    ).is_file()
+    assert next((interfaces / 'lib').glob('python3*/site-packages/auv_bangbang_interfaces/action'))
 
 
 def test_installed_executables_start_and_serve(install_tree, domain, probe, tmp_path):
     prefix = install_tree / 'auv_bangbang'
-    site = str(next((prefix / 'lib').glob('python3*/site-packages')))
-    env = dict(
+    interfaces = install_tree / 'auv_bangbang_interfaces'
+    sites = [str(next((p / 'lib').glob('python3*/site-packages'))) for p in (interfaces, prefix)]
+    env = dict(  # what sourcing install/setup.bash sets
         os.environ,
-        PYTHONPATH=os.pathsep.join([site, os.environ.get('PYTHONPATH', '')]),
-        AMENT_PREFIX_PATH=os.pathsep.join([str(prefix), os.environ.get('AMENT_PREFIX_PATH', '')]),
+        PYTHONPATH=os.pathsep.join([*sites, os.environ.get('PYTHONPATH', '')]),
+        LD_LIBRARY_PATH=os.pathsep.join(
+            [str(interfaces / 'lib'), os.environ.get('LD_LIBRARY_PATH', '')]
+        ),
+        AMENT_PREFIX_PATH=os.pathsep.join(
+            [str(prefix), str(interfaces), os.environ.get('AMENT_PREFIX_PATH', '')]
+        ),
     )
     config = prefix / 'share' / 'auv_bangbang' / 'config' / 'auv_bangbang.yaml'
     odom = probe.subscribe('/auv/odom', Odometry)
@@ -102,6 +123,14 @@ def test_installed_executables_start_and_serve(install_tree, domain, probe, tmp_
         assert probe.spin_until(
             lambda: any('pid_node' in s.name for m in diagnostics for s in m.status), 30.0
         ), nodes[2].log()
+        # the Surface action, its types from the install tree's interface package
+        assert probe.spin_until(
+            lambda: (
+                ('/auv/surface', ['auv_bangbang_interfaces/action/Surface'])
+                in get_action_names_and_types(probe.node)
+            ),
+            30.0,
+        ), nodes[1].log()
         assert all(node.running for node in nodes)
     finally:
         for node in nodes:

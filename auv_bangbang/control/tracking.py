@@ -105,6 +105,10 @@ class PitchTracker:
         self.plan = (float(stamp), times, pitch, np.gradient(pitch, times))
         return replacing
 
+    def withdraw(self) -> None:
+        """Drop the plan (path and schedule): the fin goes idle from the next command."""
+        self.plan = self.schedule = self.complete = None
+
     def set_schedule(self, stamp: float, starts, fins) -> None:
         """Take the fin schedule of a plan: arc start times (s from ``stamp``) and fins (rad)."""
         starts = np.asarray(starts, dtype=float)

@@ -10,6 +10,7 @@ time (``set_parameters`` returns it).
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
 import math
 from typing import Any, Callable, Optional, Sequence
 
@@ -193,6 +194,55 @@ class ParameterSet:
         if changed and self.on_change is not None:
             self.on_change(changed)
         return SetParametersResult(successful=True)
+
+
+#: the managed nodes' start-up: configure and activate without a lifecycle manager
+AUTOSTART = Param(
+    'autostart',
+    True,
+    'Configure and activate at start-up (ros2 run, the launch file); false: start unconfigured '
+    'and wait for the lifecycle_msgs transitions of a lifecycle manager.',
+    read_only=True,
+)
+
+
+def transition(method):
+    """
+    Wrap a lifecycle transition callback: an exception is logged and fails the transition.
+
+    (rclpy turns an exception in a transition into an error without a word.)
+    """
+    from rclpy.lifecycle import TransitionCallbackReturn
+
+    @functools.wraps(method)
+    def logged(node, state):
+        try:
+            return method(node, state)
+        except Exception as exc:  # noqa: BLE001 - reported, the node stays where it was
+            node.get_logger().error(f'{method.__name__} failed: {exc}')
+            return TransitionCallbackReturn.FAILURE
+
+    return logged
+
+
+def autostart(node) -> None:
+    """
+    Configure and activate the lifecycle ``node`` if its ``autostart`` parameter says so.
+
+    A transition that fails raises ValueError with the node's name: started by hand, a node
+    that cannot configure itself exits with the reason (its log has the details).
+    """
+    from rclpy.lifecycle import TransitionCallbackReturn
+
+    if not node.params['autostart']:
+        node.get_logger().info('unconfigured: waiting for a lifecycle manager (autostart false)')
+        return
+    for name, trigger in (
+        ('configure', node.trigger_configure),
+        ('activate', node.trigger_activate),
+    ):
+        if trigger() != TransitionCallbackReturn.SUCCESS:
+            raise ValueError(f'{node.get_name()}: the {name} transition failed at start-up')
 
 
 def diagnostic_array(

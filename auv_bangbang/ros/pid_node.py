@@ -10,6 +10,12 @@
   (simulated time with ``use_sim_time:=true``);
 * publishes its state on ``/diagnostics`` once a second (wall clock), on every change and
   whenever it takes a path or a fin schedule (``plan_stamp``, ``schedule_stamp``: s).
+* a managed (lifecycle) node: configure builds the controller and subscribes, activate starts
+  commanding the fin, deactivate commands the idle fin once and stops, cleanup undoes configure;
+  the standard ``lifecycle_msgs`` services (``pid_node/change_state``, ``get_state``, ...) drive
+  it.  With ``autostart`` (the default) it configures and activates itself at start-up.
+* an empty path (no poses) on ``auv/plan/path`` withdraws the plan (planner_node's cancel): the
+  idle fin is commanded at once.
 
 Modes (parameter ``mode``): ``pid`` (the paper), ``feedforward`` (the schedule alone),
 ``feedforward_pid`` (schedule plus PID).  The fin is ``idle_fin_deg`` (0) before any plan, after
@@ -27,11 +33,21 @@ import threading
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
-from .common import diagnostic_array, OK, Param, ParameterSet, run_node, WARN
+from .common import (
+    AUTOSTART,
+    autostart,
+    diagnostic_array,
+    OK,
+    Param,
+    ParameterSet,
+    run_node,
+    transition,
+    WARN,
+)
 from .convert import LATCHED, path_profile, pitch_of, pose_is_finite, schedule_of, seconds
 from ..control.pid import MODES
 from ..control.tracking import PitchTracker, TrackerSettings
@@ -145,6 +161,7 @@ PID_PARAMS = (
         -10.0,
         10.0,
     ),
+    AUTOSTART,
 )
 #: The parameters that configure the tracker (the rest configure the node).
 TRACKER_FIELDS = (
@@ -164,31 +181,76 @@ TRACKER_FIELDS = (
 )
 
 
-class PidNode(Node):
+class PidNode(LifecycleNode):
     """Host a :class:`~auv_bangbang.control.tracking.PitchTracker`: plans, odometry in, fin out."""
 
     def __init__(self):
         super().__init__('pid_node')
         self.params = ParameterSet(self, PID_PARAMS, check=self._check, on_change=self._on_change)
         self.lock = threading.Lock()
-        self.tracker = PitchTracker(self._settings(self.params.values))
-        self.fin_pub = self.create_publisher(Float64, 'auv/fin_cmd', 10)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(Path, 'auv/plan/path', self._on_path, LATCHED)
-        self.create_subscription(
-            JointTrajectory, 'auv/plan/fin_schedule', self._on_schedule, LATCHED
-        )
-        self.create_subscription(Odometry, 'auv/odom', self._on_odom, 10)
+        self.tracker = None  # built by configure
+        self.active = False
         self.timer = None
-        self._start_timer()
+        self.entities = []  # what configure made and cleanup destroys
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_timer(
             1.0, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
+        autostart(self)
+
+    # ---- lifecycle ------------------------------------------------------------------------
+    @transition
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.tracker = PitchTracker(self._settings(self.params.values))
+        self.fin_pub = self.create_lifecycle_publisher(Float64, 'auv/fin_cmd', 10)
+        self.entities = [
+            self.create_subscription(Path, 'auv/plan/path', self._on_path, LATCHED),
+            self.create_subscription(
+                JointTrajectory, 'auv/plan/fin_schedule', self._on_schedule, LATCHED
+            ),
+            self.create_subscription(Odometry, 'auv/odom', self._on_odom, 10),
+        ]
+        self._start_timer()
         p = self.params.values
         self.get_logger().info(
-            f'mode {p["mode"]}, gains kp {p["kp"]:g} ki {p["ki"]:g} kd {p["kd"]:g}, '
+            f'configured: mode {p["mode"]}, gains kp {p["kp"]:g} ki {p["ki"]:g} kd {p["kd"]:g}, '
             f'{p["control_rate"]:g} Hz'
         )
+        return TransitionCallbackReturn.SUCCESS
+
+    @transition
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = True
+        self.get_logger().info('active: commanding the fin')
+        return super().on_activate(state)
+
+    @transition
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        with self.lock:
+            self.active = False
+            self.fin_pub.publish(Float64(data=self.tracker.idle_fin))  # the last command: idle
+        self.get_logger().info('inactive: idle fin commanded, no more commands')
+        return super().on_deactivate(state)
+
+    @transition
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        for subscription in self.entities:
+            self.destroy_subscription(subscription)
+        self.entities = []
+        if self.timer is not None:
+            self.destroy_timer(self.timer)
+            self.timer = None
+        self.destroy_lifecycle_publisher(self.fin_pub)
+        self.tracker = None
+        return TransitionCallbackReturn.SUCCESS
+
+    @transition
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        if self.active:
+            self.on_deactivate(state)
+        if self.tracker is not None:
+            self.on_cleanup(state)
+        return TransitionCallbackReturn.SUCCESS
 
     # ---- parameters -----------------------------------------------------------------------
     @staticmethod
@@ -200,6 +262,8 @@ class PidNode(Node):
         cls._settings(values)
 
     def _on_change(self, names):
+        if self.tracker is None:
+            return  # configure reads them
         with self.lock:
             self.tracker.configure(self._settings(self.params.values))
         if 'control_rate' in names:
@@ -216,6 +280,13 @@ class PidNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_path(self, msg: Path):
+        if not msg.poses:
+            with self.lock:
+                self.tracker.withdraw()
+            self.get_logger().info('plan withdrawn: idle fin')
+            if self.active:
+                self._control(self._now())  # the idle fin now, not at the next tick
+            return
         if len(msg.poses) < 2 or not all(pose_is_finite(p.pose) for p in msg.poses):
             self.get_logger().warn('ignoring a plan with fewer than two poses or non-finite poses')
             return
@@ -276,6 +347,8 @@ class PidNode(Node):
         self._control(now)
 
     def _control(self, now: float):
+        if not self.active:
+            return
         with self.lock:
             before = self.tracker.state
             fin = self.tracker.control(now)
@@ -291,6 +364,18 @@ class PidNode(Node):
     def _publish_diagnostics(self):
         p = self.params.values
         tracker = self.tracker
+        if tracker is None or not self.active:
+            lifecycle = 'inactive' if tracker is not None else 'unconfigured'
+            self.diag_pub.publish(
+                diagnostic_array(
+                    self.get_clock().now().to_msg(),
+                    'auv_bangbang: pid_node',
+                    OK,
+                    lifecycle,
+                    {'state': lifecycle, 'mode': p['mode']},
+                )
+            )
+            return
         level = WARN if tracker.state.startswith('failsafe') else OK
         values = {
             'state': tracker.state,

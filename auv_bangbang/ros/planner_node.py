@@ -29,6 +29,14 @@
   (or with ``observer_fin_source: fin_cmd`` the latest ``auv/fin_cmd``).  docs/nodes.md has the
   whole contract.
 
+* action ``auv/surface`` (``auv_bangbang_interfaces/action/Surface``): plan from the live state
+  and fly the mission with feedback, a result and cancel (:mod:`auv_bangbang.ros.surface_server`).
+* a managed (lifecycle) node: configure loads the model, starts the solver worker and warms its
+  kernels, subscribes and opens the service; activate publishes and serves (an inactive node
+  answers requests and goals with the reason); deactivate aborts the mission in flight and
+  stops the replans; cleanup undoes configure.  ``autostart`` (default true) configures and
+  activates at start-up.
+
 The solve runs in a worker process (:mod:`auv_bangbang.guidance.planning`), so it does not compete
 for the interpreter lock; the structure search runs on ``solver_threads`` threads there. The node
 spins a single-threaded executor; requests and replans are coroutines that await the worker, so
@@ -42,7 +50,6 @@ request that arrives during a solve waits and is answered after it. A solve that
 from __future__ import annotations
 
 import math
-import os
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -52,13 +59,22 @@ import numpy as np
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
-from rclpy.task import Future
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
-from .common import diagnostic_array, ERROR, OK, ParameterSet, run_node, WARN
+from .awaiting import AwaitsWorker
+from .common import (
+    autostart,
+    diagnostic_array,
+    ERROR,
+    OK,
+    ParameterSet,
+    run_node,
+    transition,
+    WARN,
+)
 from .convert import (
     LATCHED,
     odometry_state,
@@ -70,10 +86,13 @@ from .convert import (
 )
 from .model_params import model_from_parameters
 from .node_main import stop_requested
+from .plan_request import checked_request, PlanRequestError, surfacing_request
 from .planner_params import check_planner, guidance_from_parameters, PLANNER_PARAMS
-from ..guidance.guidance import Guidance, Replan, StateFeedback
-from ..guidance.planning import PLANNER_SEARCH, PlanWorker, SurfacingRequest
-from ..vehicle.surfacing import control_label, max_pitch_for, surfacing_problem
+from .surface_server import SurfaceServer
+from ..guidance.guidance import Guidance, Replan
+from ..guidance.planning import PlanWorker
+from ..guidance.presets import guidance_settings
+from ..vehicle.surfacing import control_label
 from ..vehicle.truth import SensorModel
 
 
@@ -92,12 +111,8 @@ PLAN_STATUS = 'auv_bangbang: planner_node'
 REPLAN_STATUS = 'auv_bangbang: planner_node receding horizon'
 
 
-class PlanRequestError(ValueError):
-    """A request that cannot be planned; the message is the reason."""
-
-
-class PlannerNode(Node):
-    """Plans on request; publishes the latched plan and diagnostics."""
+class PlannerNode(AwaitsWorker, LifecycleNode):
+    """Plans on request; publishes the latched plan and diagnostics; flies Surface goals."""
 
     def __init__(self):
         super().__init__('planner_node')
@@ -109,53 +124,116 @@ class PlannerNode(Node):
         self.odom = None
         self.last_plan_stamp = -math.inf  # of the latest plan published
         self.requests = 0
-        # the plan in force (a plan from the live state), what replans refine, and the estimator
-        noise = SensorModel(noise=tuple(self.params['filter_odom_noise'])).state_noise()
-        self.guidance = Guidance.for_model(
-            guidance_from_parameters(self.params.values), self.model, noise
-        )
+        self.active = False
+        self.guidance = None  # the plan in force and its replans (configure)
+        self.worker = None
+        self.entities = []  # what configure made and cleanup destroys
+        self.last_replan = ''  # the latest replan's outcome, for the Surface feedback
         self.fin = None  # the latest fin command (observer_fin_source fin_cmd)
-        io_group = MutuallyExclusiveCallbackGroup()
+        self.io_group = MutuallyExclusiveCallbackGroup()
         # requests and replans: one at a time (the group stays busy while a solve is awaited)
-        plan_group = MutuallyExclusiveCallbackGroup()
-        self.io_group = io_group
-        self.path_pub = self.create_publisher(Path, 'auv/plan/path', LATCHED)
-        self.schedule_pub = self.create_publisher(
+        self.plan_group = MutuallyExclusiveCallbackGroup()
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.surface = SurfaceServer(self)  # (it answers goals in every state)
+        autostart(self)
+
+    # ---- lifecycle --------------------------------------------------------------------------
+    @transition
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.guidance = self.configured_guidance()
+        io_group, plan_group = self.io_group, self.plan_group
+        self.path_pub = self.create_lifecycle_publisher(Path, 'auv/plan/path', LATCHED)
+        self.schedule_pub = self.create_lifecycle_publisher(
             JointTrajectory, 'auv/plan/fin_schedule', LATCHED
         )
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(Odometry, 'auv/odom', self._on_odom, 10, callback_group=io_group)
-        if not isinstance(self.guidance.estimator, StateFeedback):  # it needs the fin
-            if self.params['observer_fin_source'] == 'joint_states':
-                self.create_subscription(
-                    JointState, 'auv/joint_states', self._on_joints, 10, callback_group=io_group
-                )
-            else:
-                self.create_subscription(
-                    Float64, 'auv/fin_cmd', self._on_fin, 10, callback_group=io_group
-                )
-        self.create_service(
-            GetPlan,
-            'auv/plan_surfacing',
-            self._on_request,
-            callback_group=plan_group,
-        )
-        # replans are due on mission time (odometry stamps): the odometry callback wakes the
-        # replan callback, which runs with the requests (one solve at a time); a slow wall-clock
-        # check backs the wake up (a replan is never more than 0.5 s late), cheaply: a fast timer
-        # would starve the odometry callbacks
+        self.entities = [
+            self.create_subscription(
+                Odometry, 'auv/odom', self._on_odom, 10, callback_group=io_group
+            ),
+            # the estimator's fin (a Surface goal may fly another guidance than the node's)
+            self.create_subscription(
+                JointState, 'auv/joint_states', self._on_joints, 10, callback_group=io_group
+            )
+            if self.params['observer_fin_source'] == 'joint_states'
+            else self.create_subscription(
+                Float64, 'auv/fin_cmd', self._on_fin, 10, callback_group=io_group
+            ),
+            self.create_service(
+                GetPlan, 'auv/plan_surfacing', self._on_request, callback_group=plan_group
+            ),
+            # replans are due on mission time (odometry stamps): the odometry callback wakes
+            # the replan callback, which runs with the requests (one solve at a time); a slow
+            # wall-clock check backs the wake up (a replan is never more than 0.5 s late),
+            # cheaply: a fast timer would starve the odometry callbacks
+            self.create_timer(
+                0.5,
+                self._on_replan_due,
+                plan_group,
+                clock=Clock(clock_type=ClockType.STEADY_TIME),
+            ),
+        ]
         self.replan_wake = self.create_guard_condition(self._on_replan_due, plan_group)
-        self.create_timer(
-            0.5, self._on_replan_due, plan_group, clock=Clock(clock_type=ClockType.STEADY_TIME)
-        )
-        self._warm_up()  # last: a constructor stopped before it leaves no worker behind
+        self._warm_up()  # last: a configure stopped before it leaves no worker behind
         self.get_logger().info(
             f'planning for model {self.model.name} ({self.model.description}); '
-            'service auv/plan_surfacing ready'
+            'service auv/plan_surfacing and action auv/surface configured'
         )
+        return TransitionCallbackReturn.SUCCESS
+
+    @transition
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = True
+        self.get_logger().info('active: serving plans and Surface goals')
+        return super().on_activate(state)
+
+    @transition
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.surface.abort('planner_node was deactivated')  # withdraws its plan (still active)
+        self.active = False
+        self.guidance.drop()  # no replans
+        self.get_logger().info('inactive: no replans; requests and goals answered with a reason')
+        return super().on_deactivate(state)
+
+    @transition
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._destroy_configured()
+        return TransitionCallbackReturn.SUCCESS
+
+    @transition
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        if self.active:
+            self.on_deactivate(state)
+        if self.worker is not None:
+            self._destroy_configured()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _destroy_configured(self) -> None:
+        for entity in self.entities:
+            destroy = {
+                'Subscription': self.destroy_subscription,
+                'Service': self.destroy_service,
+                'Timer': self.destroy_timer,
+            }[type(entity).__name__]
+            destroy(entity)
+        self.entities = []
+        self.destroy_guard_condition(self.replan_wake)
+        self.destroy_lifecycle_publisher(self.path_pub)
+        self.destroy_lifecycle_publisher(self.schedule_pub)
+        self.worker.shutdown()
+        self.worker = None
+        self.guidance = None
+
+    def configured_guidance(self, preset: str = '') -> Guidance:
+        """Return a fresh guidance: the parameters' (``preset`` empty), or a preset's own."""
+        noise = SensorModel(noise=tuple(self.params['filter_odom_noise'])).state_noise()
+        if preset:
+            settings = guidance_settings(preset)
+        else:
+            settings = guidance_from_parameters(self.params.values)
+        return Guidance.for_model(settings, self.model, noise)
 
     def _on_change(self, names: set) -> None:
-        if names & _LIVE_GUIDANCE:
+        if names & _LIVE_GUIDANCE and self.guidance is not None and not self.surface.flying:
             self.guidance.configure(guidance_from_parameters(self.params.values))
 
     def _warm_up(self):
@@ -164,7 +242,10 @@ class PlannerNode(Node):
         started = time.perf_counter()
         try:
             warming = self.worker.warm_up(
-                self._request(
+                surfacing_request(
+                    self.params.values,
+                    self.model,
+                    self.constants,
                     self.model.start,
                     self.params['target_pitch_deg'],
                     self.params['target_depth'],
@@ -187,7 +268,8 @@ class PlannerNode(Node):
         warming.add_done_callback(report)
 
     def destroy_node(self):
-        self.worker.shutdown()
+        if self.worker is not None:
+            self.worker.shutdown()
         return super().destroy_node()
 
     def _on_odom(self, msg: Odometry):
@@ -197,7 +279,8 @@ class PlannerNode(Node):
             self.guidance.measured(stamp, state)
         elif self.fin is not None:
             self.guidance.add(stamp, state, self.fin)
-        if self.guidance.due(stamp, state):
+        self.surface.measured(msg, stamp, state)
+        if self.active and self.guidance.due(stamp, state):
             self.replan_wake.trigger()
 
     def _on_joints(self, msg: JointState):
@@ -211,42 +294,8 @@ class PlannerNode(Node):
         if math.isfinite(msg.data):
             self.fin = float(np.clip(msg.data, -self.model.fin_limit, self.model.fin_limit))
 
-    def _request(self, x0, pitch_deg, depth, tolerance) -> SurfacingRequest:
-        p = self.params.values
-        options = {
-            **PLANNER_SEARCH,  # what no parameter sets (shooting_polish, parallel_starts)
-            'n_particles': p['n_particles'],
-            'c1': p['c1'],
-            'c2': p['c2'],
-            'max_iterations': p['max_iterations'],
-            'stall_tol': p['stall_tol'],
-            'stall_iterations': p['stall_iterations'],
-            'initial_switches': p['initial_switches'],
-            'max_switches': p['max_switches'],
-            'n_screen': p['n_screen'],
-            'n_cuts': p['n_cuts'],
-            'time_budget': p['time_budget'],
-            'first_signs': tuple(int(v) for v in p['first_signs']),
-            'threads': min(p['solver_threads'], os.cpu_count() or 1),
-        }
-        return SurfacingRequest(
-            model=self.model.name,
-            constants=self.constants,
-            fin_limit=self.model.fin_limit - math.radians(p['plan_fin_margin_deg']),
-            start=tuple(float(v) for v in x0),
-            pitch_deg=float(pitch_deg),
-            target_depth=float(depth),
-            arc_lower=max(p['arc_lower'], 1e-9),
-            arc_upper=p['arc_upper'] or None,
-            tolerance=tolerance,
-            options=options,
-            seed=p['seed'],
-            spacing=p['path_spacing'],
-            max_pitch_deg=max_pitch_for(self.model.name, p['max_pitch_deg']),
-        )
-
     # ---- request -> problem ---------------------------------------------------------------
-    async def _start(self, request):
+    async def start_of(self, request):
         """(start state, plan start time s, description)."""
         start = request.start
         if not start.header.frame_id:
@@ -254,7 +303,7 @@ class PlannerNode(Node):
             started = time.monotonic()
             deadline = started + wait
             while self.odom is None and time.monotonic() < deadline:
-                await self._sleep(min(0.05, deadline - time.monotonic()))  # odometry meanwhile
+                await self.sleep(min(0.05, deadline - time.monotonic()))  # odometry meanwhile
             # plans stamps strictly increase: an odometry newer than the last plan's, if one
             # comes within a second (a paused clock repeats its stamp)
             deadline = min(deadline, started + 1.0)
@@ -263,7 +312,7 @@ class PlannerNode(Node):
                 and seconds(self.odom.header.stamp) <= self.last_plan_stamp
                 and time.monotonic() < deadline
             ):
-                await self._sleep(min(0.02, deadline - time.monotonic()))
+                await self.sleep(min(0.02, deadline - time.monotonic()))
             if self.odom is None:
                 raise PlanRequestError(
                     f'no odometry received on auv/odom within odom_wait = {wait:g} s: give a '
@@ -286,38 +335,11 @@ class PlannerNode(Node):
         x0[4], x0[5] = start.pose.position.x, start.pose.position.z
         return x0, seconds(self.get_clock().now().to_msg()), 'given pose'
 
-    def _job(self, request, x0) -> SurfacingRequest:
-        goal = request.goal
-        if goal.header.frame_id:
-            if not pose_is_finite(goal.pose):
-                raise PlanRequestError('goal pose has non-finite numbers')
-            depth, pitch_deg = goal.pose.position.z, math.degrees(pitch_of(goal.pose.orientation))
-        else:
-            depth, pitch_deg = self.params['target_depth'], self.params['target_pitch_deg']
-        tol = float(request.tolerance)
-        if not math.isfinite(tol) or tol < 0:
-            raise PlanRequestError(f'tolerance must be finite and >= 0, got {tol}')
-        if x0[5] <= 0:
-            raise PlanRequestError(f'the start is at or above the surface (depth {x0[5]:.3f} m)')
-        if abs(x0[3]) >= math.radians(60):
-            raise PlanRequestError(
-                f'start pitch {math.degrees(x0[3]):.1f} deg is outside +-60 deg'
-            )
-        request = self._request(x0, pitch_deg, depth, tol or None)
-        try:  # the same checks the worker makes, answered at once
-            surfacing_problem(
-                self.model,
-                start=x0,
-                pitch_deg=pitch_deg,
-                target_depth=depth,
-                arc_lower=request.arc_lower,
-                arc_upper=request.arc_upper,
-                tolerance=request.tolerance,
-                max_pitch_deg=request.max_pitch_deg,
-            )
-        except ValueError as exc:
-            raise PlanRequestError(str(exc).replace('surfacing: ', '')) from None
-        return request
+    def job(self, goal, x0, tolerance: float = 0.0, max_pitch_deg=None):
+        """Return the checked request from ``x0`` to ``goal`` (a pose; PlanRequestError)."""
+        return checked_request(
+            self.params.values, self.model, self.constants, x0, goal, tolerance, max_pitch_deg
+        )
 
     # ---- service ----------------------------------------------------------------------------
     async def _on_request(self, request, response):
@@ -326,12 +348,14 @@ class PlannerNode(Node):
         seed = self.params['seed']
         values = {'request': self.requests, 'seed': seed, 'model': self.model.name}
         try:
-            x0, t0, origin = await self._start(request)
+            x0, t0, origin = await self.start_of(request)
+            if not self.active:
+                raise PlanRequestError('planner_node is not active: activate it first')
             values.update(start_state=x0, start_origin=origin, plan_stamp=t0)
-            job = self._job(request, x0)
+            job = self.job(request.goal, x0, request.tolerance)
             values['max_pitch_deg'] = job.max_pitch_deg or 0.0  # the bound planned (0: none)
             try:
-                result = await self._solve(job)
+                result = await self.solve(job)
             except RuntimeError as exc:
                 raise PlanRequestError(str(exc)) from None
             values.update(structures_tried=result['structures'], nfev=result['nfev'])
@@ -340,20 +364,29 @@ class PlannerNode(Node):
         except PlanRequestError as exc:
             values['solve_time'] = time.perf_counter() - started
             self.get_logger().warn(f'request {self.requests} failed: {exc}')
-            self._diagnose(ERROR, str(exc), values)
+            self.diagnose(ERROR, str(exc), values)
             response.plan = Path()
             return response
         except Exception as exc:  # noqa: BLE001 - the node must survive any request
             values['solve_time'] = time.perf_counter() - started
             self.get_logger().error(f'request {self.requests} failed unexpectedly: {exc!r}')
-            self._diagnose(ERROR, f'internal error: {exc!r}', values)
+            self.diagnose(ERROR, f'internal error: {exc!r}', values)
             response.plan = Path()
             return response
-        path = self._publish_plan(t0, result)
         if origin == 'live odometry':  # the vehicle's plan: the guidance refines it
+            path = self.publish_plan(t0, result)
             self.guidance.start(t0, job, result)
+        elif self.surface.flying:  # a what-if during a mission: answered, not flown
+            path = path_message(t0, result['times'], result['states'], self.params['world_frame'])
         else:  # a what-if from a given pose is not the vehicle's plan
+            path = self.publish_plan(t0, result)
             self.guidance.drop()
+        self.report_plan(f'request {self.requests}', values, result, started)
+        response.plan = path
+        return response
+
+    def report_plan(self, label: str, values: dict, result: dict, started: float) -> None:
+        """Log and publish on /diagnostics the plan ``result`` found for ``label``."""
         values.update(
             t_f=result['t_f'],
             switch_times=result['switch_times'],
@@ -366,14 +399,10 @@ class PlannerNode(Node):
             f'plan found: t_f {result["t_f"]:.4f} s, {len(result["switch_times"])} switch(es) at '
             f'{np.round(result["switch_times"], 4).tolist()} s'
         )
-        self.get_logger().info(
-            f'request {self.requests}: {message} ({values["solve_time"]:.2f} s)'
-        )
-        self._diagnose(OK, message, values)
-        response.plan = path
-        return response
+        self.get_logger().info(f'{label}: {message} ({values["solve_time"]:.2f} s)')
+        self.diagnose(OK, message, values)
 
-    def _publish_plan(self, t0: float, result: dict) -> Path:
+    def publish_plan(self, t0: float, result: dict) -> Path:
         frame = self.params['world_frame']
         path = path_message(t0, result['times'], result['states'], frame)
         schedule = schedule_message(t0, result['fin_times'], result['fins'], frame)
@@ -384,10 +413,21 @@ class PlannerNode(Node):
         self.last_plan_stamp = max(self.last_plan_stamp, t0)
         return path
 
+    def withdraw_plan(self) -> None:
+        """Drop the plan in force and withdraw it (an empty path): controllers go idle."""
+        self.guidance.drop()
+        frame = self.params['world_frame']  # stamped with the mission time of the odometry
+        stamp = self.get_clock().now().to_msg() if self.odom is None else self.odom.header.stamp
+        empty_path, empty_schedule = Path(), JointTrajectory()
+        empty_path.header.frame_id = empty_schedule.header.frame_id = frame
+        empty_path.header.stamp = empty_schedule.header.stamp = stamp
+        self.schedule_pub.publish(empty_schedule)
+        self.path_pub.publish(empty_path)
+
     # ---- receding horizon -----------------------------------------------------------------
     async def _on_replan_due(self):
         odom = self.odom
-        if odom is None:
+        if odom is None or not self.active:
             return
         stamp, state = seconds(odom.header.stamp), odometry_state(odom)
         if not self.guidance.due(stamp, state):
@@ -400,7 +440,7 @@ class PlannerNode(Node):
                 return  # shut down during the replan: nothing to report
             number = self.guidance.replans
             self.get_logger().error(f'replan {number} failed unexpectedly: {exc!r}')
-            self._diagnose(ERROR, f'internal error: {exc!r}', {'replan': number}, REPLAN_STATUS)
+            self.diagnose(ERROR, f'internal error: {exc!r}', {'replan': number}, REPLAN_STATUS)
 
     def _stopping(self) -> bool:
         return stop_requested() or not rclpy.ok(context=self.context)
@@ -408,8 +448,9 @@ class PlannerNode(Node):
     async def _replan(self, replan: Replan):
         """Solve ``replan`` in the worker; publish the plan it gives, or say why not."""
         started = time.perf_counter()
-        number, stamp = self.guidance.replans, replan.stamp
-        before = self.guidance.planned_surfacing
+        guidance = self.guidance  # a cancel or a new goal may replace or drop it meanwhile
+        number, stamp = guidance.replans, replan.stamp
+        before = guidance.planned_surfacing
         values = {
             'replan': number,
             'plan_stamp': stamp,
@@ -417,19 +458,24 @@ class PlannerNode(Node):
             'model': self.model.name,
         }
         try:
-            result = await self._solve(replan.request)
+            result = await self.solve(replan.request)
             reason = None if result['success'] else result['message']
         except RuntimeError as exc:
             result, reason = {}, str(exc)
         if self._stopping():
             return  # the worker went down with the node
         values['solve_time'] = time.perf_counter() - started
-        if not self.guidance.adopt(stamp, result):
-            message = f'replan {number} failed, the plan in force stays: {reason}'
-            self.get_logger().warn(message)
-            self._diagnose(WARN, message, values, REPLAN_STATUS)
+        if guidance is not self.guidance or guidance.plan is None or not self.active:
+            self.last_replan = f'replan {number} discarded: the plan was dropped meanwhile'
+            self.get_logger().info(self.last_replan)
             return
-        self._publish_plan(stamp, result)
+        if not guidance.adopt(stamp, result):
+            message = f'replan {number} failed, the plan in force stays: {reason}'
+            self.last_replan = message
+            self.get_logger().warn(message)
+            self.diagnose(WARN, message, values, REPLAN_STATUS)
+            return
+        self.publish_plan(stamp, result)
         shift = self.guidance.planned_surfacing - before
         values.update(
             method=result['method'],
@@ -451,49 +497,10 @@ class PlannerNode(Node):
             )
         )
         self.get_logger().info(f'{message} ({values["solve_time"] * 1e3:.0f} ms)')
-        self._diagnose(OK, message, values, REPLAN_STATUS)
+        self.last_replan = message
+        self.diagnose(OK, message, values, REPLAN_STATUS)
 
-    # ---- awaiting the worker ----------------------------------------------------------------
-    def _wake_future(self) -> Future:
-        """Return a Future whose completion, from any thread, wakes the executor's spin."""
-        future = Future(executor=self.executor)
-        future.add_done_callback(lambda _: None)  # (done callbacks are executor tasks)
-        return future
-
-    async def _wait(self, done: Future, seconds: float):
-        """Serve other callbacks until ``done`` completes or ``seconds`` (wall clock) pass."""
-        timer = self.create_timer(
-            max(seconds, 1e-3),
-            lambda: done.set_result(None),
-            self.io_group,
-            clock=Clock(clock_type=ClockType.STEADY_TIME),
-        )
-        try:
-            await done
-        finally:
-            self.destroy_timer(timer)
-
-    async def _sleep(self, seconds: float):
-        """Let the executor serve other callbacks for ``seconds`` (wall clock)."""
-        await self._wait(self._wake_future(), seconds)
-
-    async def _solve(self, job) -> dict:
-        """Solve ``job`` in the worker; RuntimeError (and a fresh worker) on failure or timeout."""
-        timeout = self.params['time_budget'] + 30.0
-        job_future = self.worker.submit(job)
-        done = self._wake_future()
-        job_future.add_done_callback(lambda _: done.set_result(None))
-        await self._wait(done, timeout)
-        if not job_future.done():
-            self.worker.restart()
-            raise RuntimeError(f'solver worker failed: no answer within {timeout:g} s')
-        try:
-            return job_future.result()
-        except Exception as exc:  # noqa: BLE001 - broken pool, pickling: restart, report
-            self.worker.restart()
-            raise RuntimeError(f'solver worker failed: {exc!r}') from None
-
-    def _diagnose(self, level, message, values, name=PLAN_STATUS):
+    def diagnose(self, level, message, values, name=PLAN_STATUS):
         self.diag_pub.publish(
             diagnostic_array(
                 self.get_clock().now().to_msg(),

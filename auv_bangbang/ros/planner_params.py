@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from .common import Param
+from .common import AUTOSTART, Param
 from .model_params import model_from_parameters, MODEL_PARAMS
 from ..guidance.planning import PLANNER_SEARCH
 from ..guidance.presets import (
@@ -187,6 +187,37 @@ PLANNER_PARAMS = MODEL_PARAMS + (
     Param('path_spacing', 0.1, 'Time between poses of the returned path (s).', 0.005, 5.0),
     Param('world_frame', 'odom_ned', 'Frame of the plan and of given start poses.'),
     Param(
+        'surface_pitch_tolerance_deg',
+        2.0,
+        'The Surface action succeeds when the vehicle surfaces within this (deg) of the target '
+        'pitch (else it aborts off target).',
+        0.0,
+        45.0,
+    ),
+    Param(
+        'surface_depth',
+        0.0,
+        'Depth (m) at or above which the Surface action counts the vehicle as surfaced.',
+        -10.0,
+        10.0,
+    ),
+    Param(
+        'mission_give_up_factor',
+        2.0,
+        'A Surface mission times out this many times the planned duration of the plan in force '
+        '(plus 10 s) after its start.',
+        1.0,
+        100.0,
+    ),
+    Param(
+        'mission_odom_timeout',
+        3.0,
+        'A Surface mission aborts (odometry lost) after this long without odometry (s of wall '
+        'time).',
+        0.1,
+        600.0,
+    ),
+    Param(
         'odom_wait',
         5.0,
         'A plan from the live state asked for before the first odometry waits this long '
@@ -293,6 +324,7 @@ PLANNER_PARAMS = MODEL_PARAMS + (
         0.1,
         3600.0,
     ),
+    AUTOSTART,
 )
 
 

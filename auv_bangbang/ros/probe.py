@@ -33,6 +33,7 @@ class RosProbe:
         self.records: dict[str, list] = {}
         self.arrivals: dict[str, list] = {}
         self._publishers = {}
+        self._action_clients = {}
 
     def subscribe(self, topic: str, msg_type, qos=10, callback: Optional[Callable] = None) -> list:
         """Record every message on ``topic`` (with its wall arrival time in ``arrivals``)."""
@@ -140,6 +141,46 @@ class RosProbe:
         finally:
             self.node.destroy_client(client)
 
+    def send_goal(
+        self, action_type, name: str, goal, feedback: Optional[list] = None, timeout: float = 30.0
+    ):
+        """
+        Send an action goal; return its goal handle (``accepted`` False: rejected).
+
+        ``feedback``: a list that receives every feedback message.  TimeoutError when the
+        server does not appear or answer within ``timeout`` s.
+        """
+        from rclpy.action import ActionClient
+
+        clients = self._action_clients
+        if name not in clients:
+            clients[name] = ActionClient(self.node, action_type, name)
+        client = clients[name]
+        if not self.spin_until(client.server_is_ready, timeout):
+            raise TimeoutError(f'action server {name} not available after {timeout:g} s')
+        callback = None if feedback is None else (lambda msg: feedback.append(msg.feedback))
+        future = client.send_goal_async(goal, feedback_callback=callback)
+        if not self.spin_until(future.done, timeout):
+            raise TimeoutError(
+                f'action server {name} did not answer the goal within {timeout:g} s'
+            )
+        return future.result()
+
+    def result(self, goal_handle, timeout: float):
+        """Return the (status, result) of an accepted goal; TimeoutError after ``timeout`` s."""
+        future = goal_handle.get_result_async()
+        if not self.spin_until(future.done, timeout):
+            raise TimeoutError(f'no action result within {timeout:g} s')
+        answer = future.result()
+        return answer.status, answer.result
+
+    def cancel(self, goal_handle, timeout: float = 10.0):
+        """Ask to cancel an accepted goal; return the CancelGoal response."""
+        future = goal_handle.cancel_goal_async()
+        if not self.spin_until(future.done, timeout):
+            raise TimeoutError(f'no answer to the cancel within {timeout:g} s')
+        return future.result()
+
     def set_parameters(self, node_name: str, parameters: dict, timeout: float = 10.0):
         """Set parameters on another node; returns the list of SetParametersResult."""
         from rcl_interfaces.srv import SetParameters
@@ -160,6 +201,8 @@ class RosProbe:
         return {name: parameter_value_to_python(v) for name, v in zip(names, values)}
 
     def close(self) -> None:
+        for client in self._action_clients.values():
+            client.destroy()
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)

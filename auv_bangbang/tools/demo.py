@@ -1,8 +1,9 @@
 """
 ``auv-bangbang demo``: the surfacing mission end to end, a summary table, plots, CSV and MCAP.
 
-:func:`run_demo` flies a :class:`~auv_bangbang.tools.mission.Mission` (the three nodes, the
-plan, the controller of the guidance, tuned or fixed) and writes its outputs.
+:func:`run_demo` flies a :class:`~auv_bangbang.tools.mission.Mission` (the three nodes, a
+Surface goal, the controller of the guidance, tuned or fixed) and writes its outputs; the
+summary carries the goal's result.
 """
 
 from __future__ import annotations
@@ -46,7 +47,8 @@ def run_demo(
     """
     Run the ``auv-bangbang demo`` command.
 
-    Run the ``auv-bangbang demo`` command; return the exit status (0: surfaced within tolerance).
+    Run the ``auv-bangbang demo`` command; return the exit status (0: surfaced within tolerance,
+    the Surface goal succeeded).
     ``mode`` and ``tune`` default to the guidance's controller (a tuned one: ``auto``, tuned).
     ``guidance``: the planner's and the controller's preset; ``sim_parameters``: the simulated
     vehicle's differences (truth_constants, current, noise); ``planner_parameters``: e.g.
@@ -75,11 +77,11 @@ def run_demo(
             record=str(out_dir / 'mission.mcap'),
             guidance=guidance,
         ) as mission:
-            mission.plan()
+            mission.surface()  # the Surface goal: plans from the live state, then flies
             if tune and mode != 'feedforward':
                 mission.tune(seed)
             mission.go()
-            mission.wait_surfaced(sim_timeout=2.0 * mission.planned_t_f + 10.0)
+            mission.wait_result(sim_timeout=2.0 * mission.planned_t_f + 10.0)
             summary = mission.summary()
     except MissionError as exc:
         print_fn(f'auv-bangbang demo: {exc}')

@@ -4,7 +4,7 @@ The end-to-end surfacing mission, the ROS way: three node processes, a plan, PID
 :class:`Mission` starts ``sim_node`` (paused at the start state), ``planner_node`` and
 ``pid_node`` as separate processes on a private ROS domain with localhost discovery and
 simulated time, records the topics it needs through a :class:`~auv_bangbang.ros.probe.RosProbe`,
-and offers the mission's steps (plan, tune, go, wait, stop) so tests can add their own between
+and offers the mission's steps (plan or surface, tune, go, wait, stop) so tests can add their own between
 them (replanning, killing the planner).  :func:`~auv_bangbang.tools.demo.run_demo` is the
 ``auv-bangbang demo`` command; :class:`~auv_bangbang.tools.summary.MissionSummary` the figures.
 """
@@ -18,6 +18,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from .mission_goal import MissionError, STAGE_TIMEOUT, SurfaceGoalSteps
 from ..guidance.presets import controller_preset, DEFAULT_GUIDANCE, GUIDANCE
 from ..ros.launch_file import read_launch
 from ..ros.launcher import clean_shared_memory, NodeProcess, share_dir
@@ -30,14 +31,8 @@ def launch_file_path():
 
 __all__ = ['Mission', 'MissionError', 'launch_file_path']
 
-STAGE_TIMEOUT = 90.0  # s of wall time for start-up and for a plan
 
-
-class MissionError(RuntimeError):
-    """A stage of the mission failed; the message says which and why."""
-
-
-class Mission:
+class Mission(SurfaceGoalSteps):
     """
     The three nodes and a recording client on one private domain.
 
@@ -106,6 +101,9 @@ class Mission:
         self.plan_stamp = None
         self.planner_values = {}
         self.gains = None
+        self.goal = None  # the Surface goal in flight (its handle), its feedback and result
+        self.feedback = []
+        self.action_result = None
         self.active_mode = 'pid' if self.mode == 'auto' else self.mode
 
     # ---- processes ----------------------------------------------------------------------
@@ -328,12 +326,12 @@ class Mission:
         return False
 
     def _planner_status(self, since: int):
-        return [
-            s
-            for m in self.diagnostics[since:]
-            for s in m.status
-            if s.name == 'auv_bangbang: planner_node'
-        ]
+        return self._status(since, '')
+
+    def _status(self, since: int, part: str):
+        """Return planner_node's statuses since ``since`` (``part``: e.g. 'surface')."""
+        name = 'auv_bangbang: planner_node' + (f' {part}' if part else '')
+        return [s for m in self.diagnostics[since:] for s in m.status if s.name == name]
 
     def tune(self, seed: int = 0):
         """Tune the PID on the current plan (IPSO-SQP, ISE) and set the gains on pid_node."""

@@ -15,7 +15,7 @@ from pathlib import Path as FilePath
 import numpy as np
 
 
-__all__ = ['MissionSummary', 'plan_in_force']
+__all__ = ['MissionSummary', 'action_values', 'plan_in_force']
 
 
 def plan_in_force(paths, t0: float):
@@ -37,6 +37,33 @@ def plan_in_force(paths, t0: float):
         pieces.append(np.column_stack([times + start, pitch, depth, xs])[keep])
     profile = np.concatenate(pieces)
     return profile[:, 0], profile[:, 1], profile[:, 2], profile[:, 3]
+
+
+def action_values(status: int, result, feedback: int) -> dict:
+    """Return a Surface action's result as plain data (``feedback``: messages received)."""
+    from action_msgs.msg import GoalStatus
+
+    names = {
+        GoalStatus.STATUS_SUCCEEDED: 'succeeded',
+        GoalStatus.STATUS_ABORTED: 'aborted',
+        GoalStatus.STATUS_CANCELED: 'canceled',
+    }
+
+    def number(x):
+        return None if not math.isfinite(x) else float(x)
+
+    return {
+        'status': names.get(status, f'status {status}'),
+        'reason': result.reason_text,
+        'surfaced': bool(result.surfaced),
+        'surfacing_time': number(result.surfacing_time),
+        'pitch_at_surface_deg': number(result.surface_pitch_deg),
+        'planned_time': number(result.planned_time),
+        'final_planned_time': number(result.final_planned_time),
+        'replans': int(result.replans),
+        'failed_replans': int(result.failed_replans),
+        'feedback_messages': int(feedback),
+    }
 
 
 class MissionSummary:
@@ -102,6 +129,9 @@ class MissionSummary:
             and abs(values['pitch_at_surface_deg'] - target_pitch_deg) <= 2.0
             and abs(t_surf - t_f) <= 0.05 * t_f
         )
+        if mission.action_result is not None:  # flown through the Surface action
+            values['action'] = action_values(*mission.action_result, len(mission.feedback))
+            values['within_tolerance'] &= values['action']['status'] == 'succeeded'
         fin_cmd = data[:, 8] if data.shape[1] > 8 else data[:, 7]
         run = np.column_stack([rel, data[:, 1:8], reference, error, fin_cmd])
         plan = np.column_stack([times, pitch, depth, xs])
@@ -138,6 +168,11 @@ class MissionSummary:
             ('fin travel (deg)', num(v['fin_travel_deg'], '.1f')),
             ('depth at planned t_f (m)', num(v['terminal_depth_error'], '.3f')),
             ('plan solve time (s)', num(v['solve_time'], '.2f')),
+            *(
+                [('Surface action', f'{v["action"]["status"]}: {v["action"]["reason"]}')]
+                if 'action' in v
+                else []
+            ),
             ('surfaced within tolerance', 'yes' if v['within_tolerance'] else 'NO'),
         ]
         width = max(len(r[0]) for r in rows)

@@ -12,7 +12,7 @@ import pytest
 NODES = ('sim_node', 'planner_node', 'pid_node')
 READY = {
     'sim_node': 'real-time factor',
-    'planner_node': 'service auv/plan_surfacing ready',
+    'planner_node': 'service auv/plan_surfacing and action auv/surface ready',
     'pid_node': 'Hz',
 }
 

@@ -13,6 +13,7 @@ from action_msgs.msg import GoalStatus
 from auv_bangbang.ros.convert import pose_of, seconds
 from auv_bangbang.ros.probe import LATCHED
 from auv_bangbang.tools.mission import Mission
+from auv_bangbang_interfaces.action import Surface
 from diagnostic_msgs.msg import DiagnosticArray
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
@@ -21,8 +22,6 @@ from nav_msgs.srv import GetPlan
 import numpy as np
 import pytest
 from std_msgs.msg import Float64
-
-from auv_bangbang_interfaces.action import Surface
 
 
 STARTUP = 60.0
@@ -94,7 +93,8 @@ def test_cancel_mid_mission_idles_the_fin_and_publishes_no_plan_after_it(tmp_pat
     # the plan is withdrawn (an empty path), and no plan comes after it
     withdrawn = [i for i, p in enumerate(after) if not p.poses]
     assert withdrawn, [len(p.poses) for p in after]
-    assert not any(p.poses for p in after[withdrawn[0] :])
+    first = withdrawn[0]
+    assert not any(p.poses for p in after[first:])
     t_cancel = seconds(after[withdrawn[0]].header.stamp)
     # the fin is commanded idle (0) within one control period of the withdrawal, and stays
     later = states[states[:, 0] >= t_cancel + CONTROL_PERIOD - 1e-6]
@@ -139,7 +139,9 @@ def test_managed_planner_rejects_goals_until_active_and_aborts_on_deactivate(lau
     assert probe.spin_until(lambda: surface_status(diagnostics, seen), 5.0)
     assert 'inactive' in surface_status(diagnostics, seen)[-1].message
     # an inactive planner answers GetPlan with no plan, and publishes nothing
-    response = probe.call(GetPlan, '/auv/plan_surfacing', GetPlan.Request(), timeout=30.0)
+    response = probe.call(
+        GetPlan, '/auv/plan_surfacing', GetPlan.Request(), timeout=30.0, resend_every=10.0
+    )
     assert not response.plan.poses
 
     assert call_transition(probe, 'planner_node', Transition.TRANSITION_ACTIVATE)
@@ -210,7 +212,8 @@ def test_hostile_goals_are_rejected_with_a_reason_and_the_node_keeps_serving(lau
     launch('sim_node', start_paused=True)
     launch('planner_node')
     assert probe.spin_until(lambda: probe.node.count_publishers('/auv/odom') > 0, STARTUP)
-    probe.call(GetPlan, '/auv/plan_surfacing', GetPlan.Request(), timeout=60.0)  # odometry seen
+    # (odometry seen; a request is safe to repeat, and a dropped answer is sent again)
+    probe.call(GetPlan, '/auv/plan_surfacing', GetPlan.Request(), timeout=60.0, resend_every=10.0)
     for goal, reason in hostile_goals():
         seen = len(diagnostics)
         handle = probe.send_goal(Surface, '/auv/surface', goal, timeout=STARTUP)
@@ -219,7 +222,9 @@ def test_hostile_goals_are_rejected_with_a_reason_and_the_node_keeps_serving(lau
         message = surface_status(diagnostics, seen)[-1].message
         assert message.startswith('goal rejected') and reason in message, message
     # still serving: a plan, and a goal that is accepted and canceled
-    plan = probe.call(GetPlan, '/auv/plan_surfacing', GetPlan.Request(), timeout=60.0).plan
+    plan = probe.call(
+        GetPlan, '/auv/plan_surfacing', GetPlan.Request(), timeout=60.0, resend_every=10.0
+    ).plan
     assert len(plan.poses) > 2
     handle = probe.send_goal(Surface, '/auv/surface', Surface.Goal())
     assert handle.accepted

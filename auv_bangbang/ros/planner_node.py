@@ -19,32 +19,27 @@
   plan in place.
 * ``/diagnostics`` after every request: outcome or reason, t_f, switch times, terminal error,
   structures tried, solve wall time, seed, the pitch bound planned (``max_pitch_deg``, 0: none).
-* guidance (parameter ``guidance``, read at start-up; ``closed_loop`` by default): a
+* guidance (parameter ``guidance``; ``closed_loop`` by default): a
   :class:`~auv_bangbang.guidance.guidance.Guidance` of that preset.  A plan from the live state
-  is the plan in force; while ``replan_period`` > 0 it is replanned from the guidance's state
-  estimate, on what its estimator learned, each new plan latched with its odometry's stamp and
-  reported on ``/diagnostics`` (``planner_node receding horizon``); a failed replan keeps the
-  plan in force.  A plan from a given pose is a what-if: it ends replanning.  Plan stamps
-  strictly increase.  The estimator pairs each odometry with the fin on ``auv/joint_states``
-  (or with ``observer_fin_source: fin_cmd`` the latest ``auv/fin_cmd``).  docs/nodes.md has the
-  whole contract.
-
+  is the plan in force, replanned every ``replan_period`` s (> 0) from the guidance's estimate
+  on what its estimator learned, each new plan latched with its odometry's stamp and reported on
+  ``/diagnostics`` (``planner_node receding horizon``); a failed replan keeps the plan in force.
+  A plan from a given pose is a what-if: it ends replanning.  Plan stamps strictly increase.
 * action ``auv/surface`` (``auv_bangbang_interfaces/action/Surface``): plan from the live state
   and fly the mission with feedback, a result and cancel (:mod:`auv_bangbang.ros.surface_server`).
-* a managed (lifecycle) node: configure loads the model, starts the solver worker and warms its
-  kernels, subscribes and opens the service; activate publishes and serves (an inactive node
-  answers requests and goals with the reason); deactivate aborts the mission in flight and
-  stops the replans; cleanup undoes configure.  ``autostart`` (default true) configures and
-  activates at start-up.
+* a managed (lifecycle) node: configure builds the guidance, subscribes, opens the service and
+  starts the worker (warming its kernels); activate publishes and serves (inactive, requests and
+  goals are answered with the reason); deactivate aborts the mission in flight and stops the
+  replans; cleanup undoes configure.  ``autostart`` (true) configures and activates at start-up.
 
-The solve runs in a worker process (:mod:`auv_bangbang.guidance.planning`), so it does not compete
-for the interpreter lock; the structure search runs on ``solver_threads`` threads there. The node
-spins a single-threaded executor; requests and replans are coroutines that await the worker, so
-odometry, parameter requests and diagnostics keep being served meanwhile. (rclpy's multi-threaded
-executor kept a core busy re-building its wait set and dropped odometry at 40 messages/s.) Requests
-and replans share one mutually exclusive callback group, so they are served one at a time: a
-request that arrives during a solve waits and is answered after it. A solve that exceeds
-``time_budget`` + 30 s is abandoned (the worker is restarted) with a reason.
+The solve runs in a worker process (:mod:`auv_bangbang.guidance.planning`), free of the
+interpreter lock, the structure search on ``solver_threads`` threads there.  The node spins a
+single-threaded executor; requests and replans are coroutines that await the worker, so odometry,
+parameter requests and diagnostics are served meanwhile.  (rclpy's multi-threaded executor kept a
+core busy re-building its wait set and dropped odometry at 40 messages/s.)  Requests and replans
+share one mutually exclusive callback group, so they are served one at a time: a request that
+arrives during a solve is answered after it.  A solve that exceeds ``time_budget`` + 30 s is
+abandoned (the worker is restarted) with a reason.  docs/nodes.md has the whole contract.
 """
 
 from __future__ import annotations
@@ -174,16 +169,13 @@ class PlannerNode(AwaitsWorker, LifecycleNode):
         ]
         self.replan_wake = self.create_guard_condition(self._on_replan_due, plan_group)
         self._warm_up()  # last: a configure stopped before it leaves no worker behind
-        self.get_logger().info(
-            f'planning for model {self.model.name} ({self.model.description}); '
-            'service auv/plan_surfacing and action auv/surface configured'
-        )
+        self.get_logger().info(f'configured: model {self.model.name} ({self.model.description})')
         return TransitionCallbackReturn.SUCCESS
 
     @transition
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.active = True
-        self.get_logger().info('active: serving plans and Surface goals')
+        self.get_logger().info('active: service auv/plan_surfacing and action auv/surface ready')
         return super().on_activate(state)
 
     @transition
@@ -233,7 +225,8 @@ class PlannerNode(AwaitsWorker, LifecycleNode):
         return Guidance.for_model(settings, self.model, noise)
 
     def _on_change(self, names: set) -> None:
-        if names & _LIVE_GUIDANCE and self.guidance is not None and not self.surface.flying:
+        own = self.guidance is None or self.surface.own_guidance is not None  # (a goal's preset)
+        if names & _LIVE_GUIDANCE and not own:
             self.guidance.configure(guidance_from_parameters(self.params.values))
 
     def _warm_up(self):
@@ -268,6 +261,7 @@ class PlannerNode(AwaitsWorker, LifecycleNode):
         warming.add_done_callback(report)
 
     def destroy_node(self):
+        self.surface.server.destroy()
         if self.worker is not None:
             self.worker.shutdown()
         return super().destroy_node()

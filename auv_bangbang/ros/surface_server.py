@@ -28,11 +28,10 @@ import math
 import time
 from typing import Optional
 
+from auv_bangbang_interfaces.action import Surface
 from nav_msgs.srv import GetPlan
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
-
-from auv_bangbang_interfaces.action import Surface
 
 from .common import ERROR, OK, WARN
 from .convert import odometry_state

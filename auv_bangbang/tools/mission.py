@@ -4,9 +4,10 @@ The end-to-end surfacing mission, the ROS way: three node processes, a plan, PID
 :class:`Mission` starts ``sim_node`` (paused at the start state), ``planner_node`` and
 ``pid_node`` as separate processes on a private ROS domain with localhost discovery and
 simulated time, records the topics it needs through a :class:`~auv_bangbang.ros.probe.RosProbe`,
-and offers the mission's steps (plan or surface, tune, go, wait, stop) so tests can add their own between
-them (replanning, killing the planner).  :func:`~auv_bangbang.tools.demo.run_demo` is the
-``auv-bangbang demo`` command; :class:`~auv_bangbang.tools.summary.MissionSummary` the figures.
+and offers the mission's steps (plan or surface, tune, go, wait, stop) so tests can add their
+own between them (replanning, killing the planner).  :func:`~auv_bangbang.tools.demo.run_demo`
+is the ``auv-bangbang demo`` command; :class:`~auv_bangbang.tools.summary.MissionSummary` the
+figures.
 """
 
 from __future__ import annotations

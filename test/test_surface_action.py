@@ -66,6 +66,24 @@ def test_a_goal_flies_to_succeeded_with_feedback_every_second(tmp_path):
     assert summary.values['within_tolerance']
 
 
+def test_a_goal_with_its_own_target_and_preset(tmp_path):
+    goal = Surface.Goal(guidance='open_loop')  # plan once, whatever the node's guidance
+    goal.target.header.frame_id = 'odom_ned'
+    goal.target.pose = pose_of(0.0, 0.0, math.radians(12.0))
+    with Mission('paper', 50.0, rtf=10.0, log_dir=str(tmp_path)) as mission:
+        mission.surface(goal)
+        mission.go()
+        status, result = mission.wait_result(2.0 * mission.planned_t_f + 10.0)
+        replans = [
+            s for m in mission.diagnostics for s in m.status if s.name.endswith('receding horizon')
+        ]
+    assert status == GoalStatus.STATUS_SUCCEEDED, result.reason_text
+    assert abs(result.surface_pitch_deg - 12.0) <= 2.0
+    assert result.replans == 0 and not replans  # the goal's preset: no receding horizon
+    assert result.final_planned_time == pytest.approx(result.planned_time)
+    assert mission.feedback and all(f.replans == 0 for f in mission.feedback)
+
+
 def test_cancel_mid_mission_idles_the_fin_and_publishes_no_plan_after_it(tmp_path):
     with Mission('paper', 50.0, rtf=2.0, log_dir=str(tmp_path)) as mission:
         mission.surface()

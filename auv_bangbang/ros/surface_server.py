@@ -60,6 +60,7 @@ class SurfaceServer:
         self.goals = 0
         self.handle = None  # the goal in flight's handle
         self.own_guidance = None  # a goal's own preset's guidance, while it flies
+        self.counts = (0, 0)  # the guidance's replans (attempted, failed) when the mission began
         self.server = ActionServer(
             node,
             Surface,
@@ -92,7 +93,8 @@ class SurfaceServer:
                 node.job(goal.target, odometry_state(node.odom), 0.0, self._bound(goal))
             except PlanRequestError as exc:
                 return self._reject(str(exc))
-        self.flying = True  # (accepted: no second goal until this one ends)
+        # accepted: no second goal until this one ends; a cancel from now on counts
+        self.flying, self.monitor, self.outcome, self.done = True, None, None, None
         return GoalResponse.ACCEPT
 
     @staticmethod
@@ -140,8 +142,8 @@ class SurfaceServer:
                     depth=float(state[5]),
                     pitch_deg=math.degrees(float(state[3])),
                     time_to_go=monitor.time_to_go(stamp),
-                    replans=guidance.replans,
-                    failed_replans=guidance.failures,
+                    replans=self._replans(guidance)[0],
+                    failed_replans=self._replans(guidance)[1],
                     last_replan=self.node.last_replan,
                 )
             )
@@ -149,7 +151,7 @@ class SurfaceServer:
     async def _execute(self, handle):
         node = self.node
         self.goals += 1
-        self.handle, self.monitor, self.outcome, self.done = handle, None, None, None
+        self.handle = handle
         result = Surface.Result(
             surfacing_time=math.nan,
             surface_pitch_deg=math.nan,
@@ -164,7 +166,7 @@ class SurfaceServer:
         outcome = self.outcome
         if self.monitor is not None:
             guidance = node.guidance
-            result.replans, result.failed_replans = guidance.replans, guidance.failures
+            result.replans, result.failed_replans = self._replans(guidance)
             result.final_planned_time = self.monitor.planned_surfacing - self.monitor.stamp
             if self.own_guidance is not None:  # the node's own guidance again
                 node.guidance = node.configured_guidance()
@@ -197,10 +199,16 @@ class SurfaceServer:
         self.flying = False
         return result
 
+    def _replans(self, guidance) -> tuple:
+        """Return this mission's replans: (attempted, failed)."""
+        return guidance.replans - self.counts[0], guidance.failures - self.counts[1]
+
     async def _fly(self, goal, result) -> None:
         """Plan, publish, then watch until the mission is over (``self.outcome``)."""
         node = self.node
         self.own_guidance = None
+        if self.outcome is not None:  # canceled before it started
+            return
         started = time.perf_counter()
         values = {'goal': self.goals, 'seed': node.params['seed'], 'model': node.model.name}
         try:
@@ -222,6 +230,7 @@ class SurfaceServer:
             self.own_guidance = node.guidance = node.configured_guidance(goal.guidance)
         node.publish_plan(t0, plan)
         node.guidance.start(t0, job, plan)
+        self.counts = (node.guidance.replans, node.guidance.failures)
         node.report_plan(f'Surface goal {self.goals}', values, plan, started)
         node.last_replan = ''
         result.planned_time = plan['t_f']

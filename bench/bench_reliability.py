@@ -20,6 +20,12 @@ start pitch within +-10 deg, cruising, planned with ``planner_node``'s search.
 
     .venv/bin/python bench/bench_reliability.py [--problems vanderpol rayleigh f8 surfacing]
         [--starts 50] [--seeds 3] [--workers 2] [--reference-seeds 3] [--json FILE]
+        [--reference EARLIER.json] [--option FIELD=VALUE ...]
+
+The starts of a problem are those a whole run draws for it, whichever problems run.  ``--json``
+keeps every answer and each start's reference; ``--reference`` reuses an earlier run's references
+(the reference solves are most of the time), and ``--option`` changes the default settings, so
+a setting is compared on the same starts against the same references in minutes.
 """
 
 from __future__ import annotations
@@ -88,13 +94,19 @@ def build(name: str, start, auv_model: str):
 
 
 def solve(job: tuple) -> dict:
-    """Solve one job: (problem name, start, seed, 'default' or 'reference', auv model)."""
+    """
+    Solve one job: (problem name, start, seed, 'default' or 'reference', auv model, changes).
+
+    ``changes``: SolverOptions fields that replace the defaults of a 'default' job (a sweep).
+    """
     from dataclasses import replace
 
     from auv_bangbang.solver.search import solve_bangbang
 
-    name, start, seed, kind, auv_model = job
+    name, start, seed, kind, auv_model, changes = job
     problem, options = build(name, start, auv_model)
+    if kind == 'default' and changes:
+        options = replace(options, **changes)
     started = time.perf_counter()
     if kind == 'reference':  # every structure searched on its own: the fastest answer
         best = {'t_f': float('inf'), 'n_switches': -1}
@@ -148,30 +160,59 @@ def main():
     parser.add_argument('--workers', type=int, default=2)
     parser.add_argument('--no-casadi', action='store_true')
     parser.add_argument('--json', metavar='FILE', help='write every answer here')
+    parser.add_argument(
+        '--reference',
+        metavar='FILE',
+        help="an earlier run's --json: its references are reused (the same starts)",
+    )
+    parser.add_argument(
+        '--option',
+        action='append',
+        default=[],
+        metavar='FIELD=VALUE',
+        help='a SolverOptions field of the default runs, e.g. n_screen=8 (repeatable)',
+    )
     args = parser.parse_args()
+    changes = {}
+    for item in args.option:
+        field, _, value = item.partition('=')
+        changes[field] = json.loads(value)
+    # the starts of every problem, drawn in the order of a whole run: a problem run alone gets
+    # the starts it gets in a whole run
     rng = np.random.default_rng(args.draw_seed)
+    drawn = {name: draw_starts(name, args.starts, rng) for name in PROBLEMS}
+    earlier = {}
+    if args.reference:
+        with open(args.reference) as f:
+            earlier = json.load(f)
     report = {}
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         for name in args.problems:
             list(pool.map(warm, [name] * args.workers))
-            starts = draw_starts(name, args.starts, rng)
+            starts = drawn[name]
             wall = time.perf_counter()
             jobs = [
-                (name, s, seed, 'default', args.auv_model)
+                (name, s, seed, 'default', args.auv_model, changes)
                 for s in starts
                 for seed in range(args.seeds)
             ]
-            jobs += [
-                (name, s, 1000 + seed, 'reference', args.auv_model)
-                for s in starts
-                for seed in range(args.reference_seeds)
-            ]
+            known = {
+                tuple(r['start']): r['t_f'] for r in earlier.get(name, {}).get('references', [])
+            }
+            if not all(s in known for s in starts):
+                known = {}
+                jobs += [
+                    (name, s, 1000 + seed, 'reference', args.auv_model, None)
+                    for s in starts
+                    for seed in range(args.reference_seeds)
+                ]
             answers = list(pool.map(solve, jobs))
-            by_start = {}
+            by_start = {
+                s: {'default': [], 'reference': [{'t_f': known[s]}] if s in known else []}
+                for s in starts
+            }
             for job, answer in zip(jobs, answers):
-                by_start.setdefault(job[1], {'default': [], 'reference': []})[job[3]].append(
-                    answer
-                )
+                by_start[job[1]][job[3]].append(answer)
             cas = []
             if name != 'surfacing' and not args.no_casadi:
                 cas = list(pool.map(casadi, [(name, s) for s in starts]))
@@ -208,6 +249,12 @@ def main():
                 'reference_missed_best': missed_by_reference,
                 'wall_time': time.perf_counter() - wall,
                 'misses': [r for r in rows if r['t_f'] - r['best'] > args.tol],
+                'options': changes,
+                'rows': rows,
+                'references': [
+                    {'start': list(s), 't_f': min(r['t_f'] for r in by_start[s]['reference'])}
+                    for s in starts
+                ],
             }
             report[name] = summary
             ratio = (

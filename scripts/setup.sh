@@ -23,6 +23,12 @@ stamp=.venv/.interfaces.sha
 want=$(cat requirements.txt "$interfaces"/CMakeLists.txt "$interfaces"/package.xml \
   "$interfaces"/action/* | sha256sum | cut -d' ' -f1)
 if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
+  for tool in cmake c++; do
+    command -v "$tool" > /dev/null || {
+      echo "scripts/setup.sh: building $interfaces needs $tool (Debian/Ubuntu: apt install cmake g++)" >&2
+      exit 1
+    }
+  done
   build=.venv/build/$interfaces
   rm -rf "$build" && mkdir -p "$build"
   (

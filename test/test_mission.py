@@ -190,6 +190,12 @@ def test_demo_command_writes_its_outputs(tmp_path, capsys):
     assert summary['pitch_at_surface_deg'] == pytest.approx(10.0, abs=2.0)
     assert summary['surfacing_time'] == pytest.approx(summary['planned_t_f'], rel=0.05)
     assert summary['within_tolerance'] and summary['max_abs_pitch_error_deg'] < 2.0
+    # flown through the Surface action: its result, and a feedback a second
+    action = summary['action']
+    assert action['status'] == 'succeeded' and action['surfaced']
+    assert action['surfacing_time'] == pytest.approx(summary['surfacing_time'], abs=0.06)
+    assert action['feedback_messages'] >= math.floor(action['surfacing_time']) - 1
+    assert 'Surface action               succeeded' in printed
     assert (out / 'mission.png').stat().st_size > 10_000
     rows = (out / 'run.csv').read_text().splitlines()
     assert rows[0].startswith('t_s,') and len(rows) > 100

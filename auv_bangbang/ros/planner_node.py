@@ -225,8 +225,8 @@ class PlannerNode(AwaitsWorker, LifecycleNode):
         return Guidance.for_model(settings, self.model, noise)
 
     def _on_change(self, names: set) -> None:
-        own = self.guidance is None or self.surface.own_guidance is not None  # (a goal's preset)
-        if names & _LIVE_GUIDANCE and not own:
+        goal_preset = self.surface.own_guidance is not None  # a goal flies its own preset
+        if names & _LIVE_GUIDANCE and self.guidance is not None and not goal_preset:
             self.guidance.configure(guidance_from_parameters(self.params.values))
 
     def _warm_up(self):

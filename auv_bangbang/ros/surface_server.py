@@ -135,15 +135,15 @@ class SurfaceServer:
                 self.node.guidance.drop()  # surfaced: no more replans
             self._finish(outcome)
         elif monitor.feedback_due() and self.handle is not None:
-            guidance = self.node.guidance
+            replans, failed = self._replans(self.node.guidance)
             self.handle.publish_feedback(
                 Surface.Feedback(
                     stamp=msg.header.stamp,
                     depth=float(state[5]),
                     pitch_deg=math.degrees(float(state[3])),
                     time_to_go=monitor.time_to_go(stamp),
-                    replans=self._replans(guidance)[0],
-                    failed_replans=self._replans(guidance)[1],
+                    replans=replans,
+                    failed_replans=failed,
                     last_replan=self.node.last_replan,
                 )
             )
@@ -165,11 +165,11 @@ class SurfaceServer:
             self._finish(MissionOutcome('aborted', f'internal error: {exc!r}'))
         outcome = self.outcome
         if self.monitor is not None:
-            guidance = node.guidance
-            result.replans, result.failed_replans = self._replans(guidance)
+            result.replans, result.failed_replans = self._replans(node.guidance)
             result.final_planned_time = self.monitor.planned_surfacing - self.monitor.stamp
-            if self.own_guidance is not None:  # the node's own guidance again
-                node.guidance = node.configured_guidance()
+        if self.own_guidance is not None and node.guidance is not None:
+            node.guidance = node.configured_guidance()  # the node's own guidance again
+            self.own_guidance = None
         result.surfaced = outcome.surfaced
         result.surfacing_time = outcome.surfacing_time
         result.surface_pitch_deg = outcome.pitch_at_surface_deg

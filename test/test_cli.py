@@ -127,7 +127,7 @@ def test_demo_flies_given_gains_as_a_campaign_does():
         'ki': 0.0,
         'kd': 0.0,
         'reference_rate': True,
-        'pitch_filter_tau': 0.5,
+        'pitch_filter_tau': 2.0,
     }
     assert _demo_controller(parser.parse_args(['demo'])) == ('feedforward_pid', False, closed)
     # open_loop, the paper's scheme, tunes a PID on the plan; --no-tune flies its fixed gains

@@ -72,7 +72,7 @@ def test_the_presets_carry_the_same_names_everywhere():
         'ki': 0.0,
         'kd': 0.0,
         'reference_rate': True,
-        'pitch_filter_tau': 0.5,
+        'pitch_filter_tau': 2.0,
     }
     assert closed_loop.replan_hold_bandwidth == REPLAN_HOLD_BANDWIDTH < HOLD_BANDWIDTH
     assert open_loop.replan_hold_bandwidth == 0.0

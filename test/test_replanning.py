@@ -201,11 +201,53 @@ def test_a_final_arc_margin_leaves_fin_authority_on_the_last_arc(paper_plan):
     reserve = replan_surfacing(
         model, late, plan.arcs, plan.controls, 18.0, final_arc_margin=math.radians(2.0)
     )
-    assert reserve.success and reserve.method == 'warm' and 'whole fin' in reserve.message
-    assert abs(reserve.controls[-1]) == pytest.approx(model.fin_limit)
+    assert reserve.success and reserve.method == 'warm' and reserve.arcs.size == 1
+    assert abs(reserve.controls[-1]) == pytest.approx(model.fin_limit, abs=1e-7)
     assert reserve.t_f == pytest.approx(plan.t_f - 18.0, abs=1e-6)
     with pytest.raises(ValueError, match='final_arc_margin'):
         replan_surfacing(model, state, plan.arcs, plan.controls, 10.0, final_arc_margin=1.0)
+
+
+def test_a_lone_last_arc_moves_its_level_instead_of_adding_a_pulse():
+    # REMUS 2 s before the nest, on its last arc (replanned 3 deg inside the fin limit),
+    # pitching down 1 deg/s faster than the plan flown at the whole fin: one arc cannot meet both
+    # the depth and the pitch.  Without a margin the replan adds a pulse of the other fin; with
+    # one it moves the arc's level instead
+    from auv_bangbang.guidance.replanning import final_arc_level
+
+    model = make_model('remus100')
+    plan = solve_bangbang(
+        surfacing_problem(model, max_pitch_deg=30.0),
+        options=SolverOptions(**PLANNER_SEARCH),
+        seed=0,
+    )
+    margin = math.radians(3.0)
+    controls = plan.controls.copy()
+    controls[-1] = np.sign(controls[-1]) * (model.fin_limit - margin)
+    elapsed = plan.t_f - 2.0
+    state = plan.sample([elapsed])[0]
+    state[2] -= math.radians(1.0)
+    level = replan_surfacing(
+        model, state, plan.arcs, controls, elapsed, final_arc_margin=margin, max_pitch_deg=30.0
+    )
+    assert level.success and level.method == 'warm' and level.arcs.size == 1
+    assert model.fin_limit - margin < level.controls[0] <= model.fin_limit  # more fin, same side
+    assert level.terminal_error <= 1e-4
+    end = level.trajectory.final_state
+    assert end[5] == pytest.approx(0.0, abs=1e-4)
+    assert math.degrees(end[3]) == pytest.approx(10.0, abs=0.01)
+    pulse = replan_surfacing(
+        model, state, plan.arcs, plan.controls, elapsed, max_pitch_deg=30.0
+    )
+    assert pulse.success and pulse.arcs.size == 2 and pulse.controls[0] * pulse.controls[1] < 0
+    # the solve itself: within the fin limit, or no answer
+    problem = surfacing_problem(model, start=state, max_pitch_deg=30.0)
+    duration, fin, nfev = final_arc_level(problem, 2.0, controls[-1])
+    assert fin == pytest.approx(level.controls[0]) and duration == pytest.approx(level.t_f)
+    assert 0 < nfev <= 3 * 8 + 1
+    state[2] += math.radians(20.0)  # far beyond what the whole fin can correct
+    problem = surfacing_problem(model, start=state, max_pitch_deg=30.0)
+    assert final_arc_level(problem, 2.0, controls[-1])[0] is None
 
 
 def test_a_pitch_bounded_plan_is_replanned_on_its_hold_arc():

@@ -42,7 +42,12 @@ from .planning import (
     with_estimate,
     with_filter_estimate,
 )
-from .presets import estimates_constants, final_arc_margin_deg, GuidanceSettings
+from .presets import (
+    disturbance_walk_for,
+    estimates_constants,
+    final_arc_margin_deg,
+    GuidanceSettings,
+)
 from .receding_horizon import fallback_options, RecedingHorizon
 
 
@@ -203,7 +208,7 @@ def make_estimator(settings: GuidanceSettings, model, noise) -> Estimator:
             StateFilter.offset_free(
                 model,
                 noise,
-                settings.disturbance_walk,
+                disturbance_walk_for(model.name, settings.disturbance_walk),
                 settings.current_walk,
                 estimates_constants(model.name, settings.estimate_constants),
             ),

@@ -38,6 +38,8 @@ __all__ = [
     'ESTIMATE_CONSTANTS',
     'FINAL_ARC_MARGIN_DEG',
     'REPLAN_HOLD_BANDWIDTH',
+    'DISTURBANCE_WALK',
+    'disturbance_walk_for',
     'guidance_settings',
     'controller_preset',
     'estimates_constants',
@@ -74,6 +76,15 @@ FINAL_ARC_MARGIN_DEG = {'paper': 0.0, 'remus100': 3.0}
 #: more replans.
 REPLAN_HOLD_BANDWIDTH = 0.7
 
+#: How fast each model's Kalman estimator lets the disturbance change by default (m/s^2,
+#: m/s^2, rad/s^2 per square-root second; other models 0.01).  Through odometry noise a
+#: faster walk passes the noise into every replan's hold fin: on the nominal REMUS (offline, 3
+#: noise seeds) the fin travels 84 deg a mission with 0.003 against 95 with 0.01.  With it, the
+#: 2 s pitch filter and the last arc's level replanned, 100 % of 200 drawn REMUS vehicles (10 %,
+#: currents, noise, the servo) succeed, against 99.0 % before the three.  The paper's vehicle
+#: needs the faster walk: its closed_loop campaign falls from 45.0 % to 42.5 % with 0.003.
+DISTURBANCE_WALK = {'remus100': 0.003}
+
 
 def _finite(value) -> bool:
     return isinstance(value, (int, float)) and math.isfinite(value)
@@ -95,6 +106,13 @@ def estimates_constants(model_name: str, value=None) -> bool:
     raise ValueError(f'estimate_constants must be on, off, auto or a bool, got {value!r}')
 
 
+def disturbance_walk_for(model_name: str, value: Optional[float] = None) -> float:
+    """Return ``value``, or the model's default disturbance walk when None or <= 0."""
+    if value is None or value <= 0:
+        return DISTURBANCE_WALK.get(model_name, 0.01)
+    return float(value)
+
+
 def final_arc_margin_deg(model_name: str, value: Optional[float] = None) -> float:
     """Return ``value``, or the model's default final-arc margin (deg) when None or < 0."""
     if value is None or value < 0:
@@ -113,7 +131,8 @@ class GuidanceSettings:
     ``constants`` the replans still start from a Kalman-filtered state (``kalman`` always
     does).  ``disturbance_walk`` (m/s^2, m/s^2, rad/s^2 per square-root second) and
     ``current_walk`` (m/s per square-root second; 0: no current estimated): how fast the
-    Kalman estimator's disturbance and water current may change.  ``estimate_constants``: it
+    Kalman estimator's disturbance (None: the model's default, :data:`DISTURBANCE_WALK`) and
+    water current may change.  ``estimate_constants``: it
     estimates the uncertain constants as states (None: the model's default,
     :data:`ESTIMATE_CONSTANTS`); otherwise, with ``attribute_disturbance``, each replan
     explains the disturbance by changes of those constants at one state.
@@ -130,7 +149,7 @@ class GuidanceSettings:
     replan_freeze: float = 3.0
     estimator: str = 'none'
     state_filter: bool = False
-    disturbance_walk: float = 0.01
+    disturbance_walk: Optional[float] = 0.01
     current_walk: float = 1e-2
     estimate_constants: Optional[bool] = None
     attribute_disturbance: bool = True
@@ -154,8 +173,9 @@ class GuidanceSettings:
                 f'estimator must be one of {ESTIMATORS}, got {self.estimator!r}',
             ),
             (
-                _finite(self.disturbance_walk) and self.disturbance_walk > 0,
-                f'disturbance_walk must be > 0, got {self.disturbance_walk}',
+                self.disturbance_walk is None
+                or (_finite(self.disturbance_walk) and self.disturbance_walk > 0),
+                f'disturbance_walk must be > 0 or None, got {self.disturbance_walk}',
             ),
             (
                 _finite(self.current_walk) and self.current_walk >= 0,
@@ -232,14 +252,15 @@ class ControllerPreset:
 TUNED_PAPER_PID = ControllerPreset('pid', -313.2759, -694.9364, -974.6753, True, tuned=True)
 
 #: The campaign's controller: the planned fin schedule plus a low-gain pitch loop (3 deg of fin
-#: per deg of error) on the pitch filtered with the measured rate over 0.5 s.  Under odometry
+#: per deg of error) on the pitch filtered with the measured rate over 2 s.  Under odometry
 #: noise the replans do the correcting; gains tuned on the noise-free nominal plan turn the
 #: noise into a saturating fin.  The filter: on the nominal REMUS with the fin servo and the
 #: default noise (offline, 3 noise seeds) the fin travels 203 deg a mission against 381
-#: unfiltered, about as little as with the true pitch in the loop (196 deg); 1 and 2 s change
-#: nothing (``bench/bench_noise_travel.py``).
+#: unfiltered, about as little as with the true pitch in the loop (196 deg); with the gentle
+#: hold-arc replans and the last arc's level replanned, 2 s travels 95 deg against 104 with
+#: 0.5 s (``bench/bench_noise_travel.py``).
 LOW_GAIN_FEEDFORWARD = ControllerPreset(
-    'feedforward_pid', -3.0, 0.0, 0.0, True, pitch_filter_tau=0.5
+    'feedforward_pid', -3.0, 0.0, 0.0, True, pitch_filter_tau=2.0
 )
 
 #: The presets: (guidance, controller) by name.
@@ -251,6 +272,7 @@ PRESETS = {
             replan_freeze=1.0,
             estimator='kalman',
             replan_hold_bandwidth=REPLAN_HOLD_BANDWIDTH,
+            disturbance_walk=None,
         ),
         LOW_GAIN_FEEDFORWARD,
     ),

@@ -18,7 +18,7 @@ from typing import Optional
 import numpy as np
 from scipy.optimize import OptimizeResult
 
-from ..solver.integrate import DivergenceError
+from ..solver.integrate import DivergenceError, rk4_steps
 from ..solver.search import solve_bangbang, SolverOptions
 from ..solver.sqp import refine_arcs
 from ..solver.structure import collapse_arcs, verify_arcs
@@ -141,6 +141,10 @@ def replan_surfacing(
     sensitive (a REMUS pitches down about 12 deg/s there: 0.1 s early is 1.2 deg too high). Where
     no schedule reaches the target with the margin, the shifted schedule is refined again with the
     whole fin on the last arc (the margin is authority in reserve) before the fallback.
+    With a margin, a replan left with the last arc alone (one duration for two terminal
+    conditions) moves that arc's fin level, up to the fin limit, rather than add a short
+    pulse of the other sign (:func:`final_arc_level`): a servo cannot fly a pulse of a few
+    hundredths of a second, and the fin would swing across its range twice for it.
     ``max_pitch_deg``: the plan's pitch bound
     (:func:`~auv_bangbang.vehicle.surfacing.surfacing_problem`).
 
@@ -172,11 +176,12 @@ def replan_surfacing(
     if levels.size and final_arc_margin > 0 and not is_hold(levels[-1]):
         levels = levels.copy()
         levels[-1] = np.sign(levels[-1]) * min(abs(levels[-1]), model.fin_limit - final_arc_margin)
-    found, warm_message, nfev = _warm_replan(problem, remaining, levels)
+    level_final = final_arc_margin > 0
+    found, warm_message, nfev = _warm_replan(problem, remaining, levels, level_final)
     if found is not None:
         return _replan_result(found, 'warm-started replan', 'warm', pitch_deg, nfev, started)
     if levels is not shifted:  # the margin is authority in reserve: use it rather than fail
-        found, _, used = _warm_replan(problem, remaining, shifted)
+        found, _, used = _warm_replan(problem, remaining, shifted, level_final)
         nfev += used
         if found is not None:
             message = f'warm-started replan with the whole fin on the last arc ({warm_message})'
@@ -266,15 +271,75 @@ def _nearest_reachable(problem_for, remaining, levels, pitch_deg, relax_deg, max
     return None
 
 
-def _warm_replan(problem, remaining, levels):
+#: Newton iterations of :func:`final_arc_level` (it converges in 2-4 from a replan's shift).
+FINAL_LEVEL_ITERATIONS = 8
+
+
+def final_arc_level(problem, duration: float, level: float):
+    """
+    Solve the duration (s) and fin level (rad) of a lone last arc for the terminal conditions.
+
+    ``problem`` has two constrained terminal states (depth and pitch); the arc starts at its
+    ``x0`` with ``duration`` and ``level`` (a fin angle).  Newton on the terminal error in both,
+    by compiled RK4 at the problem's accurate step, the level kept on the same side of zero and
+    within the fin limit (a margin's reserve is used when the vehicle needs it).  Returns
+    ``(duration, level, nfev)``, or ``(None, None, nfev)`` when it does not converge within
+    those bounds.
+    """
+    index = list(problem.constrained)
+    target = np.asarray(problem.target, dtype=float)[index]
+    top, sign = float(problem.u_max), math.copysign(1.0, level)
+    step = problem.accurate_step
+    nfev = 0
+
+    def error(z):
+        nonlocal nfev
+        nfev += 1
+        n = max(1, math.ceil(z[0] / step))
+        end = rk4_steps(problem.dynamics, problem.x0, z[1], z[0] / n, n)[-1]
+        return end[index] - target
+
+    if len(index) != 2 or not (duration > 0 and 0 < abs(level) <= top):
+        return None, None, nfev
+    z = np.array([float(duration), float(level)])
+    r = error(z)
+    for _ in range(FINAL_LEVEL_ITERATIONS):
+        if not np.all(np.isfinite(r)):
+            break
+        if np.sqrt(np.sum(r * r)) <= 0.1 * problem.terminal_tolerance:
+            return float(z[0]), float(z[1]), nfev
+        h = np.array([1e-5, 1e-5 * max(top, 1e-3)])
+        jacobian = np.column_stack(
+            [(error(z + np.eye(2)[k] * h[k]) - r) / h[k] for k in range(2)]
+        )
+        try:
+            z = z - np.linalg.solve(jacobian, r)
+        except np.linalg.LinAlgError:
+            break
+        if not (z[0] > 0 and 0.0 <= sign * z[1] <= top):
+            break
+        r = error(z)
+    return None, None, nfev
+
+
+def _warm_replan(problem, remaining, levels, level_final: bool = False):
     """
     Refine the shifted schedule on ``problem`` and check it.
 
+    With ``level_final`` a lone bang arc first moves its level (:func:`final_arc_level`).
     Returns ``(found, message, nfev)``: ``found`` is ``(arcs, controls, trajectory,
     terminal_error)`` or None, ``message`` why not.
     """
     nfev = 0
     message = 'no schedule left to refine'
+    if level_final and remaining.size == 1 and not is_hold(levels[0]):
+        duration, level, nfev = final_arc_level(problem, remaining[0], levels[0])
+        if duration is not None:
+            found, message = _verified(problem, np.array([duration]), np.array([level]))
+            if found is not None:
+                return found, '', nfev
+        else:
+            message = "the last arc's level did not reach the target"
     for candidate, candidate_levels in _warm_starts(remaining, levels, len(problem.constrained)):
         refined = _refine(problem, candidate_levels, candidate)
         nfev += refined.nfev
@@ -289,17 +354,23 @@ def _warm_replan(problem, remaining, levels):
             )
             continue
         kept, kept_levels = collapse_arcs(refined.x, candidate_levels, 1e-5)
-        try:
-            trajectory, error, path_ok = verify_arcs(
-                problem, kept, kept_levels, step=VERIFY_STEP_FRACTION * problem.accurate_step
-            )
-        except DivergenceError as exc:
-            message = str(exc)
-            continue
-        if error <= problem.terminal_tolerance and path_ok:
-            return (kept, kept_levels, trajectory, float(error)), '', nfev
-        message = f'verification failed (terminal error {error:.3g}, path ok {path_ok})'
+        found, message = _verified(problem, kept, kept_levels)
+        if found is not None:
+            return found, '', nfev
     return None, message, nfev
+
+
+def _verified(problem, arcs, levels):
+    """Return ``((arcs, levels, trajectory, error), '')`` if RK4 at half step confirms it."""
+    try:
+        trajectory, error, path_ok = verify_arcs(
+            problem, arcs, levels, step=VERIFY_STEP_FRACTION * problem.accurate_step
+        )
+    except DivergenceError as exc:
+        return None, str(exc)
+    if error <= problem.terminal_tolerance and path_ok:
+        return (arcs, levels, trajectory, float(error)), ''
+    return None, f'verification failed (terminal error {error:.3g}, path ok {path_ok})'
 
 
 def _replan_result(found, message, method, pitch_deg, nfev, started, warm_message=''):

@@ -98,11 +98,12 @@ GUIDANCE_PARAMS = (
         'disturbance_walk',
         0.01,
         "How fast the Kalman filter's disturbance may change: random-walk spread of u', w' "
-        "(m/s^2) and q' (rad/s^2) per square-root second.",
-        1e-6,
+        "(m/s^2) and q' (rad/s^2) per square-root second; -1 = model default (remus100 "
+        '0.003, others 0.01).',
+        -1.0,
         10.0,
         read_only=True,
-        default_from=_preset('disturbance_walk'),
+        default_from=_preset('disturbance_walk', lambda v: -1.0 if v is None else v),
     ),
     Param(
         'current_walk',
@@ -336,7 +337,7 @@ def guidance_from_parameters(values: dict) -> GuidanceSettings:
         replan_freeze=values['replan_freeze'],
         estimator=values['estimator'],
         state_filter=values['state_filter'],
-        disturbance_walk=values['disturbance_walk'],
+        disturbance_walk=None if values['disturbance_walk'] <= 0 else values['disturbance_walk'],
         current_walk=values['current_walk'],
         estimate_constants={'auto': None, 'on': True, 'off': False}[values['estimate_constants']],
         attribute_disturbance=values['attribute_disturbance'],

@@ -26,8 +26,10 @@ are global):
 * service ``auv/sim/pause`` (``std_srvs/SetBool``): data true freezes simulated time (the clock
   and state are still republished), false resumes; ``start_paused`` starts frozen.
 
-The simulated vehicle need not be the planner's model: ``truth_constants`` changes constants of the
-simulated vehicle only (on top of the shared ``model_constants``), ``current`` adds a water
+The simulated vehicle need not be the planner's model: ``truth_model`` makes it another model
+family (Fossen's REMUS 100 under a planner on Prestero's), ``truth_constants`` changes constants of
+the simulated vehicle only (on top of the shared ``model_constants`` when the family is the
+same), ``current`` adds a water
 current, ``odom_noise`` (seeded by ``noise_seed``) and ``odom_latency`` make the odometry a
 measurement (see :mod:`auv_bangbang.vehicle.truth`); ``auv/state`` stays the true state.
 
@@ -53,6 +55,7 @@ from auv_bangbang.ros.convert import pose_of, time_msg
 from auv_bangbang.ros.model_params import model_from_parameters, MODEL_PARAMS
 from auv_bangbang.solver.integrate import rk4_steps
 from auv_bangbang.vehicle.actuator import fin_actuator
+from auv_bangbang.vehicle.models import TRUTH_MODELS
 from auv_bangbang.vehicle.truth import NOISE_ORDER, SensorModel, TruthSimulator
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
@@ -115,6 +118,15 @@ SIM_PARAMS = MODEL_PARAMS + (
     Param('world_frame', 'odom_ned', 'Odometry header frame (world, NED).'),
     Param('body_frame', 'base_link_frd', 'Odometry child frame (body, forward-right-down).'),
     Param('fin_joint', 'stern_plane', 'Joint name of the fin on auv/joint_states.'),
+    Param(
+        'truth_model',
+        '',
+        "The simulated vehicle's model family, if not the shared model's ('' = the same): e.g. "
+        "'fossen_remus100' flies Fossen's REMUS 100 under a planner on Prestero's "
+        '(model_constants then apply to the planner only).',
+        choices=('',) + TRUTH_MODELS,
+        read_only=True,
+    ),
     Param(
         'truth_constants',
         [''],
@@ -181,7 +193,8 @@ SIM_PARAMS = MODEL_PARAMS + (
 
 def truth_from_parameters(values: dict):
     """Return (vehicle model, sensor model, fin actuator) of sim_node parameters; ValueError."""
-    model = model_from_parameters(values).with_constants(values['truth_constants'])
+    model = model_from_parameters(values, family=values['truth_model'])
+    model = model.with_constants(values['truth_constants'])
     current = values['current']
     if len(current) != 2:
         raise ValueError(f'current must be [north, down] (2 numbers), got {current}')
@@ -241,6 +254,7 @@ class SimNode(Node):
             f'model {self.model.name} ({self.model.description}), fin limit '
             f'{math.degrees(self.model.fin_limit):g} deg, start '
             f'{np.round(self.sim.state, 4).tolist()}, '
+            f'truth model {self.params["truth_model"] or "(the shared model)"}, '
             f'truth constants {[e for e in self.params["truth_constants"] if e.strip()]}, '
             f'current {self.model.current} m/s, odometry noise {list(sensor.noise)}, '
             f'latency {sensor.latency:g} s, '

@@ -540,3 +540,21 @@ def test_replanning_on_the_estimated_disturbance_over_topics(
     assert v['surfaced'] and offline['surfaced']
     assert v['surfacing_time'] == pytest.approx(offline['surfacing_time'], rel=0.01)
     assert v['pitch_at_surface_deg'] == pytest.approx(offline['pitch_at_surface_deg'], abs=0.5)
+
+
+def test_fossens_remus_flies_under_a_planner_on_prestero(tmp_path):
+    # Fossen's REMUS 100 as the vehicle (sim_node truth_model): pitch-stable, its fastest climb
+    # 197.546 s from 50 m (test_fossen), where the planner's Prestero model plans 71.6 s.
+    # closed_loop with the default odometry noise learns the slower vehicle over topics (at 5x:
+    # fewer replans land than at the demo's 2x, so this is the harder case)
+    out = tmp_path / 'fossen'
+    argv = ['demo', '--model', 'remus100', '--truth-model', 'fossen_remus100']
+    assert cli_main(argv + ['--noise', 'default', '--rtf', '5', '--out', str(out)]) == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['simulated_vehicle']['truth_model'] == 'fossen_remus100'
+    assert summary['first_planned_t_f'] < 72.0  # the planner's model is Prestero's
+    assert summary['surfaced'] and summary['surfacing_time'] <= 1.05 * 197.546
+    assert summary['pitch_at_surface_deg'] == pytest.approx(10.0, abs=2.0)
+    action = summary['action']
+    assert action['status'] == 'succeeded' and action['replans'] > 50
+    assert action['final_planned_time'] > 190.0  # the plan in force learned the long climb

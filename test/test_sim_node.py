@@ -234,6 +234,7 @@ def test_invalid_parameters_are_rejected_with_a_reason(launch, probe):
     assert bad_constant.returncode == 1 and "is not 'name=value'" in bad_constant.log()
     for name, value, text in (
         ('truth_constants', ['M_uud*0.9'], 'unknown constant'),
+        ('truth_model', 'paper_literal', 'truth_model'),
         ('odom_noise', [0.1] * 5, '6 standard deviations'),
         ('current', [0.0, 0.1, 0.0], '[north, down]'),
     ):
@@ -251,6 +252,44 @@ def test_invalid_parameters_are_rejected_with_a_reason(launch, probe):
     results = probe.set_parameters('sim_node', {'real_time_factor': 8.0})
     assert results[0].successful
     assert sim.running
+
+
+def test_a_vehicle_of_another_model_family(launch, probe):
+    """truth_model: Fossen's REMUS 100 under the shared Prestero model, with its own constants."""
+    from auv_bangbang.vehicle.truth import TruthSimulator
+    from std_srvs.srv import SetBool
+
+    launch(
+        'sim_node',
+        model='remus100',
+        model_constants=['M_uud*0.9'],  # the planner's: not the vehicle's
+        truth_model='fossen_remus100',
+        truth_constants=['Cd*1.1'],
+        real_time_factor=4.0,
+        start_paused=True,
+    )
+    states = probe.subscribe('/auv/state', Float64MultiArray)
+    joints = probe.subscribe('/auv/joint_states', JointState)
+    assert probe.spin_until(lambda: len(states) > 0, STARTUP)
+    assert states[-1].data[1] == pytest.approx(1.5449, abs=1e-4)  # Fossen's cruise at 923 rpm
+    probe.publish('/auv/fin_cmd', Float64(data=-FIN7))
+    probe.spin_for(0.3)
+    assert probe.call(SetBool, '/auv/sim/pause', SetBool.Request(data=False)).success
+    assert probe.spin_until(lambda: states[-1].data[0] > 3.0, 20.0)
+    offline = TruthSimulator(make_model('fossen_remus100').with_constants(['Cd*1.1']))
+    offline.set_fin(-FIN7)
+    by_time = {}
+    for k in range(1, 61):
+        offline.advance(0.05 * k)
+        by_time[round(offline.t, 6)] = offline.state.copy()
+    true = {round(m.data[0], 6): np.array(m.data[1:7]) for m in states}
+    checked = [t for t in true if 0 < t <= 3.0]
+    assert len(checked) > 50
+    for t in checked:
+        np.testing.assert_allclose(true[t], by_time[t], rtol=0, atol=1e-9)
+    # its servo (0.1 s) lags the command: a tenth of a second in, the fin is 63 % of the way
+    early = [m for m in joints if 0.09 < t_of(m.header.stamp) < 0.11]
+    assert early and -FIN7 * 0.7 < early[0].position[0] < -FIN7 * 0.55
 
 
 def test_truth_model_current_noise_and_latency(launch, probe):

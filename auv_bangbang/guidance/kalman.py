@@ -30,7 +30,7 @@ __all__ = [
 
 #: Relative change of one constant for its sensitivity (:func:`constant_sensitivities`).
 SENSITIVITY_STEP = 1e-3
-#: The largest relative change of a constant an estimate reports.
+#: The largest relative change of a constant an estimate reports, by default.
 MAX_CONSTANT_CHANGE = 0.5
 
 
@@ -87,9 +87,10 @@ class StateFilter(FinPairing):
     With ``constants`` (names of ``model``'s uncertain constants) the filter also estimates
     each one's relative change (0.03 is 3 % larger) as a state, a random walk of
     ``constants_walk`` (per square-root second) from zero with ``constants_spread`` (the
-    prior's standard deviation), clipped to +-``MAX_CONSTANT_CHANGE`` where it is reported
-    (:meth:`estimated_constants`).  Their effect on [u', w', q'] is the model's sensitivity to
-    them (1e-3 relative changes) at the estimate's state and the fin, held over each interval.
+    prior's standard deviation), clipped to +-``constants_limit`` where it is reported
+    (:meth:`estimated_constants`; at most 1: a constant keeps its sign).  Their effect on [u',
+    w', q'] is the model's sensitivity to them (1e-3 relative changes) at the estimate's state
+    and the fin, held over each interval.
     Where the disturbance is one unknown acceleration, the constants' share of it follows the
     state and the fin: after the fin changes sign, the change of the model's error tells the
     fin's coefficients from the rest, and a replan on the estimated constants predicts the next
@@ -116,6 +117,7 @@ class StateFilter(FinPairing):
         constants=(),
         constants_spread=0.06,
         constants_walk=1e-3,
+        constants_limit=MAX_CONSTANT_CHANGE,
     ):
         super().__init__(window)
         noise = np.asarray(noise, dtype=float)
@@ -165,6 +167,9 @@ class StateFilter(FinPairing):
                 )
             if not all(math.isfinite(v) and v > 0 for v in (constants_spread, constants_walk)):
                 raise ValueError('constants_spread and constants_walk must be numbers > 0')
+            if not (math.isfinite(constants_limit) and 0 < constants_limit <= 1):
+                raise ValueError(f'constants_limit must be in (0, 1], got {constants_limit}')
+            self.constants_limit = float(constants_limit)
             density.append(np.full(self.n_constants, float(constants_walk) ** 2))
             self._constants_spread = float(constants_spread) ** 2
             self._perturbed = perturbed_models(model, self.constant_names)
@@ -206,14 +211,16 @@ class StateFilter(FinPairing):
         disturbance_walk: float,
         current_walk: float = 0.0,
         estimate_constants: bool = False,
+        constants_prior: tuple = (0.06, MAX_CONSTANT_CHANGE),
     ):
         """
         Return the filter of offset-free replanning (guidance ``replan_kalman``).
 
         It estimates constant disturbance accelerations (a random walk of ``disturbance_walk``
         on u', w' and q'), with ``current_walk`` > 0 (m/s per square-root second) the water
-        current, and with ``estimate_constants`` every uncertain constant of ``model``; replans
-        plan on what :meth:`offsets` and :meth:`estimated_constants` return.
+        current, and with ``estimate_constants`` every uncertain constant of ``model`` with the
+        prior ``constants_prior`` (``constants_spread``, ``constants_limit``); replans plan on
+        what :meth:`offsets` and :meth:`estimated_constants` return.
         """
         return cls(
             model,
@@ -221,6 +228,8 @@ class StateFilter(FinPairing):
             disturbance_noise=(disturbance_walk,) * 3,
             current_noise=current_walk or None,
             constants=model.uncertain_constants() if estimate_constants else (),
+            constants_spread=constants_prior[0],
+            constants_limit=constants_prior[1],
         )
 
     def offsets(self) -> tuple:
@@ -231,7 +240,7 @@ class StateFilter(FinPairing):
         """Return the estimated constants as ``name*factor`` entries (none estimated: ())."""
         if self.x is None or not self.n_constants:
             return ()
-        changes = np.clip(self.x[self._changes], -MAX_CONSTANT_CHANGE, MAX_CONSTANT_CHANGE)
+        changes = np.clip(self.x[self._changes], -self.constants_limit, self.constants_limit)
         return tuple(f'{name}*{1.0 + float(c)!r}' for name, c in zip(self.constant_names, changes))
 
     def reset(self) -> None:

@@ -23,6 +23,7 @@ from typing import Optional
 import numpy as np
 
 from .guidance import Guidance
+from .monitor import MissionMonitor
 from .planning import PLANNER_SEARCH, solve_replan, solve_surfacing, SurfacingRequest
 from .presets import (
     controller_preset,
@@ -31,15 +32,17 @@ from .presets import (
     guidance_settings,
     GuidanceSettings,
 )
+from .replanning import REPLAN_ARC_FACTOR
 from ..control.tracking import PitchTracker, TrackerSettings
 from ..vehicle.actuator import fin_actuator, FinActuator
-from ..vehicle.models import make_model
-from ..vehicle.surfacing import is_pitch_bound, max_pitch_for
+from ..vehicle.models import make_model, TRUTH_MODELS
+from ..vehicle.surfacing import default_arc_upper, is_pitch_bound, max_pitch_for
 from ..vehicle.truth import SensorModel, TruthSimulator
 
 
 __all__ = [
     'MissionSetup',
+    'truth_family',
     'fly_mission',
     'truth_model',
     'truth_actuator',
@@ -59,15 +62,19 @@ class MissionSetup:
     Everything one mission needs (plain data, picklable).  SI units, radians, degrees where named.
 
     ``model_constants`` apply to the planner's model and the vehicle alike (``model_constants``
-    of the nodes' shared block); ``truth_constants`` and ``current`` (north, down m/s) to the
-    vehicle only (``sim_node``); ``sensor`` is the odometry (``odom_noise``, ``noise_seed``,
-    ``odom_latency``); ``tracker`` the ``pid_node`` parameters; ``guidance`` the planner's
+    of the nodes' shared block); ``truth_model`` (None: ``model``) is the vehicle's model family
+    (``sim_node`` ``truth_model``; another family starts at its own cruise speed and takes
+    neither ``model_constants`` nor the planner's defaults); ``truth_constants`` and ``current``
+    (north, down m/s) apply to the vehicle only (``sim_node``); ``sensor`` is the odometry
+    (``odom_noise``, ``noise_seed``, ``odom_latency``); ``tracker`` the ``pid_node``
+    parameters; ``guidance`` the planner's
     (:class:`~auv_bangbang.guidance.presets.GuidanceSettings`; default ``closed_loop`` with its
     controller: :meth:`preset`); ``planner_options`` the planner's solver options;
     ``plan_fin_margin_deg`` the fin authority the planner leaves to the PID (it plans with
     ``fin_limit_deg`` less the margin); ``max_time_factor``: the mission ends unsurfaced after
-    that many planned durations (plus 10 s); ``max_pitch_deg`` the plans' pitch bound (deg;
-    None: the model's default, 30 on remus100; 0: none;
+    that many planned durations of the plan in force, never fewer than of the first plan (plus
+    10 s; :class:`~auv_bangbang.guidance.monitor.MissionMonitor`); ``max_pitch_deg`` the
+    plans' pitch bound (deg; None: the model's default, 30 on remus100; 0: none;
     :func:`~auv_bangbang.vehicle.surfacing.max_pitch_for`).
     """
 
@@ -91,6 +98,7 @@ class MissionSetup:
     max_pitch_deg: Optional[float] = None  # deg, |pitch| bound of the plans; 0: none
     fin_time_constant: Optional[float] = None  # s; None: the model's
     fin_rate_limit_deg_s: Optional[float] = None  # deg/s; None: the model's; 0: none
+    truth_model: Optional[str] = None  # the vehicle's model family; None: the planner's
 
     def __post_init__(self):
         if not isinstance(self.guidance, GuidanceSettings):
@@ -115,6 +123,11 @@ class MissionSetup:
             raise ValueError(f'final_arc_margin_deg must be in [0, fin_limit_deg), got {margin}')
         if not (math.isfinite(self.odom_rate) and self.odom_rate > 0):
             raise ValueError(f'odom_rate must be > 0 Hz, got {self.odom_rate}')
+        if self.truth_model is not None and self.truth_model not in TRUTH_MODELS:
+            raise ValueError(
+                f'truth_model must be one of {list(TRUTH_MODELS)} or None, '
+                f'got {self.truth_model!r}'
+            )
         truth_actuator(self)  # a bad servo is refused now
 
     @classmethod
@@ -135,25 +148,33 @@ class MissionSetup:
         )
 
 
-def _nominal(setup: MissionSetup):
-    model = make_model(setup.model, fin_limit=math.radians(setup.fin_limit_deg))
-    model = model.with_constants(setup.model_constants)
+def _nominal(setup: MissionSetup, family: Optional[str] = None):
+    """Return ``family``'s model (default the planner's) at the setup's depth and fin limit."""
+    name = setup.model if family is None else family
+    model = make_model(name, fin_limit=math.radians(setup.fin_limit_deg))
+    if name == setup.model:
+        model = model.with_constants(setup.model_constants)
     start = model.start.copy()
     start[5] = setup.depth
     return replace(model, start=start)
 
 
+def truth_family(setup: MissionSetup) -> str:
+    """Return the vehicle's model family: ``truth_model``, or the planner's model."""
+    return setup.model if setup.truth_model is None else setup.truth_model
+
+
 def truth_model(setup: MissionSetup):
-    """Return the vehicle as simulated: the planner's model, ``truth_constants``, ``current``."""
-    model = _nominal(setup).with_constants(setup.truth_constants)
+    """Return the vehicle as simulated: its family's model, ``truth_constants``, ``current``."""
+    model = _nominal(setup, truth_family(setup)).with_constants(setup.truth_constants)
     return model.with_current(*setup.current) if any(setup.current) else model
 
 
 def truth_actuator(setup: MissionSetup) -> FinActuator:
-    """Return the vehicle's fin servo: the model's, with the setup's values where given."""
+    """Return the vehicle's fin servo: its family's, with the setup's values where given."""
     rate = setup.fin_rate_limit_deg_s
     return fin_actuator(
-        setup.model, setup.fin_time_constant, None if rate is None else math.radians(rate)
+        truth_family(setup), setup.fin_time_constant, None if rate is None else math.radians(rate)
     )
 
 
@@ -162,12 +183,15 @@ def planner_request(setup: MissionSetup, start, truth: bool = False) -> Surfacin
     Build the planner's request from a start state.
 
     ``start`` is [u, w, q, theta, x, z].  With ``truth`` the request plans on the vehicle's
-    own model (its constants and the current): the truth optimum, checked
+    own model (its family, its constants and the current): the truth optimum, checked
     to 1e-4 (m, rad; a drawn vehicle's optimum need not verify to the planner's 1e-6).
     """
-    constants = tuple(setup.model_constants) + (tuple(setup.truth_constants) if truth else ())
+    family = truth_family(setup) if truth else setup.model
+    constants = (tuple(setup.model_constants) if family == setup.model else ()) + (
+        tuple(setup.truth_constants) if truth else ()
+    )
     return SurfacingRequest(
-        model=setup.model,
+        model=family,
         constants=constants,
         fin_limit=math.radians(
             setup.fin_limit_deg - (0.0 if truth else setup.plan_fin_margin_deg)
@@ -179,11 +203,11 @@ def planner_request(setup: MissionSetup, start, truth: bool = False) -> Surfacin
         spacing=setup.path_spacing,
         current=tuple(setup.current) if truth else (0.0, 0.0),
         tolerance=1e-4 if truth else None,
-        max_pitch_deg=max_pitch_for(setup.model, setup.max_pitch_deg),
+        max_pitch_deg=max_pitch_for(family, setup.max_pitch_deg),
     )
 
 
-def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
+def fly_mission(setup: MissionSetup, record: bool = False, learned: bool = False) -> dict:
     """
     Fly one mission offline.
 
@@ -195,7 +219,11 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
     ``surfacing_time`` (s from the plan's stamp), ``pitch_at_surface_deg``,
     ``max_depth_excursion`` (m: the largest |depth - planned depth| before surfacing, the plan
     held at its end depth after t_f), ``max_depth`` (m), and with ``record`` the arrays
-    ``times``, ``states`` (true), ``measured``, ``fins`` (actual) and ``fin_commands``.
+    ``times``, ``states`` (true), ``measured``, ``fins`` (actual) and ``fin_commands``.  With
+    ``learned``, ``learned_t_f`` (s): the optimum from the mission's start on the model as the
+    guidance learned it by the end (its constants, disturbance and current; None where it
+    learns nothing or finds no plan), which the vehicle's own optimum tells how far the learned
+    model is from the truth where it counts.
     """
     truth = truth_model(setup)
     sim = TruthSimulator(
@@ -221,31 +249,41 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
         'replans': 0,
         'replan_failures': 0,
         'fin_travel_deg': 0.0,
+        'learned_t_f': None,
     }
     if not plan['success']:
         return out
     guidance.start(first.stamp, request, plan)
     stamp, plan_times, plan_depth = _follow(tracker, first.stamp, plan)
     period = 1.0 / setup.odom_rate
-    n_max = int(math.ceil((setup.max_time_factor * plan['t_f'] + 10.0) / period))
+    # the give-up time follows the plan in force (as the Surface action's)
+    monitor = MissionMonitor(
+        first.stamp,
+        first.stamp + plan['t_f'],
+        setup.target_pitch_deg,
+        give_up_factor=setup.max_time_factor,
+    )
     excursion, deepest = 0.0, float(sim.state[5])
     travel, last_fin = 0.0, sim.fin
     rows = []
-    for k in range(n_max + 1):
+    k = 0
+    while True:
         y = sim.measure()
         guidance.measured(y.stamp, y.state)
         if guidance.due(y.stamp, y.state):
             new = solve_replan(guidance.replan(y.stamp, y.state).request)
             if guidance.adopt(y.stamp, new):
                 stamp, plan_times, plan_depth = _follow(tracker, y.stamp, new)
+                monitor.plan_in_force(guidance.planned_surfacing)
         tracker.measured(y.stamp, y.state[3], y.state[5], y.state[2])
         if tracker.wants_command():
             sim.set_fin(tracker.control(y.stamp))
         if record:
             rows.append((sim.t, *sim.state, *y.state, sim.fin, sim.fin_command))
-        if sim.status != 'running' or k == n_max:
+        if sim.status != 'running' or k * period >= monitor.give_up - first.stamp - 1e-9:
             break
-        sim.advance((k + 1) * period)
+        k += 1
+        sim.advance(k * period)
         guidance.fin_applied(sim.t, sim.fin)  # the fin at the step's end (joint_states)
         travel += abs(sim.fin - last_fin)
         last_fin = sim.fin
@@ -263,6 +301,12 @@ def fly_mission(setup: MissionSetup, record: bool = False) -> dict:
         replan_failures=guidance.failures,
         fin_travel_deg=math.degrees(travel),
     )
+    if learned:
+        model = guidance.estimator.plan_on(request)
+        if model != request:  # (its climb may be far longer than the first plan's)
+            longest = REPLAN_ARC_FACTOR * default_arc_upper(setup.model, request.start[5])
+            again = solve_surfacing(replace(model, arc_upper=longest))
+            out['learned_t_f'] = float(again['t_f']) if again['success'] else None
     if sim.status == 'surfaced':
         out.update(
             surfacing_time=sim.event_time - first.stamp,

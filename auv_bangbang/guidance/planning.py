@@ -257,6 +257,7 @@ def solve_replan(request: ReplanRequest) -> dict:
         final_arc_margin=request.final_arc_margin,
         max_pitch_deg=base.max_pitch_deg,
         pitch_relax_deg=request.pitch_relax_deg,
+        arc_upper=base.arc_upper,
     )
     out = {
         'success': bool(result.success),

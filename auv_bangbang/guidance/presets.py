@@ -36,6 +36,7 @@ __all__ = [
     'DEFAULT_GUIDANCE',
     'ESTIMATORS',
     'ESTIMATE_CONSTANTS',
+    'CONSTANTS_PRIOR',
     'FINAL_ARC_MARGIN_DEG',
     'REPLAN_HOLD_BANDWIDTH',
     'DISTURBANCE_WALK',
@@ -57,6 +58,17 @@ ESTIMATORS = ('none', 'kalman', 'constants')
 #: constants attributed at one state; paper in 17 of 50 against 22: its estimate, right at the
 #: state it was made at, predicts a faster climb over the last 10 s than the vehicle flies.
 ESTIMATE_CONSTANTS = {'paper': False, 'remus100': True}
+
+#: The Kalman estimator's prior on the constants it estimates, per model: (standard deviation,
+#: largest reported change), both relative (other models (0.06, 0.5)); a constant never changes
+#: sign.  On REMUS the prior is wide enough for a vehicle of another model family: flying
+#: Fossen's REMUS 100 (pitch-stable, its climb 2.8 times as long; offline, 2026-12-23) the
+#: planner on Prestero's surfaces at 1.0005 times the vehicle's own optimum noise-free and
+#: 1.02 times it with the default noise, where the 10 % prior (0.06, 0.5) arrived at 1.20
+#: times it.  On 200 of Prestero's vehicles drawn within 10 % it costs 1 % in time (campaign
+#: median 1.014 of their optimum against 1.004) for 99.5 % success (100 %); 0.15 succeeds in
+#: only 98.5 %.
+CONSTANTS_PRIOR = {'remus100': (0.3, 1.0)}
 
 #: The final-arc margin each model replans with by default (deg).  Measured on nominal missions
 #: with replanning every 1-2 s: REMUS arrives 1.9 deg too steep with none (its last arc is

@@ -23,7 +23,7 @@ from ..solver.search import solve_bangbang, SolverOptions
 from ..solver.sqp import refine_arcs
 from ..solver.structure import collapse_arcs, verify_arcs
 from ..vehicle.dynamics import is_hold
-from ..vehicle.surfacing import surfacing_problem
+from ..vehicle.surfacing import default_arc_upper, surfacing_problem
 
 
 __all__ = [
@@ -31,6 +31,13 @@ __all__ = [
     'replan_surfacing',
     'ReplanResult',
 ]
+
+#: Replans allow arcs this many times as long as a first plan from the same depth
+#: (:func:`~auv_bangbang.vehicle.surfacing.default_arc_upper`): the vehicle flown may climb far
+#: slower than the model's first plan (Fossen's REMUS 100 under a planner on Prestero's: 200 s
+#: from 50 m, where the first plan allows 100 s arcs; with 100 s about 60 of its 196 replans
+#: failed, with 300 s none).
+REPLAN_ARC_FACTOR = 3.0
 
 #: a warm replan is checked by compiled RK4 at this fraction of the step it was refined with (the
 #: global search's plans by the adaptive DOP853, which costs a REMUS replan 90 ms of its 170)
@@ -127,6 +134,7 @@ def replan_surfacing(
     final_arc_margin: float = 0.0,
     max_pitch_deg: Optional[float] = None,
     pitch_relax_deg: float = 0.0,
+    arc_upper: Optional[float] = None,
 ) -> ReplanResult:
     """
     Replan from ``start`` ([u, w, q, theta, x, z]) the schedule that began ``elapsed`` s ago.
@@ -146,7 +154,8 @@ def replan_surfacing(
     pulse of the other sign (:func:`final_arc_level`): a servo cannot fly a pulse of a few
     hundredths of a second, and the fin would swing across its range twice for it.
     ``max_pitch_deg``: the plan's pitch bound
-    (:func:`~auv_bangbang.vehicle.surfacing.surfacing_problem`).
+    (:func:`~auv_bangbang.vehicle.surfacing.surfacing_problem`); ``arc_upper`` (s) the longest
+    arc (None: :data:`REPLAN_ARC_FACTOR` times a first plan's from that depth).
 
     ``pitch_relax_deg`` (deg, 0: off): when no schedule reaches ``pitch_deg`` on the model, the
     shifted schedule is refined to arrive at the nearest pitch that it can reach, 1, 2, 4, 8 deg
@@ -160,9 +169,13 @@ def replan_surfacing(
     if not (math.isfinite(pitch_relax_deg) and 0 <= pitch_relax_deg <= 30):
         raise ValueError(f'pitch_relax_deg must be in [0, 30] deg, got {pitch_relax_deg}')
 
+    if arc_upper is None:
+        arc_upper = REPLAN_ARC_FACTOR * default_arc_upper(model.name, float(start[5]))
+
     def problem_for(aim_deg):
         return surfacing_problem(
             model,
+            arc_upper=arc_upper,
             start=start,
             pitch_deg=aim_deg,
             target_depth=target_depth,

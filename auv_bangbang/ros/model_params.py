@@ -31,7 +31,7 @@ MODEL_PARAMS = (
         'start_speed',
         0.0,
         "Initial surge speed (m/s); 0 means the model's default start "
-        '(paper 6.901, remus100 1.544).',
+        '(paper 6.901, remus100 1.544, fossen_remus100 1.5449).',
         0.0,
         20.0,
         read_only=True,
@@ -47,15 +47,24 @@ MODEL_PARAMS = (
 )
 
 
-def model_from_parameters(values: dict, constants_key: str = 'model_constants') -> AUVModel:
+def model_from_parameters(
+    values: dict, constants_key: str = 'model_constants', family: str = ''
+) -> AUVModel:
     """
     Return the configured model and its start state; raises ValueError with a reason.
 
     ``constants_key`` names the list of constant entries applied on top of the named model
-    (see :meth:`AUVModel.with_constants`).
+    (see :meth:`AUVModel.with_constants`).  ``family`` (a name of :data:`MODELS`; '' the
+    shared ``model``): another family is built at its own default start speed (unless
+    ``start_speed`` is given) and without those entries, which name the shared model's
+    constants.
     """
-    model = make_model(values['model'], fin_limit=np.deg2rad(values['fin_limit_deg']))
-    model = model.with_constants(values[constants_key])
+    name = family or values['model']
+    if name not in MODELS:
+        raise ValueError(f'unknown model family {name!r}; choose one of {list(MODELS)}')
+    model = make_model(name, fin_limit=np.deg2rad(values['fin_limit_deg']))
+    if name == values['model']:
+        model = model.with_constants(values[constants_key])
     start = model.start.copy()
     if values['start_speed'] > 0:
         start[0] = values['start_speed']

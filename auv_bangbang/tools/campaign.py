@@ -76,7 +76,9 @@ class CampaignConfig:
     every guidance that replans (research options); ``max_pitch_deg``: |pitch| bound of every plan
     and of the truth optimum (None: the model's default,
     :func:`~auv_bangbang.vehicle.surfacing.max_pitch_for`; 0: none); ``fin_time_constant`` (s)
-    and ``fin_rate_limit_deg_s``: every vehicle's fin servo (None: the model's).
+    and ``fin_rate_limit_deg_s``: every vehicle's fin servo (None: the model's);
+    ``truth_model``: the vehicles' model family (None: the planner's ``model``), whose uncertain
+    constants the draws perturb.
     """
 
     model: str = 'paper'
@@ -94,14 +96,20 @@ class CampaignConfig:
     max_pitch_deg: Optional[float] = None  # None: the model's default
     fin_time_constant: Optional[float] = None  # s; None: the model's (remus100 0.1, paper 0)
     fin_rate_limit_deg_s: Optional[float] = None  # deg/s; None: the model's; 0: none
+    truth_model: Optional[str] = None  # the vehicles' model family; None: the planner's
 
     def __post_init__(self):
-        from ..vehicle.models import MODELS
+        from ..vehicle.models import TRUTH_MODELS
 
         checks = [
             (
-                self.model in MODELS and self.model != 'paper_literal',
-                f'model must be paper or remus100, got {self.model!r}',
+                self.model in TRUTH_MODELS,
+                f'model must be one of {list(TRUTH_MODELS)}, got {self.model!r}',
+            ),
+            (
+                self.truth_model is None or self.truth_model in TRUTH_MODELS,
+                f'truth_model must be one of {list(TRUTH_MODELS)} or None, got '
+                f'{self.truth_model!r}',
             ),
             (
                 math.isfinite(self.depth) and self.depth > 0,
@@ -226,6 +234,7 @@ def prepare_setups(config: CampaignConfig, seed: int = 0) -> tuple:
         max_pitch_deg=config.max_pitch_deg,
         fin_time_constant=config.fin_time_constant,
         fin_rate_limit_deg_s=config.fin_rate_limit_deg_s,
+        truth_model=config.truth_model,
     )
     nominal = truth_model(base)
     plan = solve_surfacing(planner_request(base, nominal.start))
@@ -241,7 +250,8 @@ def prepare_setups(config: CampaignConfig, seed: int = 0) -> tuple:
             controller, ise = (mode, kp, ki, kd, bool(rate)), None
         elif config.tracker == 'tune' or controller_preset(name).tuned:
             if tuned is None:
-                tuned = _tune(nominal, plan, base.odom_rate, seed, truth_actuator(base))
+                model = truth_model(replace(base, truth_model=None))  # the planner's own
+                tuned = _tune(model, plan, base.odom_rate, seed, truth_actuator(base))
             controller, ise = tuned
         else:
             own = controller_preset(name)
@@ -301,7 +311,7 @@ def run_draw(setups: dict, config: CampaignConfig, draw: Draw) -> list:
     t_star = optimum['t_f'] if optimum['success'] else None
     rows = []
     for guidance in config.guidance:
-        flown = fly_mission(replace(setups[guidance], **vehicle))
+        flown = fly_mission(replace(setups[guidance], **vehicle), learned=True)
         pitch_error = (
             None
             if flown['pitch_at_surface_deg'] is None
@@ -327,6 +337,13 @@ def run_draw(setups: dict, config: CampaignConfig, draw: Draw) -> list:
                 't_f_star': t_star,
                 'time_ratio': ratio,
                 'planned_t_f': flown['planned_t_f'] if flown['planned'] else None,
+                'final_planned_t_f': flown['final_planned_t_f'],
+                'learned_t_f': flown['learned_t_f'],
+                'learned_error': (
+                    flown['learned_t_f'] / t_star - 1.0
+                    if flown['learned_t_f'] and t_star
+                    else None
+                ),
                 'plan_message': flown['plan_message'] if not flown['planned'] else '',
                 'truth_optimum_message': '' if optimum['success'] else optimum['message'],
                 'max_depth_excursion': flown['max_depth_excursion'],
@@ -373,7 +390,8 @@ def run_campaign(
     controllers = None
     if setups is None:
         setups, controllers = prepare_setups(config, seed=tuning_seed)
-    draws = draw_runs(config, make_model(config.model).uncertain_constants())
+    family = config.truth_model or config.model
+    draws = draw_runs(config, make_model(family).uncertain_constants())
     tasks = [(setups, config, draw) for draw in draws]
     rows = []
 
@@ -405,6 +423,7 @@ def run_campaign(
     summary.update(
         config={
             'model': config.model,
+            'truth_model': config.truth_model,
             'depth': config.depth,
             'runs': config.runs,
             'seed': config.seed,
@@ -444,8 +463,9 @@ def summarize(rows, guidance: Sequence[str]) -> dict:
     Per guidance: ``runs``, ``success_rate``, ``surfaced_rate``, ``truth_feasible_rate`` (draws
     whose own optimum exists: a drawn vehicle may be unable to surface at the target pitch with
     its fin), ``success_rate_feasible`` (success among those), ``pitch_error_deg`` (|error|) and
-    ``time_ratio`` {median, p95, max, n} over the runs that surfaced, ``fin_travel_deg`` over
-    every run.  The first guidance's
+    ``time_ratio`` {median, p95, max, n} over the runs that surfaced, ``fin_travel_deg`` and
+    ``replan_failures`` over every run, ``learned_error`` (|learned t_f / t_f* - 1|) where the
+    guidance learns.  The first guidance's
     figures are also at the top level.
     """
     by = {}
@@ -467,5 +487,10 @@ def summarize(rows, guidance: Sequence[str]) -> dict:
             ),
             'time_ratio': _stats(r['time_ratio'] for r in mine),
             'fin_travel_deg': _stats(r.get('fin_travel_deg') for r in mine),
+            'replan_failures': _stats(r.get('replan_failures') for r in mine),
+            'learned_error': _stats(
+                abs(r['learned_error']) if r.get('learned_error') is not None else None
+                for r in mine
+            ),
         }
     return dict(by[guidance[0]], by_guidance=by)

@@ -149,7 +149,13 @@ class MissionSummary:
                 num(v['planned_t_f'], '.3f')
                 + (
                     f' (last plan in force; first plan {v["first_planned_t_f"]:.3f}, '
-                    f'{v["plans_in_force"] - 1} replans)'
+                    f'{v["plans_in_force"] - 1} replans adopted'
+                    + (
+                        f', {v["action"]["failed_replans"]} failed'
+                        if v.get('action', {}).get('failed_replans')
+                        else ''
+                    )
+                    + ')'
                     if v.get('plans_in_force', 1) > 1
                     else ''
                 ),

@@ -90,6 +90,7 @@ FIN_ACTUATORS = {
     'paper': FinActuator(),
     'paper_literal': FinActuator(),
     'remus100': FinActuator(time_constant=0.1),
+    'fossen_remus100': FinActuator(time_constant=0.1),  # Fossen's T_delta
 }
 
 

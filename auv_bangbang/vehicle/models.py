@@ -9,6 +9,8 @@ A positive fin angle pitches the nose DOWN.
   b11 = -6.3966e-8; each printed a power of ten off, see NOTES.md), thrust 797.5.
 * ``paper_literal``: Table B.I as printed; it diverges in finite time from any start.
 * ``remus100``: Prestero (2001) REMUS 100 longitudinal model.
+* ``fossen_remus100``: Fossen (2021) REMUS 100 in the vertical plane, another model family
+  (:mod:`.fossen`): pitch-stable where Prestero's model is not.
 
 The compiled right-hand sides are :mod:`.dynamics`, the surfacing problem :mod:`.surfacing`.
 """
@@ -29,6 +31,7 @@ from .dynamics import (
     applied_fin,
     HOLD_BANDWIDTH,
 )
+from .fossen import fossen_constants, FOSSEN_NOT_HYDRODYNAMIC, FOSSEN_REMUS100, FOSSEN_RHS
 from ..solver.integrate import CompiledDynamics
 
 
@@ -36,6 +39,7 @@ __all__ = [
     'AUVModel',
     'make_model',
     'MODELS',
+    'TRUTH_MODELS',
     'REMUS100',
     'TABLE_NAMES',
     'TABLE_B1_PRINTED',
@@ -125,9 +129,14 @@ TABLE_NAMES = tuple(f'{row}{col}' for row in 'abc' for col in range(1, 12))
 #: Constants that are not hydrodynamic coefficients: REMUS's mass properties (known by weighing)
 #: and, in the paper's table, the hydrostatic columns 1-2 (sin, cos theta: weight and buoyancy)
 #: and the thrust column 11 (an inverse mass); the paper's thrust itself is uncertain.
-NOT_HYDRODYNAMIC = ('W', 'B', 'zg', 'Iyy') + tuple(
-    f'{row}{col}' for row in 'abc' for col in (1, 2, 11)
+NOT_HYDRODYNAMIC = (
+    ('W', 'B', 'zg', 'Iyy')
+    + tuple(f'{row}{col}' for row in 'abc' for col in (1, 2, 11))
+    + FOSSEN_NOT_HYDRODYNAMIC
 )
+
+#: Level cruise speed (m/s) of ``fossen_remus100`` at its 923 rpm, fin and pitch at zero.
+FOSSEN_CRUISE_SPEED = 1.5449059333
 
 _CONSTANT_ENTRY = re.compile(r'^\s*(\*|[A-Za-z_][A-Za-z_0-9]*)\s*(\*=|\*|=)\s*(\S+)\s*$')
 
@@ -184,6 +193,11 @@ class AUVModel:
                     self.params, current, disturbance, self.fin_limit, self.hold_bandwidth
                 )
                 dynamics = _PAPER_RHS.with_params(constants)
+            elif self.is_fossen:
+                constants = fossen_constants(
+                    self.params, current, disturbance, self.fin_limit, self.hold_bandwidth
+                )
+                dynamics = FOSSEN_RHS.with_params(constants)
             else:
                 constants = _remus_constants(
                     self.params, current, disturbance, self.fin_limit, self.hold_bandwidth
@@ -195,12 +209,16 @@ class AUVModel:
     def is_paper(self) -> bool:
         return self.name.startswith('paper')
 
+    @property
+    def is_fossen(self) -> bool:
+        return self.name.startswith('fossen')
+
     def constants(self) -> dict:
         """
         Return every named scalar constant.
 
         Every named scalar constant: ``a1`` .. ``c11`` and ``thrust`` (paper), Prestero's names
-        (REMUS 100).
+        (REMUS 100), Fossen's (:data:`~auv_bangbang.vehicle.fossen.FOSSEN_REMUS100`).
         """
         if self.is_paper:
             return {
@@ -218,7 +236,8 @@ class AUVModel:
         Return the constants that model mismatch perturbs.
 
         Return the hydrodynamic coefficients and the thrust: what model mismatch perturbs (paper:
-        table columns 3-10 and ``thrust``; REMUS: all but the mass properties W, B, zg, Iyy).
+        table columns 3-10 and ``thrust``; REMUS: all but the mass properties W, B, zg, Iyy;
+        Fossen's: all but the geometry, mass properties and the propeller's size and speed).
         """
         return tuple(k for k in self.constants() if k not in NOT_HYDRODYNAMIC)
 
@@ -302,7 +321,7 @@ class AUVModel:
 
 
 def make_model(name: str = 'paper', **overrides) -> AUVModel:
-    """Return a model by name (``paper``, ``paper_literal``, ``remus100``), with overrides."""
+    """Return a model by name (:data:`MODELS`), with overrides (constants, fin_limit, start)."""
     deg7 = np.deg2rad(7.0)
     if name in ('paper', 'paper_literal'):
         table = TABLE_B1_REPAIRED if name == 'paper' else TABLE_B1_PRINTED
@@ -317,6 +336,10 @@ def make_model(name: str = 'paper', **overrides) -> AUVModel:
         params = dict(REMUS100)
         start = [1.544, 0, 0, 0, 0, 50.0]
         desc = 'REMUS 100, Prestero (2001) longitudinal model'
+    elif name == 'fossen_remus100':
+        params = dict(FOSSEN_REMUS100)
+        start = [FOSSEN_CRUISE_SPEED, 0, 0, 0, 0, 50.0]
+        desc = 'REMUS 100, Fossen (2021) 6-DOF model in the vertical plane'
     else:
         raise ValueError(f'unknown model {name!r}; choose one of {sorted(MODELS)}')
     fin = overrides.pop('fin_limit', deg7)
@@ -325,4 +348,7 @@ def make_model(name: str = 'paper', **overrides) -> AUVModel:
     return model.with_params(**overrides) if overrides else model
 
 
-MODELS = ('paper', 'paper_literal', 'remus100')
+MODELS = ('paper', 'paper_literal', 'remus100', 'fossen_remus100')
+#: The model families a vehicle may fly as (``sim_node`` ``truth_model``): all but the
+#: printed table, which diverges.
+TRUTH_MODELS = tuple(m for m in MODELS if m != 'paper_literal')

@@ -39,6 +39,7 @@ __all__ = [
     'max_pitch_for',
     'simulate_schedule',
     'SURFACING_SEARCH',
+    'default_arc_upper',
     'surfacing_problem',
 ]
 
@@ -51,8 +52,14 @@ HOLD_START_BAND_DEG = 0.25
 
 #: Each model's default pitch bound (deg) of the plans users ask for (:func:`max_pitch_for`):
 #: Prestero's REMUS 100 coefficients hold below about 30 deg (its unbounded plans pitch to
-#: 53 deg); the paper's case is kept as the paper flies it (35 deg, no bound).
-DEFAULT_MAX_PITCH_DEG = {'paper': None, 'paper_literal': None, 'remus100': 30.0}
+#: 53 deg); the paper's case is kept as the paper flies it (35 deg, no bound); Fossen's REMUS
+#: holds at 10.5 deg with its fin at the nose-up limit and needs none.
+DEFAULT_MAX_PITCH_DEG = {
+    'paper': None,
+    'paper_literal': None,
+    'remus100': 30.0,
+    'fossen_remus100': None,
+}
 
 
 def is_pitch_bound(value) -> bool:
@@ -149,7 +156,11 @@ def simulate_schedule(model: AUVModel, arcs, fins, start=None):
 #: RK4 step (s) of the swarm and the screening SLSQP of the surfacing search: the pitch and
 #: heave modes of both models are slow enough that it ranks schedules as a 0.1 s step does
 #: (the same optima from 15 to 120 m, with and without a pitch bound), at half the cost.
-SURFACING_SWARM_STEP = {'paper': 0.2, 'remus100': 0.25}
+SURFACING_SWARM_STEP = {'paper': 0.2, 'remus100': 0.25, 'fossen_remus100': 0.25}
+
+#: Longest arc (s) of a surfacing plan from 50 m or less, per model (see
+#: :func:`surfacing_problem`): Fossen's REMUS climbs from 50 m in about 200 s.
+SURFACING_ARC_UPPER = {'remus100': 100.0, 'fossen_remus100': 300.0}
 
 
 SURFACING_SEARCH = {
@@ -175,6 +186,11 @@ SURFACING_SEARCH = {
 }
 
 
+def default_arc_upper(model_name: str, depth: float) -> float:
+    """Return the longest arc (s) of a plan from ``depth`` (m): :data:`SURFACING_ARC_UPPER`."""
+    return SURFACING_ARC_UPPER.get(model_name, 30.0) * max(1.0, float(depth) / 50.0)
+
+
 def surfacing_problem(
     model: AUVModel,
     depth: float = 50.0,
@@ -195,15 +211,17 @@ def surfacing_problem(
     w, q and x are free at the end; depth must stay >= 0 until the end; fin +-fin_limit.
     The start speed is the model's default start unless ``start`` (6 numbers) is given.
     ``arc_lower``/``arc_upper`` (s) bound each arc: upper 30 s for the paper models (the
-    paper's), 100 s for REMUS 100, which is about five times slower, from 50 m or less, and in
-    proportion to the start depth below that (REMUS from 120 m needs a 145 s climb).
-    ``tolerance``: the allowed terminal error (default 1e-6, REMUS 1e-4).  ``max_pitch_deg``
+    paper's), 100 s for REMUS 100, which is about five times slower, 300 s for Fossen's REMUS
+    (:data:`SURFACING_ARC_UPPER`), from 50 m or less, and in proportion to the start depth below
+    that (REMUS from 120 m needs a 145 s climb).
+    ``tolerance``: the allowed terminal error (default 1e-6, both REMUS 1e-4).  ``max_pitch_deg``
     (None: no bound): |theta| stays within it along the whole plan; the structure search then
     also tries
     hold-bang: a hold arc (:func:`hold_control`; the nose-up fin limit until its braking
     curve, then the fin that rides the pitch bound) and the nose-down limit to arrive.
     """
     remus = model.name == 'remus100'
+    slow = remus or model.is_fossen  # the REMUS families: 1e-4 terminal tolerance, 0.25 s swarm
     if start is None:
         x0 = model.start.copy()
         x0[5] = depth
@@ -212,7 +230,7 @@ def surfacing_problem(
     if x0.size != 6 or not np.all(np.isfinite(x0)):
         raise ValueError('surfacing: the start must be 6 finite numbers [u, w, q, theta, x, z]')
     if arc_upper is None:  # the climb arc grows with the depth to climb
-        arc_upper = (100.0 if remus else 30.0) * max(1.0, float(x0[5]) / 50.0)
+        arc_upper = default_arc_upper(model.name, float(x0[5]))
     if not np.isfinite(pitch_deg) or abs(pitch_deg) >= 60:
         raise ValueError(
             f'surfacing: target pitch must be finite and within +-60 deg, got {pitch_deg}'
@@ -233,7 +251,7 @@ def surfacing_problem(
     if tolerance is None:
         # REMUS is open-loop unstable in heave-pitch: over ~50 s arcs fixed-step RK4 and
         # DOP853 drift apart by ~3e-5 (m, rad), so its check uses 1e-4 (0.1 mm, 0.006 deg)
-        tolerance = 1e-4 if remus else 1e-6
+        tolerance = 1e-4 if slow else 1e-6
     if not (np.isfinite(tolerance) and tolerance > 0):
         raise ValueError(f'surfacing: the terminal tolerance must be > 0, got {tolerance}')
     path_lower, path_upper, extra = {5: 0.0}, {}, ()
@@ -278,7 +296,7 @@ def surfacing_problem(
         control_scale=deg,
         control_unit='deg',
         terminal_tolerance=float(tolerance),
-        swarm_step=SURFACING_SWARM_STEP['remus100' if remus else 'paper'],
+        swarm_step=SURFACING_SWARM_STEP['remus100' if slow else 'paper'],
         accurate_step=2e-3 if remus else 5e-3,
         # REMUS is open-loop unstable: its optimum rides an unstable pitch equilibrium for
         # most of the climb, which single shooting cannot resolve (see .shooting)

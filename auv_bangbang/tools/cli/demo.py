@@ -2,8 +2,8 @@
 ``auv-bangbang demo``: the whole surfacing mission over ROS (:mod:`auv_bangbang.tools.demo`).
 
 The guidance's controller by default; a simulated vehicle that is not the model with
-``--truth-constants``, ``--current``, ``--noise``; the research options of the replanning
-guidances as planner parameters.
+``--truth-model`` (another model family), ``--truth-constants``, ``--current``, ``--noise``;
+the research options of the replanning guidances as planner parameters.
 """
 
 from __future__ import annotations
@@ -111,7 +111,7 @@ def _demo_truth(args) -> dict:
     from ...vehicle.truth import SensorModel
 
     entries = list(args.truth_constants or [])
-    make_model(args.model).with_constants(entries)
+    make_model(args.truth_model or args.model).with_constants(entries)
     current = (
         [0.0, 0.0] if args.current is None else _parse_vector(args.current, '--current').tolist()
     )
@@ -121,6 +121,8 @@ def _demo_truth(args) -> dict:
         noise=NOISE_LEVELS[args.noise], latency=args.latency, seed=args.noise_seed
     )
     params = dict(_servo(args))
+    if args.truth_model and args.truth_model != args.model:
+        params['truth_model'] = args.truth_model
     if entries:
         params['truth_constants'] = entries
     if any(current):
@@ -169,6 +171,12 @@ def add_parsers(sub) -> None:
     )
     demo.add_argument(
         '--seed', type=int, default=0, help='seed of the PID tuning (the planner has its own)'
+    )
+    demo.add_argument(
+        '--truth-model',
+        choices=['paper', 'remus100', 'fossen_remus100'],
+        help='the simulated vehicle is another model family (sim_node truth_model), e.g. '
+        "fossen_remus100: Fossen's REMUS 100 under a planner on Prestero's (--model remus100)",
     )
     demo.add_argument(
         '--truth-constants',

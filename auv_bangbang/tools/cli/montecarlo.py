@@ -51,6 +51,7 @@ def _cmd_montecarlo(args) -> int:
         tracker=_campaign_tracker(args),
         guidance_options=_guidance_options(args),
         max_pitch_deg=_max_pitch(args) or 0.0,
+        truth_model=args.truth_model if args.truth_model != args.model else None,
         **_servo(args),
     )
     bar = None
@@ -98,10 +99,11 @@ def _campaign_table(result) -> str:
     def num(v, fmt='.3f'):
         return '-' if v is None else format(v, fmt)
 
+    vehicles = f' flying {c["truth_model"]}' if c.get('truth_model') else ''
     lines = [
-        f'{c["model"]} from {c["depth"]:g} m, {c["runs"]} runs, seed {c["seed"]}: coefficients x '
-        f'U[1 -/+ {c["uncertainty"]:g}], vertical current U[-/+ {c["current"]:g}] m/s, noise '
-        f'{c["noise"]}, latency {c["latency"]:g} s'
+        f'{c["model"]}{vehicles} from {c["depth"]:g} m, {c["runs"]} runs, seed {c["seed"]}: '
+        f'coefficients x U[1 -/+ {c["uncertainty"]:g}], vertical current '
+        f'U[-/+ {c["current"]:g}] m/s, noise {c["noise"]}, latency {c["latency"]:g} s'
         + (f', |pitch| <= {c["max_pitch_deg"]:g} deg' if c.get('max_pitch_deg') else ''),
     ]
     if c.get('guidance_options'):
@@ -123,17 +125,22 @@ def _campaign_table(result) -> str:
         '',
         f'{"guidance":<16} {"success":>8} {"surfaced":>8} {"feasible":>8} {"succ/feas":>9}  '
         f'{"|pitch err| deg med/p95/max":>28}  {"time / t_f* med/p95/max":>24}  '
-        f'{"fin travel deg med/p95":>22}',
+        f'{"fin travel deg med/p95":>22}  {"failed replans med/max":>22}  '
+        f'{"learned error med/p95":>21}',
     ]
     for name, g in result['by_guidance'].items():
         pe, tr = g['pitch_error_deg'], g['time_ratio']
         travel = g.get('fin_travel_deg') or {'median': None, 'p95': None}
+        failed = g.get('replan_failures') or {'median': None, 'max': None}
+        learned = g.get('learned_error') or {'median': None, 'p95': None}
         lines.append(
             f'{name:<16} {pct(g["success_rate"]):>8} {pct(g["surfaced_rate"]):>8} '
             f'{pct(g["truth_feasible_rate"]):>8} {pct(g["success_rate_feasible"]):>9}  '
             f'{" / ".join(num(pe[k], ".2f") for k in ("median", "p95", "max")):>28}  '
             f'{num(tr["median"]) + " / " + num(tr["p95"]) + " / " + num(tr["max"]):>24}  '
-            f'{num(travel["median"], ".0f") + " / " + num(travel["p95"], ".0f"):>22}'
+            f'{num(travel["median"], ".0f") + " / " + num(travel["p95"], ".0f"):>22}  '
+            f'{num(failed["median"], ".0f") + " / " + num(failed["max"], ".0f"):>22}  '
+            f'{num(learned["median"], ".4f") + " / " + num(learned["p95"], ".4f"):>21}'
         )
     lines.append(f'\nwall time {result["wall_time"]:.1f} s')
     return '\n'.join(lines)
@@ -162,9 +169,10 @@ def _write_campaign(result, out, pitch_tolerance, time_tolerance) -> None:
             )
     guidance = result['config']['guidance']
     c = result['config']
+    vehicles = f' flying {c["truth_model"]}' if c.get('truth_model') else ''
     title = (
-        f'{c["model"]}, {c["runs"]} runs: coefficients x U[1 -/+ {c["uncertainty"]:g}], current '
-        f'U[-/+ {c["current"]:g}] m/s, noise {c["noise"]}'
+        f'{c["model"]}{vehicles}, {c["runs"]} runs: coefficients x '
+        f'U[1 -/+ {c["uncertainty"]:g}], current U[-/+ {c["current"]:g}] m/s, noise {c["noise"]}'
     )
     campaign_scatter(
         rows, guidance, folder / 'pitch_vs_time.png', pitch_tolerance, time_tolerance, title=title
@@ -178,6 +186,12 @@ def add_parsers(sub) -> None:
         'montecarlo', help='a Monte-Carlo campaign of missions on vehicles that are not the model'
     )
     mc.add_argument('--model', default='paper', choices=['paper', 'remus100'])
+    mc.add_argument(
+        '--truth-model',
+        choices=['paper', 'remus100', 'fossen_remus100'],
+        help="the vehicles' model family, if not --model's: the draws perturb its uncertain "
+        "constants, e.g. fossen_remus100 (Fossen's REMUS 100) under --model remus100",
+    )
     mc.add_argument('--depth', type=float, default=50.0, help='start depth (m, default 50)')
     mc.add_argument('--runs', type=int, default=200, help='missions (default 200)')
     mc.add_argument(

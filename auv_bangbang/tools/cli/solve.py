@@ -145,7 +145,9 @@ def add_parsers(sub) -> None:
     solve.add_argument('--plot', metavar='FILE.png', help='draw states and control against time')
     solve.set_defaults(func=_cmd_solve)
     plan = sub.add_parser('plan-surfacing', help='minimum-time surfacing plan for an AUV model')
-    plan.add_argument('--model', default='paper', choices=['paper', 'remus100'])
+    plan.add_argument(
+        '--model', default='paper', choices=['paper', 'remus100', 'fossen_remus100']
+    )
     plan.add_argument('--depth', type=float, default=50.0, help='start depth (m, default 50)')
     plan.add_argument(
         '--pitch', type=float, default=10.0, help='pitch at the surface (deg, default 10)'

@@ -22,6 +22,24 @@ def t_of(stamp):
     return stamp.sec + stamp.nanosec * 1e-9
 
 
+def assert_flies_as_offline(states, truth, fin, until=3.0):
+    """Check auv/state against ``truth`` flown offline with ``fin``; return the states by time."""
+    from auv_bangbang.vehicle.truth import TruthSimulator
+
+    offline_sim = TruthSimulator(truth)
+    offline_sim.set_fin(fin)
+    by_time = {}
+    for k in range(1, int(round(until / 0.05)) + 1):
+        offline_sim.advance(0.05 * k)
+        by_time[round(offline_sim.t, 6)] = offline_sim.state.copy()
+    true = {round(m.data[0], 6): np.array(m.data[1:7]) for m in states}
+    checked = [t for t in true if 0 < t <= until]
+    assert len(checked) > 50
+    for t in checked:
+        np.testing.assert_allclose(true[t], by_time[t], rtol=0, atol=1e-9)
+    return true
+
+
 def sim_status(messages, name='sim_node'):
     return [s for m in messages for s in m.status if name in s.name]
 
@@ -256,7 +274,6 @@ def test_invalid_parameters_are_rejected_with_a_reason(launch, probe):
 
 def test_a_vehicle_of_another_model_family(launch, probe):
     """truth_model: Fossen's REMUS 100 under the shared Prestero model, with its own constants."""
-    from auv_bangbang.vehicle.truth import TruthSimulator
     from std_srvs.srv import SetBool
 
     launch(
@@ -276,17 +293,8 @@ def test_a_vehicle_of_another_model_family(launch, probe):
     probe.spin_for(0.3)
     assert probe.call(SetBool, '/auv/sim/pause', SetBool.Request(data=False)).success
     assert probe.spin_until(lambda: states[-1].data[0] > 3.0, 20.0)
-    offline = TruthSimulator(make_model('fossen_remus100').with_constants(['Cd*1.1']))
-    offline.set_fin(-FIN7)
-    by_time = {}
-    for k in range(1, 61):
-        offline.advance(0.05 * k)
-        by_time[round(offline.t, 6)] = offline.state.copy()
-    true = {round(m.data[0], 6): np.array(m.data[1:7]) for m in states}
-    checked = [t for t in true if 0 < t <= 3.0]
-    assert len(checked) > 50
-    for t in checked:
-        np.testing.assert_allclose(true[t], by_time[t], rtol=0, atol=1e-9)
+    truth = make_model('fossen_remus100').with_constants(['Cd*1.1'])
+    assert_flies_as_offline(states, truth, -FIN7)
     # its servo (0.1 s) lags the command: a tenth of a second in, the fin is 63 % of the way
     early = [m for m in joints if 0.09 < t_of(m.header.stamp) < 0.11]
     assert early and -FIN7 * 0.7 < early[0].position[0] < -FIN7 * 0.55
@@ -295,7 +303,7 @@ def test_a_vehicle_of_another_model_family(launch, probe):
 def test_truth_model_current_noise_and_latency(launch, probe):
     """The simulated vehicle is the truth (auv/state); odometry is its measurement."""
     from auv_bangbang.ros.convert import odometry_state
-    from auv_bangbang.vehicle.truth import DEFAULT_NOISE, SensorModel, TruthSimulator
+    from auv_bangbang.vehicle.truth import DEFAULT_NOISE, SensorModel
     from std_srvs.srv import SetBool
 
     latency, seed = 0.2, 11
@@ -320,17 +328,7 @@ def test_truth_model_current_noise_and_latency(launch, probe):
     truth = (
         make_model('paper').with_constants(['thrust*0.95', 'c7=-0.01']).with_current(0.02, 0.05)
     )
-    offline_sim = TruthSimulator(truth)
-    offline_sim.set_fin(-FIN7)
-    by_time = {}
-    for k in range(1, 61):
-        offline_sim.advance(0.05 * k)
-        by_time[round(offline_sim.t, 6)] = offline_sim.state.copy()
-    true = {round(m.data[0], 6): np.array(m.data[1:7]) for m in states}
-    checked = [t for t in true if 0 < t <= 3.0]
-    assert len(checked) > 50
-    for t in checked:
-        np.testing.assert_allclose(true[t], by_time[t], rtol=0, atol=1e-9)
+    true = assert_flies_as_offline(states, truth, -FIN7)
     # odometry: the true state `latency` earlier, stamped at that instant, plus the seeded noise
     sensor = SensorModel(noise=DEFAULT_NOISE, latency=latency, seed=seed)
     compared = 0

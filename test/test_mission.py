@@ -545,11 +545,11 @@ def test_replanning_on_the_estimated_disturbance_over_topics(
 def test_fossens_remus_flies_under_a_planner_on_prestero(tmp_path):
     # Fossen's REMUS 100 as the vehicle (sim_node truth_model): pitch-stable, its fastest climb
     # 197.546 s from 50 m (test_fossen), where the planner's Prestero model plans 71.6 s.
-    # closed_loop with the default odometry noise learns the slower vehicle over topics (at 5x:
-    # fewer replans land than at the demo's 2x, so this is the harder case)
+    # closed_loop with the default odometry noise learns the slower vehicle over topics, at the
+    # demo's 2x (at 5x a replan's wall time is 2.5 times as much mission time: 203-210 s)
     out = tmp_path / 'fossen'
     argv = ['demo', '--model', 'remus100', '--truth-model', 'fossen_remus100']
-    assert cli_main(argv + ['--noise', 'default', '--rtf', '5', '--out', str(out)]) == 0
+    assert cli_main(argv + ['--noise', 'default', '--out', str(out)]) == 0
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['simulated_vehicle']['truth_model'] == 'fossen_remus100'
     assert summary['first_planned_t_f'] < 72.0  # the planner's model is Prestero's

@@ -5,11 +5,11 @@
 /**:
   ros__parameters:
     guidance: closed_loop     # closed_loop (replan every second on what a Kalman filter learns) | open_loop (plan once: the paper)
-    model: paper              # paper | paper_literal | remus100
+    model: paper              # paper | paper_literal | remus100 | fossen_remus100
     model_constants: [""]     # e.g. ["thrust=800"] (paper) or ["B=306"] (remus100)
     fin_limit_deg: 7.0        # stern plane limit (deg)
     start_depth: 50.0         # m, positive down
-    start_speed: 0.0          # m/s; 0 = model default (paper 6.901, remus100 1.544)
+    start_speed: 0.0          # m/s; 0 = model default (paper 6.901, remus100 1.544, fossen_remus100 1.5449)
     start_pitch_deg: 0.0      # deg, nose-up positive
 
 sim_node:
@@ -23,6 +23,7 @@ sim_node:
     world_frame: odom_ned
     body_frame: base_link_frd
     start_paused: false       # true: simulated time frozen until auv/sim/pause {data: false}
+    truth_model: ""           # the vehicle's model family if not the shared model's, e.g. fossen_remus100
 
 planner_node:
   ros__parameters:
@@ -58,7 +59,7 @@ pid_node:
     use_sim_time: true        # control rate and timeouts in simulated time (sim_node's /clock)
     # mode, kp, ki, kd, reference_rate and pitch_filter_tau default to the guidance's
     # controller: closed_loop flies the fin schedule plus a low-gain pitch loop on the filtered
-    # pitch (feedforward_pid, kp -3, ki 0, kd 0, pitch_filter_tau 0.5 s);
+    # pitch (feedforward_pid, kp -3, ki 0, kd 0, pitch_filter_tau 2 s);
     # open_loop a PID with the gains `auv-bangbang tune-pid` finds on the paper plan (pid,
     # -313.2759, -694.9364, -974.6753). Set them here to fly others, e.g. from
     # `auv-bangbang tune-pid --write FILE.yaml`.

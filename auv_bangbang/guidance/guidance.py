@@ -33,7 +33,7 @@ from typing import Optional
 
 import numpy as np
 
-from .kalman import MAX_CONSTANT_CHANGE, StateFilter
+from .kalman import StateFilter
 from .observers import ConstantsEstimator
 from .planning import (
     ReplanRequest,
@@ -43,7 +43,6 @@ from .planning import (
     with_filter_estimate,
 )
 from .presets import (
-    CONSTANTS_PRIOR,
     disturbance_walk_for,
     estimates_constants,
     final_arc_margin_deg,
@@ -212,7 +211,6 @@ def make_estimator(settings: GuidanceSettings, model, noise) -> Estimator:
                 disturbance_walk_for(model.name, settings.disturbance_walk),
                 settings.current_walk,
                 estimates_constants(model.name, settings.estimate_constants),
-                CONSTANTS_PRIOR.get(model.name, (0.06, MAX_CONSTANT_CHANGE)),
             ),
             settings.attribute_disturbance,
         )

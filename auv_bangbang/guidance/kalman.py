@@ -17,6 +17,7 @@ from typing import Optional
 import numpy as np
 
 from .pairing import FinPairing
+from .presets import constants_prior_for, MAX_CONSTANT_CHANGE
 from ..solver.integrate import rk4_steps
 
 
@@ -30,8 +31,6 @@ __all__ = [
 
 #: Relative change of one constant for its sensitivity (:func:`constant_sensitivities`).
 SENSITIVITY_STEP = 1e-3
-#: The largest relative change of a constant an estimate reports, by default.
-MAX_CONSTANT_CHANGE = 0.5
 
 
 def perturbed_models(model, names) -> list:
@@ -211,7 +210,7 @@ class StateFilter(FinPairing):
         disturbance_walk: float,
         current_walk: float = 0.0,
         estimate_constants: bool = False,
-        constants_prior: tuple = (0.06, MAX_CONSTANT_CHANGE),
+        constants_prior: Optional[tuple] = None,
     ):
         """
         Return the filter of offset-free replanning (guidance ``replan_kalman``).
@@ -219,17 +218,19 @@ class StateFilter(FinPairing):
         It estimates constant disturbance accelerations (a random walk of ``disturbance_walk``
         on u', w' and q'), with ``current_walk`` > 0 (m/s per square-root second) the water
         current, and with ``estimate_constants`` every uncertain constant of ``model`` with the
-        prior ``constants_prior`` (``constants_spread``, ``constants_limit``); replans plan on
-        what :meth:`offsets` and :meth:`estimated_constants` return.
+        prior ``constants_prior`` (``constants_spread``, ``constants_limit``; default the model's,
+        :func:`~auv_bangbang.guidance.presets.constants_prior_for`); replans plan on what
+        :meth:`offsets` and :meth:`estimated_constants` return.
         """
+        spread, limit = constants_prior or constants_prior_for(model.name)
         return cls(
             model,
             noise=noise,
             disturbance_noise=(disturbance_walk,) * 3,
             current_noise=current_walk or None,
             constants=model.uncertain_constants() if estimate_constants else (),
-            constants_spread=constants_prior[0],
-            constants_limit=constants_prior[1],
+            constants_spread=spread,
+            constants_limit=limit,
         )
 
     def offsets(self) -> tuple:

@@ -37,6 +37,8 @@ __all__ = [
     'ESTIMATORS',
     'ESTIMATE_CONSTANTS',
     'CONSTANTS_PRIOR',
+    'constants_prior_for',
+    'MAX_CONSTANT_CHANGE',
     'FINAL_ARC_MARGIN_DEG',
     'REPLAN_HOLD_BANDWIDTH',
     'DISTURBANCE_WALK',
@@ -69,6 +71,9 @@ ESTIMATE_CONSTANTS = {'paper': False, 'remus100': True}
 #: median 1.014 of their optimum against 1.004) for 99.5 % success (100 %); 0.15 succeeds in
 #: only 98.5 %.
 CONSTANTS_PRIOR = {'remus100': (0.3, 1.0)}
+
+#: The largest relative change of a constant an estimate reports, by default.
+MAX_CONSTANT_CHANGE = 0.5
 
 #: The final-arc margin each model replans with by default (deg).  Measured on nominal missions
 #: with replanning every 1-2 s: REMUS arrives 1.9 deg too steep with none (its last arc is
@@ -123,6 +128,11 @@ def disturbance_walk_for(model_name: str, value: Optional[float] = None) -> floa
     if value is None or value <= 0:
         return DISTURBANCE_WALK.get(model_name, 0.01)
     return float(value)
+
+
+def constants_prior_for(model_name: str) -> tuple:
+    """Return the model's constants prior (relative standard deviation, largest change)."""
+    return CONSTANTS_PRIOR.get(model_name, (0.06, MAX_CONSTANT_CHANGE))
 
 
 def final_arc_margin_deg(model_name: str, value: Optional[float] = None) -> float:

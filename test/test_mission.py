@@ -190,6 +190,18 @@ def test_demo_command_writes_its_outputs(tmp_path, capsys):
     assert summary['pitch_at_surface_deg'] == pytest.approx(10.0, abs=2.0)
     assert summary['surfacing_time'] == pytest.approx(summary['planned_t_f'], rel=0.05)
     assert summary['within_tolerance'] and summary['max_abs_pitch_error_deg'] < 2.0
+    # the vehicle is the model: its own optimum is the first plan; the learned model (the
+    # disturbance the filter saw, none) plans within 1 % of it, reported after the result
+    assert summary['vehicle_t_f'] == pytest.approx(21.8674, abs=1e-3)
+    assert summary['surfacing_time_ratio'] == pytest.approx(
+        summary['surfacing_time'] / summary['vehicle_t_f']
+    )
+    assert abs(summary['learned_error']) < 0.01
+    assert summary['learned_t_f'] == pytest.approx(
+        (1.0 + summary['learned_error']) * summary['vehicle_t_f'], rel=1e-9
+    )
+    assert "vehicle's own t* (s)" in printed
+    assert "learned model's t* (s)" in printed
     # flown through the Surface action: its result, and a feedback a second
     action = summary['action']
     assert action['status'] == 'succeeded' and action['surfaced']
@@ -560,3 +572,9 @@ def test_fossens_remus_flies_under_a_planner_on_prestero(tmp_path):
     action = summary['action']
     assert action['status'] == 'succeeded' and action['replans'] > 50
     assert action['final_planned_time'] > 190.0  # the plan in force learned the long climb
+    # the summary measures the mission against the vehicle's own optimum, and the learned
+    # model's optimum against it: a Prestero-shaped model that predicts the next seconds of
+    # this vehicle need not climb as it does from the start (166 s offline)
+    assert summary['vehicle_t_f'] == pytest.approx(197.546, abs=2e-3)
+    assert summary['surfacing_time_ratio'] <= 1.10
+    assert summary['learned_t_f'] is not None and -0.5 < summary['learned_error'] < 0.5

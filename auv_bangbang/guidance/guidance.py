@@ -49,6 +49,8 @@ from .presets import (
     GuidanceSettings,
 )
 from .receding_horizon import fallback_options, RecedingHorizon
+from .replanning import REPLAN_ARC_FACTOR
+from ..vehicle.surfacing import default_arc_upper
 
 
 __all__ = [
@@ -317,6 +319,21 @@ class Guidance:
         """Return the stamp (s) at which the plan in force surfaces, or None."""
         plan = self.horizon.plan
         return None if plan is None else plan[0] + plan[3]
+
+    def learned_request(self, request: SurfacingRequest) -> Optional[SurfacingRequest]:
+        """
+        Return ``request`` planned on the vehicle as learned so far, or None: nothing learned.
+
+        The estimator's model (its constants, disturbance and current), with arcs up to
+        :data:`~auv_bangbang.guidance.replanning.REPLAN_ARC_FACTOR` times the model's longest:
+        the vehicle learned may climb far longer than the first plan.  Its optimum, against the
+        vehicle's own, tells how far the learned model is from the vehicle.
+        """
+        learned = self.estimator.plan_on(request)
+        if learned == request:
+            return None
+        longest = REPLAN_ARC_FACTOR * default_arc_upper(request.model, request.start[5])
+        return replace(learned, arc_upper=longest)
 
     def configure(self, settings: GuidanceSettings) -> None:
         """Take new settings for the horizon and the margins from now on (not the estimator)."""

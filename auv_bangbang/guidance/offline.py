@@ -32,11 +32,10 @@ from .presets import (
     guidance_settings,
     GuidanceSettings,
 )
-from .replanning import REPLAN_ARC_FACTOR
 from ..control.tracking import PitchTracker, TrackerSettings
 from ..vehicle.actuator import fin_actuator, FinActuator
 from ..vehicle.models import make_model, TRUTH_MODELS
-from ..vehicle.surfacing import default_arc_upper, is_pitch_bound, max_pitch_for
+from ..vehicle.surfacing import is_pitch_bound, max_pitch_for
 from ..vehicle.truth import SensorModel, TruthSimulator
 
 
@@ -302,10 +301,9 @@ def fly_mission(setup: MissionSetup, record: bool = False, learned: bool = False
         fin_travel_deg=math.degrees(travel),
     )
     if learned:
-        model = guidance.estimator.plan_on(request)
-        if model != request:  # (its climb may be far longer than the first plan's)
-            longest = REPLAN_ARC_FACTOR * default_arc_upper(setup.model, request.start[5])
-            again = solve_surfacing(replace(model, arc_upper=longest))
+        model = guidance.learned_request(request)
+        if model is not None:
+            again = solve_surfacing(model)
             out['learned_t_f'] = float(again['t_f']) if again['success'] else None
     if sim.status == 'surfaced':
         out.update(

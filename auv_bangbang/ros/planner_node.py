@@ -430,13 +430,14 @@ class PlannerNode(AwaitsWorker, LifecycleNode):
         try:
             await self._replan(replan)
         except Exception as exc:  # noqa: BLE001 - the node must survive any replan
-            if self._stopping():
+            if self.stopping():
                 return  # shut down during the replan: nothing to report
             number = self.guidance.replans
             self.get_logger().error(f'replan {number} failed unexpectedly: {exc!r}')
             self.diagnose(ERROR, f'internal error: {exc!r}', {'replan': number}, REPLAN_STATUS)
 
-    def _stopping(self) -> bool:
+    def stopping(self) -> bool:
+        """Return whether the node is shutting down (a solve's answer has no one to go to)."""
         return stop_requested() or not rclpy.ok(context=self.context)
 
     async def _replan(self, replan: Replan):
@@ -456,7 +457,7 @@ class PlannerNode(AwaitsWorker, LifecycleNode):
             reason = None if result['success'] else result['message']
         except RuntimeError as exc:
             result, reason = {}, str(exc)
-        if self._stopping():
+        if self.stopping():
             return  # the worker went down with the node
         values['solve_time'] = time.perf_counter() - started
         if guidance is not self.guidance or guidance.plan is None or not self.active:

@@ -11,6 +11,10 @@ mission with a :class:`~auv_bangbang.guidance.monitor.MissionMonitor`:
 * the goal succeeds when the vehicle surfaces within ``surface_pitch_tolerance_deg`` of the
   target pitch, and aborts otherwise, the result's ``reason`` and ``reason_text`` saying why
   (no plan, off target, diverged, odometry lost, timed out, aborted by a deactivation);
+* after the result, where the guidance learned the vehicle (``closed_loop``), the optimum from
+  the mission's start on the model as learned is solved and published on ``/diagnostics``
+  (``learned_t_f``, s; NaN: no plan), which the vehicle's own optimum tells the learned model's
+  error by (the goal's last status says ``learned_optimum`` pending or none);
 * a cancel drops the plan in force at once: replans stop, the plan is withdrawn (an empty path
   on ``auv/plan/path``, on which ``pid_node`` commands its idle fin), the result says canceled;
 * one goal flies at a time: a goal that arrives while one flies is rejected (cancel first), as
@@ -61,6 +65,7 @@ class SurfaceServer:
         self.handle = None  # the goal in flight's handle
         self.own_guidance = None  # a goal's own preset's guidance, while it flies
         self.counts = (0, 0)  # the guidance's replans (attempted, failed) when the mission began
+        self.first_request = None  # the request of the mission's first plan
         self.server = ActionServer(
             node,
             Surface,
@@ -167,6 +172,7 @@ class SurfaceServer:
         if self.monitor is not None:
             result.replans, result.failed_replans = self._replans(node.guidance)
             result.final_planned_time = self.monitor.planned_surfacing - self.monitor.stamp
+        learned = self._learned(node.guidance) if self.monitor is not None else None
         if self.own_guidance is not None and node.guidance is not None:
             node.guidance = node.configured_guidance()  # the node's own guidance again
             self.own_guidance = None
@@ -192,12 +198,45 @@ class SurfaceServer:
                 'final_planned_time': result.final_planned_time,
                 'replans': result.replans,
                 'failed_replans': result.failed_replans,
+                'learned_optimum': 'pending' if learned is not None else 'none',
             },
         )
+        if learned is not None:  # solved after the result: the client does not wait for it
+            node.executor.create_task(self._report_learned, self.goals, learned)
         node.get_logger().info(f'Surface goal {self.goals}: {outcome.code}: {outcome.text}')
         self.handle = self.monitor = None
         self.flying = False
         return result
+
+    def _learned(self, guidance):
+        """Return the mission's first request on the vehicle as learned, or None."""
+        if guidance is None or self.first_request is None:
+            return None
+        try:
+            return guidance.learned_request(self.first_request)
+        except Exception as exc:  # noqa: BLE001 - a diagnostic must not lose the result
+            self.node.get_logger().warn(f'no learned model to report: {exc!r}')
+            return None
+
+    async def _report_learned(self, goal: int, request) -> None:
+        """Solve the learned model's optimum from the mission's start; report it."""
+        node = self.node
+        try:
+            try:
+                plan = await node.solve(request)
+                t_f = float(plan['t_f']) if plan['success'] else math.nan
+                text = f'{t_f:.3f} s' if plan['success'] else f'none: {plan["message"]}'
+            except RuntimeError as exc:
+                t_f, text = math.nan, f'none: {exc}'
+            if node.stopping():
+                return
+            self._report(
+                OK if math.isfinite(t_f) else WARN,
+                f"goal {goal}: the learned model's optimum from the start: {text}",
+                {'goal': goal, 'learned_t_f': t_f},
+            )
+        except Exception as exc:  # noqa: BLE001 - the node must survive its diagnostics
+            node.get_logger().warn(f'goal {goal}: learned optimum not reported: {exc!r}')
 
     def _replans(self, guidance) -> tuple:
         """Return this mission's replans: (attempted, failed)."""
@@ -207,6 +246,7 @@ class SurfaceServer:
         """Plan, publish, then watch until the mission is over (``self.outcome``)."""
         node = self.node
         self.own_guidance = None
+        self.first_request = None
         if self.outcome is not None:  # canceled before it started
             return
         started = time.perf_counter()
@@ -230,6 +270,7 @@ class SurfaceServer:
             self.own_guidance = node.guidance = node.configured_guidance(goal.guidance)
         node.publish_plan(t0, plan)
         node.guidance.start(t0, job, plan)
+        self.first_request = job
         self.counts = (node.guidance.replans, node.guidance.failures)
         node.report_plan(f'Surface goal {self.goals}', values, plan, started)
         node.last_replan = ''

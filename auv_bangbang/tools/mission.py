@@ -105,6 +105,7 @@ class Mission(SurfaceGoalSteps):
         self.goal = None  # the Surface goal in flight (its handle), its feedback and result
         self.feedback = []
         self.action_result = None
+        self.learned_t_f = None  # s, the learned model's optimum from the start (Surface goal)
         self.active_mode = 'pid' if self.mode == 'auto' else self.mode
 
     # ---- processes ----------------------------------------------------------------------
@@ -465,6 +466,39 @@ class Mission(SurfaceGoalSteps):
         )
 
     # ---- results ------------------------------------------------------------------------
+    def vehicle_optimum(self, target_pitch_deg: float = 10.0) -> Optional[float]:
+        """
+        Return the simulated vehicle's own optimum (s) from the mission's start, or None.
+
+        Planned on the vehicle (``sim_node``'s ``truth_model``, ``truth_constants`` and
+        ``current``) from its true state at the first plan's stamp, the full fin: the time the
+        mission's surfacing and the learned model's optimum are measured against.
+        """
+        from ..guidance.offline import MissionSetup, planner_request
+        from ..guidance.planning import solve_surfacing
+
+        start = [m.data[1:7] for m in self.states if m.data[0] >= (self.plan_stamp or 0) - 1e-9]
+        if self.plan_stamp is None or not start:
+            return None
+        sim = self.extra['sim_node']
+        family = sim.get('truth_model') or None
+        bound = float(self.planner_values.get('max_pitch_deg', 0.0))
+        try:
+            setup = MissionSetup(
+                model=self.model,
+                depth=self.depth,
+                target_pitch_deg=target_pitch_deg,
+                truth_model=None if family == self.model else family,
+                truth_constants=tuple(sim.get('truth_constants', ())),
+                current=tuple(sim.get('current', (0.0, 0.0))),
+                max_pitch_deg=bound if family in (None, self.model) else None,
+            )
+            plan = solve_surfacing(planner_request(setup, start[0], truth=True))
+        except Exception as exc:  # noqa: BLE001 - a figure of the summary, not the mission
+            self.say('end', f"no vehicle's optimum: {exc!r}")
+            return None
+        return float(plan['t_f']) if plan['success'] else None
+
     def summary(self, target_pitch_deg: float = 10.0):
         """Return the mission's :class:`~auv_bangbang.tools.summary.MissionSummary`."""
         from .summary import MissionSummary

@@ -7,6 +7,7 @@ the mission's probe, records and progress); the demo flies its mission this way.
 
 from __future__ import annotations
 
+import math
 import time
 
 
@@ -76,6 +77,7 @@ class SurfaceGoalSteps:
         from action_msgs.msg import GoalStatus
 
         wait = sim_timeout / self.rtf * 3 + 60
+        before = len(self.diagnostics)
         future = self.goal.get_result_async()
         next_report = time.monotonic()
 
@@ -102,4 +104,20 @@ class SurfaceGoalSteps:
             f'{names.get(answer.status, "canceled")}: {answer.result.reason_text}',
         )
         self.probe.spin_for(0.3)  # the last states and diagnostics
+        self.learned_t_f = self._learned_optimum(before)
         return self.action_result
+
+    def _learned_optimum(self, since: int, timeout: float = STAGE_TIMEOUT):
+        """Wait for the learned model's optimum the planner solves after a goal (s, or None)."""
+
+        def values():
+            return [
+                {kv.key: kv.value for kv in s.values} for s in self._status(since, 'surface')
+            ]
+
+        if not any(v.get('learned_optimum') == 'pending' for v in values()):
+            return None
+        self.say('end', "solving the learned model's optimum from the start")
+        self.probe.spin_until(lambda: any('learned_t_f' in v for v in values()), timeout)
+        found = [float(v['learned_t_f']) for v in values() if 'learned_t_f' in v]
+        return found[-1] if found and math.isfinite(found[-1]) else None

@@ -124,6 +124,14 @@ class MissionSummary:
             'gains': mission.gains,
             'simulated_vehicle': mission.extra['sim_node'],
         }
+        own = mission.vehicle_optimum(target_pitch_deg)
+        learned = getattr(mission, 'learned_t_f', None)
+        values.update(
+            vehicle_t_f=own,  # the vehicle's own optimum from the mission's start
+            surfacing_time_ratio=None if own is None or t_surf is None else t_surf / own,
+            learned_t_f=learned,  # the learned model's optimum from the same start
+            learned_error=None if own is None or learned is None else learned / own - 1.0,
+        )
         values['within_tolerance'] = bool(
             surfaced
             and abs(values['pitch_at_surface_deg'] - target_pitch_deg) <= 2.0
@@ -165,6 +173,30 @@ class MissionSummary:
                 ', '.join(f'{t:.3f}' for t in v['planned_switch_times']) or '-',
             ),
             ('achieved surfacing time (s)', num(v['surfacing_time'], '.3f')),
+            (
+                "vehicle's own t* (s)",
+                num(v.get('vehicle_t_f'), '.3f')
+                + (
+                    f' (surfaced in {v["surfacing_time_ratio"]:.3f} times it)'
+                    if v.get('surfacing_time_ratio') is not None
+                    else ''
+                ),
+            ),
+            *(
+                [
+                    (
+                        "learned model's t* (s)",
+                        num(v['learned_t_f'], '.3f')
+                        + (
+                            f' ({100 * v["learned_error"]:+.1f} % of the vehicle\'s)'
+                            if v.get('learned_error') is not None
+                            else ''
+                        ),
+                    )
+                ]
+                if v.get('learned_t_f') is not None
+                else []
+            ),
             (
                 'pitch at the surface (deg)',
                 f'{num(v["pitch_at_surface_deg"], ".2f")} (target {v["target_pitch_deg"]:g})',

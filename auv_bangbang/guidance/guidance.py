@@ -49,8 +49,7 @@ from .presets import (
     GuidanceSettings,
 )
 from .receding_horizon import fallback_options, RecedingHorizon
-from .replanning import REPLAN_ARC_FACTOR
-from ..vehicle.surfacing import default_arc_upper
+from ..vehicle.surfacing import replan_arc_upper
 
 
 __all__ = [
@@ -324,16 +323,15 @@ class Guidance:
         """
         Return ``request`` planned on the vehicle as learned so far, or None: nothing learned.
 
-        The estimator's model (its constants, disturbance and current), with arcs up to
-        :data:`~auv_bangbang.guidance.replanning.REPLAN_ARC_FACTOR` times the model's longest:
-        the vehicle learned may climb far longer than the first plan.  Its optimum, against the
+        The estimator's model (its constants, disturbance and current), with a replan's longest
+        arcs (:func:`~auv_bangbang.vehicle.surfacing.replan_arc_upper`): the vehicle learned may
+        climb far longer than the first plan.  Its optimum, against the
         vehicle's own, tells how far the learned model is from the vehicle.
         """
         learned = self.estimator.plan_on(request)
         if learned == request:
             return None
-        longest = REPLAN_ARC_FACTOR * default_arc_upper(request.model, request.start[5])
-        return replace(learned, arc_upper=longest)
+        return replace(learned, arc_upper=replan_arc_upper(request.model, request.start[5]))
 
     def configure(self, settings: GuidanceSettings) -> None:
         """Take new settings for the horizon and the margins from now on (not the estimator)."""

@@ -23,7 +23,7 @@ from ..solver.search import solve_bangbang, SolverOptions
 from ..solver.sqp import refine_arcs
 from ..solver.structure import collapse_arcs, verify_arcs
 from ..vehicle.dynamics import is_hold
-from ..vehicle.surfacing import default_arc_upper, surfacing_problem
+from ..vehicle.surfacing import replan_arc_upper, surfacing_problem
 
 
 __all__ = [
@@ -32,12 +32,6 @@ __all__ = [
     'ReplanResult',
 ]
 
-#: Replans allow arcs this many times as long as a first plan from the same depth
-#: (:func:`~auv_bangbang.vehicle.surfacing.default_arc_upper`): the vehicle flown may climb far
-#: slower than the model's first plan (Fossen's REMUS 100 under a planner on Prestero's: 200 s
-#: from 50 m, where the first plan allows 100 s arcs; with 100 s about 60 of its 196 replans
-#: failed, with 300 s none).
-REPLAN_ARC_FACTOR = 3.0
 
 #: a warm replan is checked by compiled RK4 at this fraction of the step it was refined with (the
 #: global search's plans by the adaptive DOP853, which costs a REMUS replan 90 ms of its 170)
@@ -155,7 +149,7 @@ def replan_surfacing(
     hundredths of a second, and the fin would swing across its range twice for it.
     ``max_pitch_deg``: the plan's pitch bound
     (:func:`~auv_bangbang.vehicle.surfacing.surfacing_problem`); ``arc_upper`` (s) the longest
-    arc (None: :data:`REPLAN_ARC_FACTOR` times a first plan's from that depth).
+    arc (None: :func:`~auv_bangbang.vehicle.surfacing.replan_arc_upper`).
 
     ``pitch_relax_deg`` (deg, 0: off): when no schedule reaches ``pitch_deg`` on the model, the
     shifted schedule is refined to arrive at the nearest pitch that it can reach, 1, 2, 4, 8 deg
@@ -170,7 +164,7 @@ def replan_surfacing(
         raise ValueError(f'pitch_relax_deg must be in [0, 30] deg, got {pitch_relax_deg}')
 
     if arc_upper is None:
-        arc_upper = REPLAN_ARC_FACTOR * default_arc_upper(model.name, float(start[5]))
+        arc_upper = replan_arc_upper(model.name, float(start[5]))
 
     def problem_for(aim_deg):
         return surfacing_problem(

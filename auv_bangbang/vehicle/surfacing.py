@@ -40,6 +40,8 @@ __all__ = [
     'simulate_schedule',
     'SURFACING_SEARCH',
     'default_arc_upper',
+    'REPLAN_ARC_FACTOR',
+    'replan_arc_upper',
     'surfacing_problem',
 ]
 
@@ -189,6 +191,18 @@ SURFACING_SEARCH = {
 def default_arc_upper(model_name: str, depth: float) -> float:
     """Return the longest arc (s) of a plan from ``depth`` (m): :data:`SURFACING_ARC_UPPER`."""
     return SURFACING_ARC_UPPER.get(model_name, 30.0) * max(1.0, float(depth) / 50.0)
+
+
+#: Replans allow arcs this many times as long as a first plan from the same depth
+#: (:func:`default_arc_upper`): the vehicle flown may climb far slower than the model's first
+#: plan (Fossen's REMUS 100 under a planner on Prestero's: 200 s from 50 m, where the first plan
+#: allows 100 s arcs; with 100 s about 60 of its 196 replans failed, with 300 s none).
+REPLAN_ARC_FACTOR = 3.0
+
+
+def replan_arc_upper(model_name: str, depth: float) -> float:
+    """Return a replan's longest arc (s) from ``depth`` (m): :data:`REPLAN_ARC_FACTOR` times."""
+    return REPLAN_ARC_FACTOR * default_arc_upper(model_name, depth)
 
 
 def surfacing_problem(

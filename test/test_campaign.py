@@ -6,7 +6,13 @@ import math
 
 from auv_bangbang.control.pid import MODES
 from auv_bangbang.control.tracking import TrackerSettings
-from auv_bangbang.guidance.offline import fly_mission, MissionSetup, planner_request, truth_model
+from auv_bangbang.guidance.offline import (
+    fly_mission,
+    MissionSetup,
+    planner_request,
+    truth_model,
+    vehicle_optimum,
+)
 from auv_bangbang.guidance.planning import solve_surfacing
 from auv_bangbang.guidance.presets import guidance_settings, GuidanceSettings
 from auv_bangbang.tools.campaign import (
@@ -481,3 +487,18 @@ def test_replans_from_the_filtered_state_surface_a_noisy_vehicle_open_loop_loses
         GuidanceSettings(disturbance_walk=0.0)
     with pytest.raises(ValueError, match='current_walk'):
         GuidanceSettings(current_walk=-1.0)
+
+
+def test_the_vehicles_optimum_aims_at_the_nearest_reachable_pitch_where_the_target_is_not():
+    # the paper vehicle with a 3.75 deg fin cannot arrive at 10 deg, but can at 12: its own
+    # optimum is at the reachable pitch nearest 10 (to 2^-5 of the 2 deg band), no nearer
+    setup = MissionSetup.preset('closed_loop', model='paper', fin_limit_deg=3.75)
+    start = truth_model(setup).start
+    assert not vehicle_optimum(setup, start)['success']  # no band: the target alone
+    nearest = vehicle_optimum(setup, start, band_deg=2.0)
+    assert nearest['success'] and 10.0 < nearest['pitch_deg'] <= 12.0
+    assert nearest['pitch_deg'] == pytest.approx(10.625, abs=1e-9)
+    closer = replace(setup, target_pitch_deg=nearest['pitch_deg'] - 2.0 / 32)
+    assert not vehicle_optimum(closer, start)['success']
+    at_nearest = replace(setup, target_pitch_deg=nearest['pitch_deg'])
+    assert vehicle_optimum(at_nearest, start)['t_f'] == pytest.approx(nearest['t_f'], rel=1e-9)

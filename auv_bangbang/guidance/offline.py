@@ -46,6 +46,7 @@ __all__ = [
     'truth_model',
     'truth_actuator',
     'planner_request',
+    'vehicle_optimum',
     'preset_tracker',
 ]
 
@@ -204,6 +205,44 @@ def planner_request(setup: MissionSetup, start, truth: bool = False) -> Surfacin
         tolerance=1e-4 if truth else None,
         max_pitch_deg=max_pitch_for(family, setup.max_pitch_deg),
     )
+
+
+#: Bisections of :func:`vehicle_optimum` towards the target pitch (2 deg in 2^-5: 0.06 deg).
+NEAREST_PITCH_BISECTIONS = 5
+
+
+def vehicle_optimum(setup: MissionSetup, start, band_deg: float = 0.0) -> dict:
+    """
+    Return the vehicle's own optimum from ``start``: the answer of :func:`solve_surfacing`.
+
+    Planned on the vehicle (:func:`planner_request` with ``truth``).  Where the target pitch is
+    out of the vehicle's reach and ``band_deg`` > 0, the fastest surfacing at the reachable
+    pitch nearest the target within ``band_deg`` of it (each side's edge tried, then
+    :data:`NEAREST_PITCH_BISECTIONS` bisections towards the target; the nearer side kept).
+    ``pitch_deg`` is the pitch planned; without success the answer at the target.
+    """
+    request = planner_request(setup, start, truth=True)
+    plan = solve_surfacing(request)
+    plan['pitch_deg'] = request.pitch_deg
+    if plan['success'] or not band_deg > 0:
+        return plan
+    best, offset_best = None, math.inf
+    for sign in (1.0, -1.0):
+        inside, outside = 0.0, float(band_deg)  # offsets: out of reach, reachable
+        found = solve_surfacing(replace(request, pitch_deg=request.pitch_deg + sign * outside))
+        if not found['success']:
+            continue
+        for _ in range(NEAREST_PITCH_BISECTIONS):
+            middle = 0.5 * (inside + outside)
+            closer = solve_surfacing(replace(request, pitch_deg=request.pitch_deg + sign * middle))
+            if closer['success']:
+                found, outside = closer, middle
+            else:
+                inside = middle
+        if outside < offset_best:
+            best, offset_best = found, outside
+            best['pitch_deg'] = request.pitch_deg + sign * outside
+    return plan if best is None else best
 
 
 def fly_mission(setup: MissionSetup, record: bool = False, learned: bool = False) -> dict:

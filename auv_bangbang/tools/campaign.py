@@ -4,7 +4,9 @@ Monte-Carlo campaigns: many missions, each on a vehicle drawn at random, flown o
 A campaign is a list of :class:`Draw` (per run: a factor for every uncertain constant of the
 model, a vertical current, a noise seed) made from one seed, so the same seed gives the same
 vehicles whatever the guidance.  Each draw is one task: the truth optimum ``t_f*`` (the
-planner's own solve on the drawn vehicle, its current included, from the true start) and one
+planner's own solve on the drawn vehicle, its current included, from the true start; where the
+target pitch is out of the vehicle's reach, the fastest surfacing at the reachable pitch nearest
+it within ``PITCH_TOLERANCE_DEG``: :func:`~auv_bangbang.guidance.offline.vehicle_optimum`) and one
 mission per guidance (:func:`~auv_bangbang.guidance.offline.fly_mission`, the nodes' loop).  Tasks
 run on a local process pool (default: all cores) or on a Dask distributed cluster; results are
 plain rows, so both give the same table.
@@ -32,6 +34,7 @@ from ..guidance.offline import (
     planner_request,
     truth_actuator,
     truth_model,
+    vehicle_optimum,
 )
 from ..guidance.planning import solve_surfacing
 from ..guidance.presets import controller_preset, GUIDANCE, guidance_settings, GuidanceSettings
@@ -307,7 +310,7 @@ def run_draw(setups: dict, config: CampaignConfig, draw: Draw) -> list:
     }
     first = replace(next(iter(setups.values())), **vehicle)
     truth = truth_model(first)
-    optimum = solve_surfacing(planner_request(first, truth.start, truth=True))
+    optimum = vehicle_optimum(first, truth.start, PITCH_TOLERANCE_DEG)
     t_star = optimum['t_f'] if optimum['success'] else None
     rows = []
     for guidance in config.guidance:
@@ -335,6 +338,7 @@ def run_draw(setups: dict, config: CampaignConfig, draw: Draw) -> list:
                 'pitch_at_surface_deg': flown['pitch_at_surface_deg'],
                 'pitch_error_deg': pitch_error,
                 't_f_star': t_star,
+                't_f_star_pitch_deg': optimum['pitch_deg'] if t_star else None,
                 'time_ratio': ratio,
                 'planned_t_f': flown['planned_t_f'] if flown['planned'] else None,
                 'final_planned_t_f': flown['final_planned_t_f'],
@@ -461,11 +465,11 @@ def summarize(rows, guidance: Sequence[str]) -> dict:
     Summarize a campaign's rows per guidance.
 
     Per guidance: ``runs``, ``success_rate``, ``surfaced_rate``, ``truth_feasible_rate`` (draws
-    whose own optimum exists: a drawn vehicle may be unable to surface at the target pitch with
-    its fin), ``success_rate_feasible`` (success among those), ``pitch_error_deg`` (|error|) and
-    ``time_ratio`` {median, p95, max, n} over the runs that surfaced, ``fin_travel_deg`` and
-    ``replan_failures`` over every run, ``learned_error`` (|learned t_f / t_f* - 1|) where the
-    guidance learns.  The first guidance's
+    whose own optimum exists: a drawn vehicle may be unable to surface within
+    ``PITCH_TOLERANCE_DEG`` of the target pitch with its fin), ``success_rate_feasible``
+    (success among those), ``pitch_error_deg`` (|error|) and ``time_ratio`` {median, p95, max,
+    n} over the runs that surfaced, ``fin_travel_deg`` and ``replan_failures`` over every run,
+    ``learned_error`` (|learned t_f / t_f* - 1|) where the guidance learns.  The first guidance's
     figures are also at the top level.
     """
     by = {}

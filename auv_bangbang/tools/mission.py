@@ -466,16 +466,18 @@ class Mission(SurfaceGoalSteps):
         )
 
     # ---- results ------------------------------------------------------------------------
-    def vehicle_optimum(self, target_pitch_deg: float = 10.0) -> Optional[float]:
+    def vehicle_optimum(self, target_pitch_deg: float = 10.0) -> Optional[dict]:
         """
-        Return the simulated vehicle's own optimum (s) from the mission's start, or None.
+        Return the simulated vehicle's own optimum from the mission's start, or None.
 
         Planned on the vehicle (``sim_node``'s ``truth_model``, ``truth_constants`` and
-        ``current``) from its true state at the first plan's stamp, the full fin: the time the
-        mission's surfacing and the learned model's optimum are measured against.
+        ``current``) from its true state at the first plan's stamp, the full fin, at the
+        reachable pitch nearest the target within 2 deg
+        (:func:`~auv_bangbang.guidance.offline.vehicle_optimum`): the time the mission's
+        surfacing and the learned model's optimum are measured against.  Returns ``t_f`` (s)
+        and ``pitch_deg``.
         """
-        from ..guidance.offline import MissionSetup, planner_request
-        from ..guidance.planning import solve_surfacing
+        from ..guidance.offline import MissionSetup, vehicle_optimum
 
         start = [m.data[1:7] for m in self.states if m.data[0] >= (self.plan_stamp or 0) - 1e-9]
         if self.plan_stamp is None or not start:
@@ -493,11 +495,13 @@ class Mission(SurfaceGoalSteps):
                 current=tuple(sim.get('current', (0.0, 0.0))),
                 max_pitch_deg=bound if family in (None, self.model) else None,
             )
-            plan = solve_surfacing(planner_request(setup, start[0], truth=True))
+            plan = vehicle_optimum(setup, start[0], 2.0)
         except Exception as exc:  # noqa: BLE001 - a figure of the summary, not the mission
             self.say('end', f"no vehicle's optimum: {exc!r}")
             return None
-        return float(plan['t_f']) if plan['success'] else None
+        if not plan['success']:
+            return None
+        return {'t_f': float(plan['t_f']), 'pitch_deg': float(plan['pitch_deg'])}
 
     def summary(self, target_pitch_deg: float = 10.0):
         """Return the mission's :class:`~auv_bangbang.tools.summary.MissionSummary`."""

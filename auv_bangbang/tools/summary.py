@@ -124,10 +124,12 @@ class MissionSummary:
             'gains': mission.gains,
             'simulated_vehicle': mission.extra['sim_node'],
         }
-        own = mission.vehicle_optimum(target_pitch_deg)
+        optimum = mission.vehicle_optimum(target_pitch_deg)
+        own = None if optimum is None else optimum['t_f']
         learned = getattr(mission, 'learned_t_f', None)
         values.update(
             vehicle_t_f=own,  # the vehicle's own optimum from the mission's start
+            vehicle_t_f_pitch_deg=None if optimum is None else optimum['pitch_deg'],
             surfacing_time_ratio=None if own is None or t_surf is None else t_surf / own,
             learned_t_f=learned,  # the learned model's optimum from the same start
             learned_error=None if own is None or learned is None else learned / own - 1.0,
@@ -176,6 +178,12 @@ class MissionSummary:
             (
                 "vehicle's own t* (s)",
                 num(v.get('vehicle_t_f'), '.3f')
+                + (
+                    f' at {v["vehicle_t_f_pitch_deg"]:.2f} deg (the target out of its reach)'
+                    if v.get('vehicle_t_f') is not None
+                    and v['vehicle_t_f_pitch_deg'] != v['target_pitch_deg']
+                    else ''
+                )
                 + (
                     f' (surfaced in {v["surfacing_time_ratio"]:.3f} times it)'
                     if v.get('surfacing_time_ratio') is not None

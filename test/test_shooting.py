@@ -110,6 +110,10 @@ def test_only_problems_that_ask_for_it_are_polished():
     assert result.shooting is None
     assert result.t_f == pytest.approx(KNOWN_OPTIMA['vanderpol']['t_f'], abs=1e-4)
     assert surfacing_problem(make_model('paper')).shooting_segment is None
+    # a pitch-bounded REMUS plan rides its bound on a hold arc: no unstable equilibrium to polish
+    remus = make_model('remus100')
+    assert surfacing_problem(remus, max_pitch_deg=30.0).shooting_segment is None
+    assert surfacing_problem(remus).shooting_segment == 5.0
     with pytest.raises(ValueError, match='shooting_segment'):
         BangBangProblem(**{**_fields(problem), 'shooting_segment': -1.0})
     with pytest.raises(ValueError, match='segment'):

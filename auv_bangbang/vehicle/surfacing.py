@@ -312,9 +312,11 @@ def surfacing_problem(
         terminal_tolerance=float(tolerance),
         swarm_step=SURFACING_SWARM_STEP['remus100' if slow else 'paper'],
         accurate_step=2e-3 if remus else 5e-3,
-        # REMUS is open-loop unstable: its optimum rides an unstable pitch equilibrium for
-        # most of the climb, which single shooting cannot resolve (see .shooting)
-        shooting_segment=5.0 if remus else None,
+        # REMUS is open-loop unstable: its unbounded optimum rides an unstable pitch
+        # equilibrium for most of the climb, which single shooting cannot resolve (see
+        # .shooting); a bounded plan rides the bound on a hold arc, whose law holds the pitch
+        # (from 50 m at 30 deg the polish ran 70 s to its iteration limit and found nothing)
+        shooting_segment=5.0 if remus and max_pitch_deg is None else None,
         description=f'{model.description}: from {x0[5]:g} m to {target_depth:g} m at '
         f'{pitch_deg:g} deg pitch'
         + ('' if max_pitch_deg is None else f', |pitch| <= {float(max_pitch_deg):g} deg'),

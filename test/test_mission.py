@@ -343,16 +343,17 @@ def path_stamps(mission):
     return [seconds(p.header.stamp) for p in mission.paths]
 
 
-def test_the_timer_driven_loop_at_real_time_surfaces_a_weak_vehicle_with_replanning(tmp_path):
-    # the real loop: sim_node on its own timer at real time (no lockstep), pid_node on its
-    # own 20 Hz timer (not on odometry), each replan landing a solve time late; the default
-    # guidance, closed_loop. The REMUS with 10 % less fin moment on its default 30-deg bound:
-    # hold-bang plans, the hold arc flown by the low-gain loop on the pitch; its own optimum
-    # is 71.89 s (flown open loop it never surfaces)
+def test_the_timer_driven_loop_surfaces_a_weak_vehicle_with_replanning(tmp_path):
+    # the real loop: sim_node on its own timer (no lockstep), at 2x real time, pid_node on its
+    # own 20 Hz timer (not on odometry), each replan landing a solve time late (twice the
+    # mission time it takes at 1x, as a vehicle and demo --free-running --rtf 1 fly); the
+    # default guidance, closed_loop. The REMUS with 10 % less fin moment on its default
+    # 30-deg bound: hold-bang plans, the hold arc flown by the low-gain loop on the pitch; its
+    # own optimum is 71.89 s (flown open loop it never surfaces)
     with Mission(
         'remus100',
         50.0,
-        rtf=1.0,
+        rtf=2.0,
         log_dir=str(tmp_path),
         sim_parameters={'truth_constants': ['M_uud=-5.535'], 'lockstep': False},
         pid_parameters={'control_on_odometry': False},
@@ -557,10 +558,11 @@ def test_replanning_on_the_estimated_disturbance_over_topics(
 def test_fossens_remus_flies_under_a_planner_on_prestero(tmp_path):
     # Fossen's REMUS 100 as the vehicle (sim_node truth_model): pitch-stable, its fastest climb
     # 197.546 s from 50 m (test_fossen), where the planner's Prestero model plans 71.6 s.
-    # closed_loop with the default odometry noise learns the slower vehicle over topics, at the
-    # demo's 2x (at 5x a replan's wall time is 2.5 times as much mission time: 203-210 s)
+    # closed_loop with the default odometry noise learns the slower vehicle over topics, at 3x
+    # (the demo's 2x: 201.3-208.8 s; 3x: 201.8 s; at 5x a replan's wall time is 2.5 times as
+    # much mission time as at 2x: 203-210 s)
     out = tmp_path / 'fossen'
-    argv = ['demo', '--model', 'remus100', '--truth-model', 'fossen_remus100']
+    argv = ['demo', '--model', 'remus100', '--truth-model', 'fossen_remus100', '--rtf', '3']
     assert cli_main(argv + ['--noise', 'default', '--out', str(out)]) == 0
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['simulated_vehicle']['truth_model'] == 'fossen_remus100'

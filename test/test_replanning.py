@@ -250,6 +250,29 @@ def test_a_lone_last_arc_moves_its_level_instead_of_adding_a_pulse():
     assert final_arc_level(problem, 2.0, controls[-1])[0] is None
 
 
+def test_a_long_lone_arc_keeps_its_whole_fin_and_ends_on_a_pulse(monkeypatch):
+    # Fossen's pitch-stable REMUS with 10 % more fin lift climbs steeper than 10 deg on the
+    # nose-up limit: the lone arc's level trimmed to arrive at 10 deg flies the whole climb
+    # slower, where holding the limit and pitching down at the end (the last arc inside the
+    # margin) arrives 27 s earlier
+    from auv_bangbang.guidance import replanning
+
+    model = make_model('fossen_remus100').with_constants(('CL_delta_s*1.1',))
+    start = model.start.copy()
+    start[5] = 50.0
+    margin, lone = math.radians(3.0), ([200.0], [-model.fin_limit])
+    pulse = replan_surfacing(model, start, *lone, 0.0, final_arc_margin=margin, arc_upper=300.0)
+    assert pulse.success and pulse.method == 'warm' and pulse.arcs.size == 2
+    assert pulse.controls[0] == pytest.approx(-model.fin_limit)
+    assert pulse.controls[1] == pytest.approx(model.fin_limit - margin)
+    assert math.degrees(pulse.trajectory.final_state[3]) == pytest.approx(10.0, abs=0.01)
+    monkeypatch.setattr(replanning, 'LEVEL_SLACK', math.inf)  # the level, whatever it costs
+    level = replan_surfacing(model, start, *lone, 0.0, final_arc_margin=margin, arc_upper=300.0)
+    assert level.success and level.arcs.size == 1
+    assert -model.fin_limit < level.controls[0] < 0.0
+    assert level.t_f > pulse.t_f + 20.0  # 206.7 s against 179.9 s
+
+
 def test_a_pitch_bounded_plan_is_replanned_on_its_hold_arc():
     model = make_model('remus100')
     problem = surfacing_problem(model, max_pitch_deg=30.0)

@@ -184,7 +184,7 @@ def replan_surfacing(
         levels = levels.copy()
         levels[-1] = np.sign(levels[-1]) * min(abs(levels[-1]), model.fin_limit - final_arc_margin)
     level_final = final_arc_margin > 0
-    found, warm_message, nfev = _warm_replan(problem, remaining, levels, level_final)
+    found, warm_message, nfev = _warm_replan(problem, remaining, levels, level_final, shifted)
     if found is not None:
         return _replan_result(found, 'warm-started replan', 'warm', pitch_deg, nfev, started)
     if levels is not shifted:  # the margin is authority in reserve: use it rather than fail
@@ -329,11 +329,46 @@ def final_arc_level(problem, duration: float, level: float):
     return None, None, nfev
 
 
-def _warm_replan(problem, remaining, levels, level_final: bool = False):
+#: s a lone last arc's moved level may arrive later than the schedule that holds the arc's
+#: whole fin and ends on a pulse of the other sign, and still be kept (:func:`_warm_replan`).
+#: A level spares the final seconds a pulse of hundredths of a second; a long lone arc trimmed
+#: to the target pitch flies slower instead (a pitch-stable Fossen REMUS 100 that climbs at 12
+#: deg on the nose-up limit, trimmed to 10 deg for its last 170 s, arrived 19 % after its
+#: optimum, which holds the limit and pitches down in the last 0.5 s).
+LEVEL_SLACK = 0.5
+
+
+def _pulse_instead(problem, remaining, levels, whole, leveled: float):
+    """
+    Return ``(found, nfev)`` of the lone arc at its ``whole`` level and a last pulse.
+
+    ``found`` is None unless that schedule is verified and arrives more than
+    :data:`LEVEL_SLACK` before the ``leveled`` arc's duration (s).
+    """
+    head = levels if whole is None else whole
+    if leveled <= LEVEL_SLACK:  # no schedule can arrive that much earlier
+        return None, 0
+    trial = np.array([head[0], -levels[0]])
+    refined = _refine(problem, trial, np.append(remaining, 0.2))
+    if not (
+        np.isfinite(refined.t_f)
+        and refined.t_f < leveled - LEVEL_SLACK
+        and refined.terminal_error <= problem.terminal_tolerance
+        and refined.violation <= 1e-10
+    ):
+        return None, refined.nfev
+    kept, kept_levels = collapse_arcs(refined.x, trial, 1e-5)
+    found, _ = _verified(problem, kept, kept_levels)
+    return found, refined.nfev
+
+
+def _warm_replan(problem, remaining, levels, level_final: bool = False, whole=None):
     """
     Refine the shifted schedule on ``problem`` and check it.
 
-    With ``level_final`` a lone bang arc first moves its level (:func:`final_arc_level`).
+    With ``level_final`` a lone bang arc first moves its level (:func:`final_arc_level`); that
+    schedule is kept unless the arc at its ``whole`` level (the level before the last arc's
+    margin) and a last pulse of the other sign arrive more than :data:`LEVEL_SLACK` earlier.
     Returns ``(found, message, nfev)``: ``found`` is ``(arcs, controls, trajectory,
     terminal_error)`` or None, ``message`` why not.
     """
@@ -344,7 +379,8 @@ def _warm_replan(problem, remaining, levels, level_final: bool = False):
         if duration is not None:
             found, message = _verified(problem, np.array([duration]), np.array([level]))
             if found is not None:
-                return found, '', nfev
+                faster, used = _pulse_instead(problem, remaining, levels, whole, duration)
+                return (found if faster is None else faster), '', nfev + used
         else:
             message = "the last arc's level did not reach the target"
     for candidate, candidate_levels in _warm_starts(remaining, levels, len(problem.constrained)):

@@ -567,9 +567,10 @@ def test_fossens_remus_flies_under_a_planner_on_prestero(tmp_path):
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['simulated_vehicle']['truth_model'] == 'fossen_remus100'
     assert summary['first_planned_t_f'] < 72.0  # the planner's model is Prestero's
-    # over topics at 2x it arrived at 201.3-208.8 s in four runs (1.019-1.057 t*): within 1.05
-    # in three of them, so the bound asserted is 1.10 while that spread is the open problem
-    assert summary['surfaced'] and summary['surfacing_time'] <= 1.10 * 197.546
+    # since a lone arc keeps its whole fin and ends on a pulse (replanning.LEVEL_SLACK) it
+    # arrived at 198.52 and 202.08 s at 3x (8.58, 9.80 deg) and 199.43 s at 2x (9.05 deg),
+    # 1.005-1.023 t*; before, 201.3-208.8 s
+    assert summary['surfaced'] and summary['surfacing_time'] <= 1.05 * 197.546
     assert summary['pitch_at_surface_deg'] == pytest.approx(10.0, abs=2.0)
     action = summary['action']
     assert action['status'] == 'succeeded' and action['replans'] > 50
@@ -578,5 +579,5 @@ def test_fossens_remus_flies_under_a_planner_on_prestero(tmp_path):
     # model's optimum against it: a Prestero-shaped model that predicts the next seconds of
     # this vehicle need not climb as it does from the start (166 s offline)
     assert summary['vehicle_t_f'] == pytest.approx(197.546, abs=2e-3)
-    assert summary['surfacing_time_ratio'] <= 1.10
+    assert summary['surfacing_time_ratio'] <= 1.05
     assert summary['learned_t_f'] is not None and -0.5 < summary['learned_error'] < 0.5

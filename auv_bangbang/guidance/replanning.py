@@ -146,7 +146,9 @@ def replan_surfacing(
     With a margin, a replan left with the last arc alone (one duration for two terminal
     conditions) moves that arc's fin level, up to the fin limit, rather than add a short
     pulse of the other sign (:func:`final_arc_level`): a servo cannot fly a pulse of a few
-    hundredths of a second, and the fin would swing across its range twice for it.
+    hundredths of a second, and the fin would swing across its range twice for it.  Unless the
+    level costs more than :data:`LEVEL_SLACK`: a long lone arc holds its whole fin and ends on
+    a pulse inside the margin instead.
     ``max_pitch_deg``: the plan's pitch bound
     (:func:`~auv_bangbang.vehicle.surfacing.surfacing_problem`); ``arc_upper`` (s) the longest
     arc (None: :func:`~auv_bangbang.vehicle.surfacing.replan_arc_upper`).

@@ -352,12 +352,7 @@ def _pulse_instead(problem, remaining, levels, whole, leveled: float):
         return None, 0
     trial = np.array([head[0], -levels[0]])
     refined = _refine(problem, trial, np.append(remaining, 0.2))
-    if not (
-        np.isfinite(refined.t_f)
-        and refined.t_f < leveled - LEVEL_SLACK
-        and refined.terminal_error <= problem.terminal_tolerance
-        and refined.violation <= 1e-10
-    ):
+    if not (_reached(problem, refined) and refined.t_f < leveled - LEVEL_SLACK):
         return None, refined.nfev
     kept, kept_levels = collapse_arcs(refined.x, trial, 1e-5)
     found, _ = _verified(problem, kept, kept_levels)
@@ -388,12 +383,7 @@ def _warm_replan(problem, remaining, levels, level_final: bool = False, whole=No
     for candidate, candidate_levels in _warm_starts(remaining, levels, len(problem.constrained)):
         refined = _refine(problem, candidate_levels, candidate)
         nfev += refined.nfev
-        ok = (
-            np.isfinite(refined.t_f)
-            and refined.terminal_error <= problem.terminal_tolerance
-            and refined.violation <= 1e-10
-        )
-        if not ok:
+        if not _reached(problem, refined):
             message = (
                 f'local solve missed the target (terminal error {refined.terminal_error:.3g})'
             )
@@ -403,6 +393,15 @@ def _warm_replan(problem, remaining, levels, level_final: bool = False, whole=No
         if found is not None:
             return found, '', nfev
     return None, message, nfev
+
+
+def _reached(problem, refined) -> bool:
+    """Return whether a refined schedule meets the terminal conditions and the path bounds."""
+    return bool(
+        np.isfinite(refined.t_f)
+        and refined.terminal_error <= problem.terminal_tolerance
+        and refined.violation <= 1e-10
+    )
 
 
 def _verified(problem, arcs, levels):

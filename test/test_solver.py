@@ -364,13 +364,18 @@ def test_bad_input_raises_value_error_naming_it(call, words):
         call()
 
 
+#: The structure search without its later remedies: no screens from a fresh spread where a swarm
+#: found no basin, no second search of structures searched under a loose cut.
+EARLIER = {'collapse_screens': 0, 'revisit_rounds': 0}
+
+
 @pytest.mark.parametrize('seed', [3, 4])
 def test_f8_from_an_untested_start_reaches_the_global_optimum_past_a_collapse(seed):
     # from 20 deg of angle of attack these seeds ended on a collapsed 2-switch schedule, a local
     # optimum 0.55 % above the 5-switch one (its first arc 2 ms): pulses re-inserted into the
     # collapse find it (bench/bench_reliability.py measures random starts)
     problem = make_problem('f8', x0=[np.deg2rad(20.0), 0.0, 0.0])
-    before = solve_bangbang(problem, seed=seed, reinsert_pulses=False, rescreen=0)
+    before = solve_bangbang(problem, seed=seed, reinsert_pulses=False, rescreen=0, **EARLIER)
     assert before.success and before.t_f == pytest.approx(3.51878, abs=1e-5)
     assert before.n_switches == 2
     result = solve_bangbang(problem, seed=seed)
@@ -388,8 +393,8 @@ def test_a_structure_whose_screens_all_stalled_is_screened_on_not_called_infeasi
             s for s in result.structures if (s['n_switches'], s['first_control']) == (4, 1)
         )
 
-    stalled = first(solve_bangbang(problem, seed=3, rescreen=0, reinsert_pulses=False))
-    screened_on = first(solve_bangbang(problem, seed=3, reinsert_pulses=False))
+    stalled = first(solve_bangbang(problem, seed=3, rescreen=0, reinsert_pulses=False, **EARLIER))
+    screened_on = first(solve_bangbang(problem, seed=3, reinsert_pulses=False, **EARLIER))
     assert not stalled['feasible'] and screened_on['feasible']
     with pytest.raises(ValueError, match='rescreen'):
         SolverOptions(rescreen=-1)
@@ -417,8 +422,64 @@ def test_a_reinserted_pulse_is_kept_only_as_the_verification_confirms_it():
     # pulse reaches 3.76794 s, whose schedule the adaptive verification confirms once its last
     # arcs are corrected on it (kept as refined, it missed the target by 6.6e-6)
     problem = make_problem('f8', x0=[0.4518, 0.0, 0.0])
-    before = solve_bangbang(problem, seed=0, reinsert_pulses=False)
+    before = solve_bangbang(problem, seed=0, reinsert_pulses=False, **EARLIER)
     assert before.success and before.t_f == pytest.approx(4.32296, abs=1e-5)
     result = solve_bangbang(problem, seed=0)
     assert result.success and result.terminal_error <= problem.terminal_tolerance
     assert result.t_f == pytest.approx(3.76794, abs=1e-5) and result.n_switches == 3
+
+
+def test_a_neighbour_structure_with_a_first_pulse_of_12_ms_is_found_behind_an_answer():
+    # F8 from 20.8 deg, seed 1 (a start of bench_reliability): the search ends on a 4-switch
+    # schedule at 3.706549 s that did not collapse; the optimum is the same schedule after a
+    # first arc of 12 ms at the other level (5 switches, 3.703811 s)
+    problem = make_problem('f8', x0=[0.3633171048852958, 0.0, 0.0])
+    before = solve_bangbang(problem, seed=1, reinsert_pulses='collapsed')
+    assert before.success and before.t_f == pytest.approx(3.706549, abs=1e-6)
+    assert before.n_switches == 4
+    result = solve_bangbang(problem, seed=1)
+    assert result.success and result.t_f == pytest.approx(3.703811, abs=1e-6)
+    assert result.n_switches == 5 and result.first_control == 1
+    assert result.arcs[0] == pytest.approx(0.0124, abs=1e-3)
+    assert np.allclose(result.arcs[1:], before.arcs, atol=0.06)
+
+
+def test_a_swarm_that_found_no_basin_gets_screens_from_a_fresh_spread():
+    # F8 from 22.9 deg, seed 0: every structure's swarm ends on the start flown at one level
+    # to its closest point, no screen reaches the target, and the search reports none; the
+    # screens from a fresh spread find the 3-switch optimum
+    problem = make_problem('f8', x0=[0.40034959484612476, 0.0, 0.0])
+    before = solve_bangbang(problem, seed=0, collapse_screens=0)
+    assert not before.success and 'no switch structure' in before.message
+    result = solve_bangbang(problem, seed=0)
+    assert result.success and result.t_f == pytest.approx(3.804176, abs=1e-6)
+    assert result.n_switches == 3 and result.first_control == 1
+    with pytest.raises(ValueError, match='collapse_screens'):
+        SolverOptions(collapse_screens=-1)
+
+
+def test_structures_searched_under_a_loose_cut_are_searched_again_under_the_best():
+    # F8 from 29.1 deg, seed 0: the first feasible answer (10.57 s) cut every later structure
+    # loosely, and the search ended at 6.859213 s; searched again under that answer's cut, the
+    # 5-switch structure starting at +1 finds the optimum at 3.907592 s (3 switches once its
+    # zero arcs are dropped)
+    problem = make_problem('f8', x0=[0.5075640417905154, 0.0, 0.0])
+    before = solve_bangbang(problem, seed=0, revisit_rounds=0)
+    assert before.success and before.t_f == pytest.approx(6.859213, abs=1e-6)
+    result = solve_bangbang(problem, seed=0)
+    assert result.success and result.t_f == pytest.approx(3.907592, abs=1e-6)
+    assert result.n_switches == 3
+    # the optimum's entry is a second search's, under a cut well below the first loose one
+    cuts = [s['t_max'] for s in result.structures if s['t_max'] is not None]
+    best = min(result.structures, key=lambda s: s['t_f'])
+    assert best['t_f'] < 3.9076 and best['t_max'] < 0.9 * max(cuts)
+    with pytest.raises(ValueError, match='revisit_gap'):
+        SolverOptions(revisit_gap=0.0)
+
+
+def test_reinsert_pulses_takes_its_three_modes_and_the_booleans_of_before():
+    assert SolverOptions().reinsert_pulses == 'always'
+    assert SolverOptions(reinsert_pulses=True).reinsert_pulses == 'always'
+    assert SolverOptions(reinsert_pulses=False).reinsert_pulses == 'off'
+    with pytest.raises(ValueError, match='reinsert_pulses'):
+        SolverOptions(reinsert_pulses='sometimes')

@@ -19,11 +19,14 @@ from scipy.optimize import OptimizeResult
 from .sqp import PENALTY_FORMS, SQP_MODES
 
 
-__all__ = ['SolverOptions', 'BangBangResult', 'SHOOTING_POLISH']
+__all__ = ['SolverOptions', 'BangBangResult', 'SHOOTING_POLISH', 'REINSERT_PULSES']
 
 
 #: Values of ``SolverOptions.shooting_polish``.
 SHOOTING_POLISH = ('off', 'polish', 'pulse')
+
+#: Values of ``SolverOptions.reinsert_pulses``.
+REINSERT_PULSES = ('off', 'collapsed', 'always')
 
 
 @dataclass(frozen=True)
@@ -66,9 +69,19 @@ class SolverOptions:
     of another's schedule also screens from that schedule wherever it is this structure's with
     zero arcs added (:func:`embed_schedule`): a better schedule just off it (a short pulse, a
     narrow basin the swarm's particles may miss) is then found without a long swarm.
-    ``reinsert_pulses``: where the winner collapsed to fewer arcs (a smaller structure's
-    schedule), pulses of the other level are put back into it and polished
-    (:func:`~.reinsert.reinsert_pulses`; problems without a ``shooting_segment``).
+    ``reinsert_pulses``: ``"always"`` (default; True means the same), pulses of the other
+    level are put into the answer at ``reinsert_positions`` instants inside each arc and at its
+    ends, and polished (:func:`~.reinsert.reinsert_pulses`; problems without a
+    ``shooting_segment``); ``"collapsed"``, only where the winner collapsed to fewer arcs (a
+    smaller structure's schedule); ``"off"`` (or False), never.
+    ``collapse_screens``: where a structure's swarm ends on a one-arc near miss (the start flown
+    at one level to its closest point: the particles found no basin), that many more screens
+    start from a fresh spread of arc vectors, even in the total time (0: none).
+    ``revisit_gap``: once the structure search has ended, every structure whose last search ran
+    under a cut (or ended at a time) more than this fraction above the best final time is
+    searched again under the best's cut, up to ``revisit_rounds`` times while the best improves
+    (exact mode): a search under a loose cut spreads its swarm over a simplex mostly slower
+    than the best, thin where a narrow faster basin lies (0 rounds: none).
     """
 
     n_particles: int = 30
@@ -100,9 +113,16 @@ class SolverOptions:
     threads: int = 1
     parallel_starts: bool = False
     screen_incumbent: bool = False
-    reinsert_pulses: bool = True
+    reinsert_pulses: str = 'always'
+    reinsert_positions: int = 9
+    collapse_screens: int = 30
+    revisit_gap: float = 0.05
+    revisit_rounds: int = 2
 
     def __post_init__(self):
+        if isinstance(self.reinsert_pulses, (bool, np.bool_)):  # the on/off of earlier releases
+            mode = 'always' if self.reinsert_pulses else 'off'
+            object.__setattr__(self, 'reinsert_pulses', mode)
         checks = [
             (self.n_particles >= 2, 'n_particles must be >= 2'),
             (self.c1 >= 0 and self.c2 >= 0, 'c1 and c2 must be >= 0'),
@@ -122,6 +142,18 @@ class SolverOptions:
             ),
             (self.screen_stall >= 0, 'screen_stall must be >= 0'),
             (self.rescreen >= 0, 'rescreen must be >= 0'),
+            (
+                self.reinsert_pulses in REINSERT_PULSES,
+                f'reinsert_pulses must be one of {REINSERT_PULSES} (or True, False)',
+            ),
+            (
+                self.reinsert_positions >= 0 and self.collapse_screens >= 0,
+                'reinsert_positions and collapse_screens must be >= 0',
+            ),
+            (
+                self.revisit_gap > 0 and self.revisit_rounds >= 0,
+                'revisit_gap must be > 0 and revisit_rounds >= 0',
+            ),
             (
                 0 <= self.initial_switches <= self.max_switches,
                 'initial_switches must be in [0, max_switches]',

@@ -111,6 +111,27 @@ def _search_structures(problem, options: SolverOptions, generator, started: floa
         entry['cut'] = cut
         return entry
 
+    def run_wave(wave, leader):
+        cut = None if leader is None else leader['t_f'] * (1.0 - options.cut_fraction)
+        incumbent = None
+        if leader is not None and options.screen_incumbent:
+            incumbent = collapse_arcs(leader['arcs'], leader['controls'], options.collapse_tol)
+        streams = dict(zip(wave, generator.spawn(len(wave))))
+        if len(wave) > 1 and options.threads > 1:
+            # the most arcs (the longest searches) first, so the threads end together
+            longest_first = sorted(wave, key=arc_count, reverse=True)
+            runs = thread_pool(options.threads).map(
+                lambda key: search(key, cut, incumbent, streams[key], 1), longest_first
+            )
+            return dict(zip(longest_first, runs))
+        return {key: search(key, cut, incumbent, streams[key], options.threads) for key in wave}
+
+    def out_of_time():
+        return (
+            options.time_budget is not None
+            and time.perf_counter() - started > options.time_budget
+        )
+
     while pending:
         found = [e for e in tried.values() if e['feasible']]
         if found:
@@ -119,27 +140,12 @@ def _search_structures(problem, options: SolverOptions, generator, started: floa
             wave = [key for key in pending if key in starts or key in extras] or pending[:1]
         else:
             wave = pending[:1]
-        if options.time_budget is not None and time.perf_counter() - started > options.time_budget:
+        if out_of_time():
             budget_hit = True
             done.update((key, None) for key in wave)
         else:
             leader = min(found, key=lambda e: e['t_f']) if found and exact else None
-            cut = None if leader is None else leader['t_f'] * (1.0 - options.cut_fraction)
-            incumbent = None
-            if leader is not None and options.screen_incumbent:
-                incumbent = collapse_arcs(leader['arcs'], leader['controls'], options.collapse_tol)
-            streams = dict(zip(wave, generator.spawn(len(wave))))
-            if len(wave) > 1 and options.threads > 1:
-                # the most arcs (the longest searches) first, so the threads end together
-                longest_first = sorted(wave, key=arc_count, reverse=True)
-                runs = thread_pool(options.threads).map(
-                    lambda key: search(key, cut, incumbent, streams[key], 1), longest_first
-                )
-                entries = dict(zip(longest_first, runs))
-            else:
-                entries = {
-                    key: search(key, cut, incumbent, streams[key], options.threads) for key in wave
-                }
+            entries = run_wave(wave, leader)
             for key in wave:
                 tried[key] = done[key] = entries[key]
         pending = [key for key in pending if key not in done]
@@ -153,8 +159,36 @@ def _search_structures(problem, options: SolverOptions, generator, started: floa
                 best[sign] = stop.value
             else:
                 pending += asked[sign]
+    revisited = {}
+    for _ in range(options.revisit_rounds if exact and not budget_hit else 0):
+        # a structure searched under a cut far looser than the best time found since has had
+        # its swarm spread over a simplex mostly slower than that best: searched again under
+        # the best's cut, a narrow basin below it gets the particles a loose cut spread thin
+        found = [e for e in tried.values() if e['feasible']]
+        if not found or out_of_time():
+            break
+        leader = min(found, key=lambda e: e['t_f'])
+        loose = leader['t_f'] * (1.0 + options.revisit_gap)
+        wave = [
+            key
+            for key, e in tried.items()
+            if (e['t_f'] if e['feasible'] else (e['cut'] or 0.0)) > loose
+            and revisited.get(key, np.inf) > loose
+        ]
+        if not wave:
+            break
+        entries = run_wave(wave, leader)
+        for key in wave:
+            again, before = entries[key], tried[key]
+            revisited[key] = leader['t_f']
+            again['nfev'] += before['nfev']
+            if not (again['feasible'] and again['t_f'] < before['t_f']):
+                before['nfev'] = again['nfev']
+                continue
+            tried[key] = again
     per_sign = {('extra', i): done.get(key) for i, key in enumerate(extras)}
     per_sign.update((sign, best.get(sign)) for sign in searches)
+    per_sign.update((('revisit', key), tried[key]) for key in revisited)
     per_sign = {key: entry for key, entry in per_sign.items() if entry is not None}
     return tried, per_sign, budget_hit
 
@@ -213,25 +247,33 @@ def solve_bangbang(
             started,
             seed,
         )
-    if arcs.size < winner['arcs'].size and options.sqp_mode == 'exact':
+    collapsed = arcs.size < winner['arcs'].size
+    if collapsed and options.sqp_mode == 'exact':
         polished = refine_arcs(problem, controls, arcs, mode='exact', correct=True)
         nfev += polished.nfev
         if _feasible(problem, polished) and polished.t_f <= winner['t_f'] + 1e-9:
             arcs = polished.x
-        if options.reinsert_pulses and problem.shooting_segment is None:
-            # the structure's search ended on a smaller structure's schedule: its own
-            # optimum may hold short pulses the swarm did not land on
-            arcs, controls, more = reinsert_pulses(
-                problem,
-                arcs,
-                controls,
-                max_switches=options.max_switches,
-                improve_tol=options.improve_tol,
-                collapse_tol=options.collapse_tol,
-                screen_iterations=options.screen_iterations,
-                screen_stall=options.screen_stall,
-            )
-            nfev += more
+    if (
+        (collapsed or options.reinsert_pulses == 'always')
+        and options.reinsert_pulses != 'off'
+        and exact
+        and problem.shooting_segment is None
+    ):
+        # a schedule that collapsed is a smaller structure's: its own optimum may hold short
+        # pulses the swarm did not land on; so may a neighbour structure's optimum of any
+        # answer (a first arc of a few ms that no swarm resolves)
+        arcs, controls, more = reinsert_pulses(
+            problem,
+            arcs,
+            controls,
+            max_switches=options.max_switches,
+            improve_tol=options.improve_tol,
+            collapse_tol=options.collapse_tol,
+            screen_iterations=options.screen_iterations,
+            screen_stall=options.screen_stall,
+            positions=options.reinsert_positions,
+        )
+        nfev += more
     shooting = None
     if problem.shooting_segment is not None and exact and options.shooting_polish != 'off':
         deadline = None if options.time_budget is None else started + options.time_budget

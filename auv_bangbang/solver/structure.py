@@ -226,10 +226,12 @@ def _structure_pass(problem, controls, options, rng, t_max, embedded=()):
         starts = [positions, costs]
         nfev, swarm_fitness, swarm_iterations = len(costs), float(np.min(costs)), 0
         history = np.array([swarm_fitness])
+        swarm_collapsed = False
     else:
         swarm = _swarm(fitness, lower, upper, options, rng, t_max)
         nfev, starts = swarm.nfev, swarm.starts
         swarm_fitness, swarm_iterations, history = float(swarm.fun), int(swarm.nit), swarm.history
+        swarm_collapsed = _one_arc(swarm.x, controls)
 
     def score(r):
         if exact:
@@ -247,6 +249,13 @@ def _structure_pass(problem, controls, options, rng, t_max, embedded=()):
     # (exact mode: all screens in lockstep, their integrations batched; the same answers)
     screen_starts = [np.clip(z, lower, upper) for z in embedded]
     screen_starts += _distinct_starts(starts[0], starts[1], options.n_screen, upper - lower)
+    if options.collapse_screens and swarm_collapsed:
+        # the swarm's best is a one-arc near miss (the start flown at one level to its closest
+        # point): its particles found no basin, so the screens also start from a fresh spread
+        # of arc vectors, even in the total time (up to the cut, or one arc's bound)
+        top = t_max if t_max is not None else hi
+        spread = rng.spawn(1)[0]  # (the swarm's own stream goes on as without these screens)
+        screen_starts += list(_spread(spread, options.collapse_screens, k, top, lower, upper, 1.0))
     screen = {
         'max_iterations': options.screen_iterations,
         't_max': t_max,
@@ -329,9 +338,7 @@ def _swarm(fitness, lower, upper, options, rng, t_max):
     k = lower.size
     initial = None
     if t_max is not None:  # spread the swarm over the cut simplex sum(zeta) <= t_max
-        m = options.n_particles
-        radius = t_max * rng.random(m) ** (1.0 / k)
-        initial = np.clip(rng.dirichlet(np.ones(k), size=m) * radius[:, None], lower, upper)
+        initial = _spread(rng, options.n_particles, k, t_max, lower, upper)
     swarm = ipso_minimize(
         fitness,
         lower,
@@ -353,6 +360,25 @@ def _swarm(fitness, lower, upper, options, rng, t_max):
             np.concatenate([swarm.starts[1], np.full(len(initial), 1e300)]),
         ]
     return swarm
+
+
+def _spread(rng, count, k, total, lower, upper, even_share=0.0):
+    """
+    Return ``count`` arc vectors (s) spread over the simplex ``sum <= total`` (s).
+
+    Directions are uniform on the simplex; the first ``even_share`` of the points have their
+    total time uniform in [0, ``total``], the others are uniform in the simplex's volume (most
+    of them near ``total``).
+    """
+    u = rng.random(count)
+    radius = total * np.where(np.arange(count) < even_share * count, u, u ** (1.0 / k))
+    return np.clip(rng.dirichlet(np.ones(k), size=count) * radius[:, None], lower, upper)
+
+
+def _one_arc(arcs, controls, share: float = 0.05) -> bool:
+    """Return True when ``arcs`` is one arc once arcs under ``share`` of its total are dropped."""
+    arcs = np.asarray(arcs, dtype=float)
+    return collapse_arcs(arcs, controls, share * float(np.sum(arcs)))[0].size <= 1
 
 
 def verify_arcs(problem, arcs, controls, step=None):

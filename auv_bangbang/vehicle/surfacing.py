@@ -185,6 +185,13 @@ SURFACING_SEARCH = {
     # no multiple-shooting polish: it never improves the planner's one-switch REMUS plan and
     # its pulse search takes seconds
     'shooting_polish': 'off',
+    # the benchmarks' remedies for swarms that find no basin and for answers a few ms off a
+    # neighbour structure's optimum, off: the planner's search reaches the best known plan
+    # from every start of bench_reliability without them, and a replan has milliseconds
+    'reinsert_pulses': 'collapsed',
+    'reinsert_positions': 6,
+    'collapse_screens': 0,
+    'revisit_rounds': 0,
 }
 
 

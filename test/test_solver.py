@@ -460,12 +460,12 @@ def test_a_swarm_that_found_no_basin_gets_screens_from_a_fresh_spread():
 
 def test_structures_searched_under_a_loose_cut_are_searched_again_under_the_best():
     # F8 from 29.1 deg, seed 0: the first feasible answer (10.57 s) cut every later structure
-    # loosely, and the search ended at 6.859213 s; searched again under that answer's cut, the
+    # loosely, and the search ended at 6.546467 s; searched again under that answer's cut, the
     # 5-switch structure starting at +1 finds the optimum at 3.907592 s (3 switches once its
     # zero arcs are dropped)
     problem = make_problem('f8', x0=[0.5075640417905154, 0.0, 0.0])
     before = solve_bangbang(problem, seed=0, revisit_rounds=0)
-    assert before.success and before.t_f == pytest.approx(6.859213, abs=1e-6)
+    assert before.success and before.t_f == pytest.approx(6.546467, abs=1e-6)
     result = solve_bangbang(problem, seed=0)
     assert result.success and result.t_f == pytest.approx(3.907592, abs=1e-6)
     assert result.n_switches == 3
@@ -483,3 +483,15 @@ def test_reinsert_pulses_takes_its_three_modes_and_the_booleans_of_before():
     assert SolverOptions(reinsert_pulses=False).reinsert_pulses == 'off'
     with pytest.raises(ValueError, match='reinsert_pulses'):
         SolverOptions(reinsert_pulses='sometimes')
+
+
+def test_the_pulses_go_behind_a_runner_up_too():
+    # F8 from 22.1 deg, seed 0: the fastest answer (5 switches, 4.049825 s) has no pulse that
+    # improves it; behind the runner-up (4 switches, 4.065830 s) a pulse reaches the optimum,
+    # 3.997761 s, 5 switches with a first arc of 2.03 s
+    problem = make_problem('f8', x0=[0.38544732681763455, 0.0, 0.0])
+    before = solve_bangbang(problem, seed=0, reinsert_runners_up=0)
+    assert before.success and before.t_f == pytest.approx(4.049825, abs=1e-6)
+    result = solve_bangbang(problem, seed=0)
+    assert result.success and result.t_f == pytest.approx(3.997761, abs=1e-6)
+    assert result.n_switches == 5 and result.arcs[0] == pytest.approx(2.0348, abs=1e-3)

@@ -73,7 +73,9 @@ class SolverOptions:
     level are put into the answer at ``reinsert_positions`` instants inside each arc and at its
     ends, and polished (:func:`~.reinsert.reinsert_pulses`; problems without a
     ``shooting_segment``); ``"collapsed"``, only where the winner collapsed to fewer arcs (a
-    smaller structure's schedule); ``"off"`` (or False), never.
+    smaller structure's schedule); ``"off"`` (or False), never.  With ``"always"`` the
+    ``reinsert_runners_up`` fastest other answers within ``revisit_gap`` of the best get the
+    pulses too (the best of all kept).
     ``collapse_screens``: where a structure's swarm ends on a one-arc near miss (the start flown
     at one level to its closest point: the particles found no basin), that many more screens
     start from a fresh spread of arc vectors, even in the total time (0: none).
@@ -115,6 +117,7 @@ class SolverOptions:
     screen_incumbent: bool = False
     reinsert_pulses: str = 'always'
     reinsert_positions: int = 9
+    reinsert_runners_up: int = 1
     collapse_screens: int = 30
     revisit_gap: float = 0.05
     revisit_rounds: int = 2
@@ -147,8 +150,8 @@ class SolverOptions:
                 f'reinsert_pulses must be one of {REINSERT_PULSES} (or True, False)',
             ),
             (
-                self.reinsert_positions >= 0 and self.collapse_screens >= 0,
-                'reinsert_positions and collapse_screens must be >= 0',
+                min(self.reinsert_positions, self.reinsert_runners_up, self.collapse_screens) >= 0,
+                'reinsert_positions, reinsert_runners_up and collapse_screens must be >= 0',
             ),
             (
                 self.revisit_gap > 0 and self.revisit_rounds >= 0,

@@ -247,33 +247,29 @@ def solve_bangbang(
             started,
             seed,
         )
-    collapsed = arcs.size < winner['arcs'].size
-    if collapsed and options.sqp_mode == 'exact':
-        polished = refine_arcs(problem, controls, arcs, mode='exact', correct=True)
-        nfev += polished.nfev
-        if _feasible(problem, polished) and polished.t_f <= winner['t_f'] + 1e-9:
-            arcs = polished.x
-    if (
-        (collapsed or options.reinsert_pulses == 'always')
-        and options.reinsert_pulses != 'off'
-        and exact
-        and problem.shooting_segment is None
-    ):
-        # a schedule that collapsed is a smaller structure's: its own optimum may hold short
-        # pulses the swarm did not land on; so may a neighbour structure's optimum of any
-        # answer (a first arc of a few ms that no swarm resolves)
-        arcs, controls, more = reinsert_pulses(
-            problem,
-            arcs,
-            controls,
-            max_switches=options.max_switches,
-            improve_tol=options.improve_tol,
-            collapse_tol=options.collapse_tol,
-            screen_iterations=options.screen_iterations,
-            screen_stall=options.screen_stall,
-            positions=options.reinsert_positions,
+    arcs, controls, more = _polish_and_pulses(problem, winner, arcs, controls, options)
+    nfev += more
+    if options.reinsert_pulses == 'always' and exact and problem.shooting_segment is None:
+        # the pulses behind the runners-up too: a neighbour structure's optimum can lie a pulse
+        # away from a slower answer and not from the fastest
+        close = winner['t_f'] * (1.0 + options.revisit_gap)
+        runners_up = sorted(
+            (e for e in tried.values() if e['feasible'] and e is not winner and e['t_f'] <= close),
+            key=lambda e: e['t_f'],
         )
-        nfev += more
+        for entry in runners_up[: options.reinsert_runners_up]:
+            other, other_controls = collapse_arcs(
+                entry['arcs'], entry['controls'], options.collapse_tol
+            )
+            same = other_controls.size == controls.size and np.all(other_controls == controls)
+            if other.size == 0 or (same and np.allclose(other, arcs, atol=1e-6)):
+                continue
+            other, other_controls, more = _polish_and_pulses(
+                problem, entry, other, other_controls, options
+            )
+            nfev += more
+            if np.sum(other) < np.sum(arcs) - options.improve_tol:
+                arcs, controls = other, other_controls
     shooting = None
     if problem.shooting_segment is not None and exact and options.shooting_polish != 'off':
         deadline = None if options.time_budget is None else started + options.time_budget
@@ -328,6 +324,47 @@ def solve_bangbang(
         options=options,
         shooting=shooting,
     )
+
+
+def _polish_and_pulses(problem, entry, arcs, controls, options):
+    """
+    Return ``(arcs, controls, nfev)``: a structure's answer, collapsed, polished, with pulses.
+
+    ``arcs``, ``controls``: ``entry``'s schedule with its zero arcs dropped.  A collapsed
+    schedule is polished by SLSQP (kept where it reaches the target no slower); pulses go into it
+    (:func:`~.reinsert.reinsert_pulses`) where it collapsed, or always, per
+    ``options.reinsert_pulses`` (exact mode, problems without a ``shooting_segment``).
+    """
+    nfev = 0
+    exact = options.sqp_mode == 'exact'
+    collapsed = arcs.size < entry['arcs'].size
+    if collapsed and exact:
+        polished = refine_arcs(problem, controls, arcs, mode='exact', correct=True)
+        nfev += polished.nfev
+        if _feasible(problem, polished) and polished.t_f <= entry['t_f'] + 1e-9:
+            arcs = polished.x
+    if (
+        (collapsed or options.reinsert_pulses == 'always')
+        and options.reinsert_pulses != 'off'
+        and exact
+        and problem.shooting_segment is None
+    ):
+        # a schedule that collapsed is a smaller structure's: its own optimum may hold short
+        # pulses the swarm did not land on; so may a neighbour structure's optimum of any
+        # answer (a first arc of a few ms that no swarm resolves)
+        arcs, controls, more = reinsert_pulses(
+            problem,
+            arcs,
+            controls,
+            max_switches=options.max_switches,
+            improve_tol=options.improve_tol,
+            collapse_tol=options.collapse_tol,
+            screen_iterations=options.screen_iterations,
+            screen_stall=options.screen_stall,
+            positions=options.reinsert_positions,
+        )
+        nfev += more
+    return arcs, controls, nfev
 
 
 def _shooting_polish(problem, arcs, controls, options, deadline=None):

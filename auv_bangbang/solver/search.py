@@ -3,9 +3,10 @@ IPSO-SQP time-optimal bang-bang solver with the paper's structure search.
 
 :func:`solve_bangbang` runs the paper's Steps 1-7 over the number of switches for both first
 control signs (in waves of structures that may run on several threads), each structure solved
-by :func:`~.structure.solve_structure`; it collapses zero-length arcs, polishes the collapsed
-answer with SLSQP, looks for pulses re-inserted into it (:func:`~.reinsert.reinsert_pulses`)
-and verifies it with an adaptive high-accuracy integrator.  Its settings
+by :func:`~.structure.solve_structure`, and searches again the structures a loose cut spread
+thin; it collapses zero-length arcs, polishes the collapsed answer with SLSQP, looks for pulses
+inserted into it and into the runner-up (:func:`~.reinsert.reinsert_pulses`) and verifies it
+with an adaptive high-accuracy integrator.  Its settings
 and answer are :class:`~.options.SolverOptions` and :class:`~.options.BangBangResult`.
 """
 
@@ -78,8 +79,11 @@ def _search_structures(problem, options: SolverOptions, generator, started: floa
     time found before the wave (an improvement must beat it by ``cut_fraction``).  With
     ``options.threads`` > 1 a wave's structures run on that many threads, each swarm on one;
     every structure has its own random stream (spawned from ``generator`` in the wave's order),
-    so the answer does not depend on the thread count.  ``tried`` maps each key searched
-    (``(n_switches, sign)`` or ``('extra', controls)``) to its entry, in the order searched.
+    so the answer does not depend on the thread count.  Once the searches have ended, the
+    structures last searched under a cut (or ending at a time) more than ``revisit_gap`` above
+    the best are searched again under the best's cut (``revisit_rounds``).  ``tried`` maps each
+    key searched (``(n_switches, sign)`` or ``('extra', controls)``) to its entry, in the order
+    searched.
     """
     tried: dict = {}
     done: dict = {}

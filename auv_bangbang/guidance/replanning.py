@@ -21,7 +21,7 @@ from scipy.optimize import OptimizeResult
 from ..solver.integrate import DivergenceError, rk4_steps
 from ..solver.search import solve_bangbang, SolverOptions
 from ..solver.sqp import refine_arcs
-from ..solver.structure import collapse_arcs, verify_arcs
+from ..solver.structure import collapse_arcs, reaches_target, verify_arcs
 from ..vehicle.dynamics import is_hold
 from ..vehicle.surfacing import replan_arc_upper, surfacing_problem
 
@@ -352,7 +352,7 @@ def _pulse_instead(problem, remaining, levels, whole, leveled: float):
         return None, 0
     trial = np.array([head[0], -levels[0]])
     refined = _refine(problem, trial, np.append(remaining, 0.2))
-    if not (_reached(problem, refined) and refined.t_f < leveled - LEVEL_SLACK):
+    if not (reaches_target(problem, refined) and refined.t_f < leveled - LEVEL_SLACK):
         return None, refined.nfev
     kept, kept_levels = collapse_arcs(refined.x, trial, 1e-5)
     found, _ = _verified(problem, kept, kept_levels)
@@ -383,7 +383,7 @@ def _warm_replan(problem, remaining, levels, level_final: bool = False, whole=No
     for candidate, candidate_levels in _warm_starts(remaining, levels, len(problem.constrained)):
         refined = _refine(problem, candidate_levels, candidate)
         nfev += refined.nfev
-        if not _reached(problem, refined):
+        if not reaches_target(problem, refined):
             message = (
                 f'local solve missed the target (terminal error {refined.terminal_error:.3g})'
             )
@@ -393,15 +393,6 @@ def _warm_replan(problem, remaining, levels, level_final: bool = False, whole=No
         if found is not None:
             return found, '', nfev
     return None, message, nfev
-
-
-def _reached(problem, refined) -> bool:
-    """Return whether a refined schedule meets the terminal conditions and the path bounds."""
-    return bool(
-        np.isfinite(refined.t_f)
-        and refined.terminal_error <= problem.terminal_tolerance
-        and refined.violation <= 1e-10
-    )
 
 
 def _verified(problem, arcs, levels):

@@ -20,7 +20,7 @@ import numpy as np
 
 from .screening import screen_arcs
 from .sqp import refine_arcs
-from .structure import _feasible, collapse_arcs, confirm_schedule
+from .structure import collapse_arcs, confirm_schedule, reaches_target
 
 
 __all__ = ['reinsert_pulses', 'pulse_candidates']
@@ -117,7 +117,7 @@ def reinsert_pulses(
         for _, start, trial_controls in screened[:n_refine]:
             refined = refine_arcs(problem, trial_controls, start, mode='exact', correct=True)
             nfev += refined.nfev
-            if not (_feasible(problem, refined) and refined.t_f < t_best - improve_tol):
+            if not (reaches_target(problem, refined) and refined.t_f < t_best - improve_tol):
                 continue
             # a short pulse is where the RK4 of the refinement and the adaptive verification
             # differ most: the last arcs are moved onto the verification's target first

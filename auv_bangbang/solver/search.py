@@ -25,10 +25,10 @@ from .options import BangBangResult, SolverOptions
 from .reinsert import reinsert_pulses
 from .sqp import refine_arcs
 from .structure import (
-    _feasible,
     _first_control,
     collapse_arcs,
     confirm_schedule,
+    reaches_target,
     solve_structure,
     verify_arcs,
 )
@@ -345,7 +345,7 @@ def _polish_and_pulses(problem, entry, arcs, controls, options):
     if collapsed and exact:
         polished = refine_arcs(problem, controls, arcs, mode='exact', correct=True)
         nfev += polished.nfev
-        if _feasible(problem, polished) and polished.t_f <= entry['t_f'] + 1e-9:
+        if reaches_target(problem, polished) and polished.t_f <= entry['t_f'] + 1e-9:
             arcs = polished.x
     if (
         (collapsed or options.reinsert_pulses == 'always')

@@ -24,7 +24,14 @@ from .sqp import penalty_fitness, refine_arcs
 from .trajectory import simulate_arcs, simulate_arcs_fixed
 
 
-__all__ = ['solve_structure', 'collapse_arcs', 'embed_schedule', 'verify_arcs', 'confirm_schedule']
+__all__ = [
+    'solve_structure',
+    'collapse_arcs',
+    'embed_schedule',
+    'verify_arcs',
+    'confirm_schedule',
+    'reaches_target',
+]
 
 
 #: A structure whose screens all stalled runs its closest ones on under a stall cut this many
@@ -98,8 +105,9 @@ def _distinct_starts(positions, costs, count, scale):
     return [positions[i] for i in chosen]
 
 
-def _feasible(problem, refined) -> bool:
-    return (
+def reaches_target(problem, refined) -> bool:
+    """Return whether a refined schedule meets the terminal conditions and the path bounds."""
+    return bool(
         np.isfinite(refined.t_f)
         and refined.terminal_error <= problem.terminal_tolerance
         and refined.violation <= 1e-10

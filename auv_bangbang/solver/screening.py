@@ -72,32 +72,39 @@ def screen_arcs(
         while asked:
             # this round's integrations: the points not cached (each alone, as
             # ArcEvaluator._value does), then each Jacobian's group of K + 1 (sharing steps)
-            points = [(i, x) for i, _, x in asked if evaluators[i].needs_value(x)]
-            groups = [
-                (i, x)
-                for i, kind, x in asked
-                if kind == 'jacobian' and evaluators[i].needs_jacobian(x)
-            ]
+            points, groups = [], []
+            for i, kind, x in asked:
+                ev = evaluators[i]
+                cached = x.tobytes() == ev._key
+                if not cached:
+                    points.append((i, x))
+                if kind == 'jacobian' and not (cached and ev._jac_key == ev._key):
+                    groups.append((i, x))
             if points or groups:
                 p, g = len(points), len(groups)
-                single = np.array([x for _, x in points]).reshape(p, k)
-                base = np.array([x for _, x in groups]).reshape(g, k)
-                batch, steps = _difference_batches(base, fd, upper)
-                rows = np.concatenate([single, batch.reshape(-1, k)])
+                rows = np.empty((p + g * (k + 1), k))
+                if p:
+                    rows[:p] = [x for _, x in points]
+                if g:
+                    batch, steps = _difference_batches(
+                        np.array([x for _, x in groups]), fd, upper
+                    )
+                    rows[p:] = batch.reshape(-1, k)
                 counts = step_counts(rows, step)
                 shared = counts[p:].reshape(g, k + 1, k)
                 shared[:] = shared.max(axis=1, keepdims=True)  # each group shares its steps
                 x_all, viol_all, _ = propagate(rows, counts)
                 for j, (i, x) in enumerate(points):
                     evaluators[i].store_value(x.tobytes(), x_all[j], viol_all[j])
-                jacobians, gradients = _differences(
-                    x_all[p:].reshape(g, k + 1, x_all.shape[1]),
-                    viol_all[p:].reshape(g, k + 1),
-                    steps,
-                    index,
-                )
-                for j, (i, _) in enumerate(groups):
-                    evaluators[i].store_derivatives(jacobians[j], gradients[j])
+                if g:
+                    jacobians, gradients = _differences(
+                        x_all[p:].reshape(g, k + 1, x_all.shape[1]),
+                        viol_all[p:].reshape(g, k + 1),
+                        steps,
+                        index,
+                    )
+                    for j, (i, _) in enumerate(groups):
+                        evaluators[i].store_derivatives(jacobians[j], gradients[j])
             still = []
             for i, _, _ in asked:
                 try:

@@ -10,6 +10,8 @@ Jacobians, so :mod:`.sqp` drives one run and :mod:`.screening` many in lockstep.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import scipy
 from scipy.optimize import OptimizeResult
@@ -49,18 +51,18 @@ class _StallWatch:
         self.ev, self.iterations, self.above = ev, int(iterations), float(above)
         self.t_max = t_max
         self.errors = []
+        self.earlier = math.nan  # min() of the errors before the last ``iterations``
         self.stalled = False
 
     def __call__(self, x) -> bool:
         e, violation = self.ev.values(x)
         errors, n = self.errors, self.iterations
-        excess = 0.0 if self.t_max is None else max(float(np.sum(x)) - self.t_max, 0.0)
-        errors.append(float(np.sqrt(e @ e + max(float(violation), 0.0) + excess * excess)))
-        self.stalled = (
-            len(errors) > n
-            and errors[-1] > self.above
-            and min(errors[-n:]) > 0.9 * min(errors[:-n])
-        )
+        excess = 0.0 if self.t_max is None else max(float(x.sum()) - self.t_max, 0.0)
+        errors.append(math.sqrt(float(e @ e) + max(float(violation), 0.0) + excess * excess))
+        if len(errors) > n:
+            older = errors[-n - 1]  # min() of the list so far, NaN first included
+            self.earlier = older if len(errors) == n + 1 or older < self.earlier else self.earlier
+            self.stalled = errors[-1] > self.above and min(errors[-n:]) > 0.9 * self.earlier
         return self.stalled
 
 
@@ -82,8 +84,9 @@ def _exact_slsqp(ev, zeta0, lo, hi, t_max, max_iterations, ftol, watch=None):
     of :func:`_slsqp` (SLSQP's compiled step, called in scipy's reverse-communication loop),
     without the per-evaluation wrappers that cost more than the step itself on these small
     problems.  ``watch`` (a :class:`_StallWatch`, optional) is asked after every iteration.
-    A generator: before each evaluation it yields ``("value" | "jacobian", x)`` (a runner may
-    fill ``ev``'s cache then, see :func:`screen_arcs`) and it returns the result.
+    A generator: before each evaluation that ``ev`` has not cached it yields
+    ``("value" | "jacobian", x)`` (a runner may fill ``ev``'s cache then, see
+    :func:`screen_arcs`) and it returns the result.
     """
     x = np.array(zeta0, dtype=float)
     n = x.size
@@ -125,7 +128,8 @@ def _exact_slsqp(ev, zeta0, lo, hi, t_max, max_iterations, ftol, watch=None):
             normals[m - 1] = -violation_gradient
 
     fx = float(np.sum(np.clip(x, lo, hi)))
-    yield 'jacobian', x
+    if ev.needs_jacobian(x):
+        yield 'jacobian', x
     differentiate()
     evaluate(float(x.sum()))
     last = 0
@@ -134,13 +138,16 @@ def _exact_slsqp(ev, zeta0, lo, hi, t_max, max_iterations, ftol, watch=None):
         mode = state['mode']
         if mode == 1:
             fx = float(x.sum())
-            yield 'value', x
+            if ev.needs_value(x):
+                yield 'value', x
             evaluate(fx)
         elif mode == -1:
-            yield 'jacobian', x
+            if ev.needs_jacobian(x):
+                yield 'jacobian', x
             differentiate()
         if state['iter'] > last and watch is not None:
-            yield 'value', x
+            if ev.needs_value(x):
+                yield 'value', x
             if watch(x):
                 break
         if abs(mode) != 1:

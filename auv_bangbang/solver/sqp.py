@@ -81,6 +81,9 @@ class ArcEvaluator:
         self.upper = problem.arc_bounds[1]
         self.index = np.array(problem.constrained, dtype=int)
         self._target = problem.target[self.index]
+        first = int(self.index[0]) if self.index.size else 0
+        contiguous = np.array_equal(self.index, np.arange(first, first + self.index.size))
+        self._take = slice(first, first + self.index.size) if contiguous else self.index
         self.nfev = 0
         self._key = self._jac_key = None
         self._propagate = shared_step_propagator(problem, self.controls, self.max_step)
@@ -113,7 +116,7 @@ class ArcEvaluator:
         """Cache the integration of the point whose ``tobytes()`` is ``key``."""
         self.nfev += 1
         self.x_final, self.violation = x_final, violation
-        self._error = x_final[self.index] - self._target
+        self._error = x_final[self._take] - self._target
         self._key, self._jac_key = key, None
 
     def difference_batch(self, zeta):

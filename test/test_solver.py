@@ -477,6 +477,22 @@ def test_structures_searched_under_a_loose_cut_are_searched_again_under_the_best
         SolverOptions(revisit_gap=0.0)
 
 
+def test_a_cut_a_few_percent_above_the_best_is_searched_again():
+    # F8 from 27.7 deg, seed 1: the 5-switch structure starting at +1 ends at 6.232972 s, and
+    # the others were searched under the first answer's cut, 6.4328 s, 3.2 % above it: within a
+    # 5 % gap nothing is searched again; within the default 1 % the 5-switch structure starting
+    # at -1 finds the optimum at 3.813211 s (3 switches once its zero arcs are dropped)
+    problem = make_problem('f8', x0=[0.48302591584788707, 0.0, 0.0])
+    before = solve_bangbang(problem, seed=1, revisit_gap=0.05)
+    assert before.success and before.t_f == pytest.approx(6.232972, abs=1e-6)
+    result = solve_bangbang(problem, seed=1)
+    assert SolverOptions().revisit_gap == 0.01
+    assert result.success and result.t_f == pytest.approx(3.813211, abs=1e-6)
+    assert result.t_f < before.t_f - 2.0
+    with pytest.raises(ValueError, match='runner_up_gap'):
+        SolverOptions(runner_up_gap=-0.1)
+
+
 def test_reinsert_pulses_takes_its_three_modes_and_the_booleans_of_before():
     assert SolverOptions().reinsert_pulses == 'always'
     assert SolverOptions(reinsert_pulses=True).reinsert_pulses == 'always'

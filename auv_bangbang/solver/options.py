@@ -74,8 +74,8 @@ class SolverOptions:
     ends, and polished (:func:`~.reinsert.reinsert_pulses`; problems without a
     ``shooting_segment``); ``"collapsed"``, only where the winner collapsed to fewer arcs (a
     smaller structure's schedule); ``"off"`` (or False), never.  With ``"always"`` the
-    ``reinsert_runners_up`` fastest other answers within ``revisit_gap`` of the best get the
-    pulses too (the best of all kept).
+    ``reinsert_runners_up`` fastest other answers within ``runner_up_gap`` (a fraction) of the
+    best get the pulses too (the best of all kept).
     ``collapse_screens``: where a structure's swarm ends on a one-arc near miss (the start flown
     at one level to its closest point: the particles found no basin), that many more screens
     start from a fresh spread of arc vectors, even in the total time (0: none).
@@ -118,8 +118,9 @@ class SolverOptions:
     reinsert_pulses: str = 'always'
     reinsert_positions: int = 9
     reinsert_runners_up: int = 1
+    runner_up_gap: float = 0.05
     collapse_screens: int = 30
-    revisit_gap: float = 0.05
+    revisit_gap: float = 0.01
     revisit_rounds: int = 2
 
     def __post_init__(self):
@@ -154,8 +155,8 @@ class SolverOptions:
                 'reinsert_positions, reinsert_runners_up and collapse_screens must be >= 0',
             ),
             (
-                self.revisit_gap > 0 and self.revisit_rounds >= 0,
-                'revisit_gap must be > 0 and revisit_rounds >= 0',
+                self.revisit_gap > 0 and self.revisit_rounds >= 0 and self.runner_up_gap >= 0,
+                'revisit_gap must be > 0, revisit_rounds >= 0 and runner_up_gap >= 0',
             ),
             (
                 0 <= self.initial_switches <= self.max_switches,

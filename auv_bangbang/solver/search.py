@@ -256,7 +256,7 @@ def solve_bangbang(
     if options.reinsert_pulses == 'always' and exact and problem.shooting_segment is None:
         # the pulses behind the runners-up too: a neighbour structure's optimum can lie a pulse
         # away from a slower answer and not from the fastest
-        close = winner['t_f'] * (1.0 + options.revisit_gap)
+        close = winner['t_f'] * (1.0 + options.runner_up_gap)
         runners_up = sorted(
             (e for e in tried.values() if e['feasible'] and e is not winner and e['t_f'] <= close),
             key=lambda e: e['t_f'],

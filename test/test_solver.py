@@ -493,6 +493,23 @@ def test_a_cut_a_few_percent_above_the_best_is_searched_again():
         SolverOptions(runner_up_gap=-0.1)
 
 
+def test_a_structure_that_found_nothing_without_a_cut_is_searched_again():
+    # F8 from 29.8 deg, seed 1: the first two structures, searched before any answer (no cut),
+    # found none; the 5-switch one found 7.634450 s and cut the rest, none better.  A search
+    # without a cut spreads over the whole arc box, the loosest cut of all: searched again
+    # under 7.6268 s, the 4-switch structure starting at +1 finds the optimum at 4.013650 s
+    problem = make_problem('f8', x0=[0.5206392207947206, 0.0, 0.0])
+    before = solve_bangbang(problem, seed=1, revisit_rounds=0)
+    assert before.success and before.t_f == pytest.approx(7.634450, abs=1e-6)
+    first = before.structures[0]
+    assert (first['n_switches'], first['first_control']) == (4, 1)
+    assert first['t_max'] is None and not first['feasible']
+    result = solve_bangbang(problem, seed=1)
+    assert result.success and result.t_f == pytest.approx(4.013650, abs=1e-6)
+    again = result.structures[0]
+    assert again['feasible'] and again['t_max'] == pytest.approx(7.6268, abs=1e-4)
+
+
 def test_reinsert_pulses_takes_its_three_modes_and_the_booleans_of_before():
     assert SolverOptions().reinsert_pulses == 'always'
     assert SolverOptions(reinsert_pulses=True).reinsert_pulses == 'always'

@@ -80,8 +80,9 @@ class SolverOptions:
     at one level to its closest point: the particles found no basin), that many more screens
     start from a fresh spread of arc vectors, even in the total time (0: none).
     ``revisit_gap``: once the structure search has ended, every structure whose last search ran
-    under a cut (or ended at a time) more than this fraction above the best final time is
-    searched again under the best's cut, up to ``revisit_rounds`` times while the best improves
+    under a cut (or ended at a time) more than this fraction above the best final time, or ran
+    without a cut and found nothing, is searched again under the best's cut, up to
+    ``revisit_rounds`` times while the best improves
     (exact mode): a search under a loose cut spreads its swarm over a simplex mostly slower
     than the best, thin where a narrow faster basin lies (0 rounds: none).
     """

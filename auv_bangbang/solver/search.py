@@ -81,7 +81,8 @@ def _search_structures(problem, options: SolverOptions, generator, started: floa
     every structure has its own random stream (spawned from ``generator`` in the wave's order),
     so the answer does not depend on the thread count.  Once the searches have ended, the
     structures last searched under a cut (or ending at a time) more than ``revisit_gap`` above
-    the best are searched again under the best's cut (``revisit_rounds``).  ``tried`` maps each
+    the best, or without a cut and finding nothing, are searched again under the best's cut
+    (``revisit_rounds``).  ``tried`` maps each
     key searched (``(n_switches, sign)`` or ``('extra', controls)``) to its entry, in the order
     searched.
     """
@@ -165,9 +166,10 @@ def _search_structures(problem, options: SolverOptions, generator, started: floa
                 pending += asked[sign]
     revisited = {}
     for _ in range(options.revisit_rounds if exact and not budget_hit else 0):
-        # a structure searched under a cut far looser than the best time found since has had
-        # its swarm spread over a simplex mostly slower than that best: searched again under
-        # the best's cut, a narrow basin below it gets the particles a loose cut spread thin
+        # a structure searched under a cut far looser than the best time found since (or under
+        # none, over the whole arc box) has had its swarm spread over a simplex mostly slower
+        # than that best: searched again under the best's cut, a narrow basin below it gets the
+        # particles a loose cut spread thin
         found = [e for e in tried.values() if e['feasible']]
         if not found or out_of_time():
             break
@@ -176,7 +178,7 @@ def _search_structures(problem, options: SolverOptions, generator, started: floa
         wave = [
             key
             for key, e in tried.items()
-            if (e['t_f'] if e['feasible'] else (e['cut'] or 0.0)) > loose
+            if (e['t_f'] if e['feasible'] else _loosest(e['cut'])) > loose
             and revisited.get(key, np.inf) > loose
         ]
         if not wave:
@@ -195,6 +197,11 @@ def _search_structures(problem, options: SolverOptions, generator, started: floa
     per_sign.update((('revisit', key), tried[key]) for key in revisited)
     per_sign = {key: entry for key, entry in per_sign.items() if entry is not None}
     return tried, per_sign, budget_hit
+
+
+def _loosest(cut) -> float:
+    """Return a structure search's cut (s), infinite for a search without one."""
+    return np.inf if cut is None else float(cut)
 
 
 def solve_bangbang(

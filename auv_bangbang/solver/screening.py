@@ -74,11 +74,10 @@ def screen_arcs(
             # ArcEvaluator._value does), then each Jacobian's group of K + 1 (sharing steps)
             points, groups = [], []
             for i, kind, x in asked:
-                ev = evaluators[i]
-                cached = x.tobytes() == ev._key
-                if not cached:
+                value, jacobian = evaluators[i].needs(x)
+                if value:
                     points.append((i, x))
-                if kind == 'jacobian' and not (cached and ev._jac_key == ev._key):
+                if kind == 'jacobian' and jacobian:
                     groups.append((i, x))
             if points or groups:
                 p, g = len(points), len(groups)

@@ -60,7 +60,8 @@ class _StallWatch:
         excess = 0.0 if self.t_max is None else max(float(x.sum()) - self.t_max, 0.0)
         errors.append(math.sqrt(float(e @ e) + max(float(violation), 0.0) + excess * excess))
         if len(errors) > n:
-            older = errors[-n - 1]  # min() of the list so far, NaN first included
+            # min(errors[:-n]) kept as it grows, the way min() folds it (a NaN first stays)
+            older = errors[-n - 1]
             self.earlier = older if len(errors) == n + 1 or older < self.earlier else self.earlier
             self.stalled = errors[-1] > self.above and min(errors[-n:]) > 0.9 * self.earlier
         return self.stalled

@@ -112,6 +112,11 @@ class ArcEvaluator:
         """Return True when the Jacobian at ``zeta`` is not cached."""
         return self.needs_value(zeta) or self._jac_key != self._key
 
+    def needs(self, zeta) -> tuple:
+        """Return (value not cached, Jacobian not cached) at ``zeta``, in one look."""
+        value = zeta.tobytes() != self._key
+        return value, value or self._jac_key != self._key
+
     def store_value(self, key: bytes, x_final, violation):
         """Cache the integration of the point whose ``tobytes()`` is ``key``."""
         self.nfev += 1

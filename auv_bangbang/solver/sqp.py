@@ -110,7 +110,7 @@ class ArcEvaluator:
 
     def needs_jacobian(self, zeta) -> bool:
         """Return True when the Jacobian at ``zeta`` is not cached."""
-        return self.needs_value(zeta) or self._jac_key != self._key
+        return self.needs(zeta)[1]
 
     def needs(self, zeta) -> tuple:
         """Return (value not cached, Jacobian not cached) at ``zeta``, in one look."""

@@ -52,7 +52,8 @@ def screen_arcs(
     }
     if not starts or _slsqp_kernel is None or not is_compiled(problem.dynamics):
         return [refine_arcs(problem, controls, z, steps=(step,), **kwargs) for z in starts]
-    evaluators = [ArcEvaluator(problem, controls, step) for _ in starts]
+    first = ArcEvaluator(problem, controls, step)
+    evaluators = [first] + [first.sibling() for _ in starts[1:]]
     lo, hi = problem.arc_bounds
     watches = [
         _StallWatch(ev, stall_iterations, stall_above, t_max) if stall_iterations > 0 else None
@@ -74,10 +75,13 @@ def screen_arcs(
             # ArcEvaluator._value does), then each Jacobian's group of K + 1 (sharing steps)
             points, groups = [], []
             for i, kind, x in asked:
+                if kind == 'value':  # a run asks only for what its evaluator has not cached
+                    points.append((i, x))
+                    continue
                 value, jacobian = evaluators[i].needs(x)
                 if value:
                     points.append((i, x))
-                if kind == 'jacobian' and jacobian:
+                if jacobian:
                     groups.append((i, x))
             if points or groups:
                 p, g = len(points), len(groups)
@@ -93,8 +97,9 @@ def screen_arcs(
                 shared = counts[p:].reshape(g, k + 1, k)
                 shared[:] = shared.max(axis=1, keepdims=True)  # each group shares its steps
                 x_all, viol_all, _ = propagate(rows, counts)
+                errors = first.errors(x_all[:p])
                 for j, (i, x) in enumerate(points):
-                    evaluators[i].store_value(x.tobytes(), x_all[j], viol_all[j])
+                    evaluators[i].store_value(x.tobytes(), x_all[j], viol_all[j], errors[j])
                 if g:
                     jacobians, gradients = _differences(
                         x_all[p:].reshape(g, k + 1, x_all.shape[1]),

@@ -33,6 +33,32 @@ if tuple(int(part) for part in scipy.__version__.split('.')[:2]) in DIRECT_SLSQP
     from scipy.optimize._slsqplib import slsqp as _slsqp_kernel
 
 
+def _total(x) -> float:
+    """
+    Return ``float(x.sum())`` of a small 1-D float array, to the last bit, without numpy's call.
+
+    NumPy adds fewer than 8 values one after the other from 0, and more in 8 running sums
+    combined pairwise (then the rest one by one); this does the same on a list.
+    """
+    v = x.tolist()
+    n = len(v)
+    if n < 8:
+        total = 0.0
+        for value in v:
+            total += value
+        return total
+    r = v[:8]
+    i, whole = 8, n - n % 8
+    while i < whole:
+        for j in range(8):
+            r[j] += v[i + j]
+        i += 8
+    total = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    for value in v[i:]:
+        total += value
+    return total
+
+
 class _StallWatch:
     """
     Tell when SLSQP's infeasibility has stagnated above ``above`` for ``iterations`` iterations.
@@ -57,7 +83,7 @@ class _StallWatch:
     def __call__(self, x) -> bool:
         e, violation = self.ev.values(x)
         errors, n = self.errors, self.iterations
-        excess = 0.0 if self.t_max is None else max(float(x.sum()) - self.t_max, 0.0)
+        excess = 0.0 if self.t_max is None else max(_total(x) - self.t_max, 0.0)
         errors.append(math.sqrt(float(e @ e) + max(float(violation), 0.0) + excess * excess))
         if len(errors) > n:
             # min(errors[:-n]) kept as it grows, the way min() folds it (a NaN first stays)
@@ -128,17 +154,17 @@ def _exact_slsqp(ev, zeta0, lo, hi, t_max, max_iterations, ftol, watch=None):
         if path:
             normals[m - 1] = -violation_gradient
 
-    fx = float(np.sum(np.clip(x, lo, hi)))
+    fx = _total(np.minimum(np.maximum(x, lo), hi))  # np.clip's values, without its wrappers
     if ev.needs_jacobian(x):
         yield 'jacobian', x
     differentiate()
-    evaluate(float(x.sum()))
+    evaluate(_total(x))
     last = 0
     while True:
         _slsqp_kernel(state, fx, gradient, normals, values, x, mult, xl, xu, buffer, indices)
         mode = state['mode']
         if mode == 1:
-            fx = float(x.sum())
+            fx = _total(x)
             if ev.needs_value(x):
                 yield 'value', x
             evaluate(fx)

@@ -19,11 +19,14 @@ smooth in ``zeta``).  SLSQP itself is driven by :mod:`.slsqp`; many runs in lock
 
 from __future__ import annotations
 
+import copy
+import math
+
 import numpy as np
 from scipy.optimize import minimize, OptimizeResult
 
 from .batch import shared_step_propagator
-from .slsqp import _exact_slsqp, _run, _slsqp_kernel, _stall_callback, _StallWatch
+from .slsqp import _exact_slsqp, _run, _slsqp_kernel, _stall_callback, _StallWatch, _total
 
 
 __all__ = [
@@ -35,6 +38,8 @@ __all__ = [
 ]
 
 SQP_MODES = ('exact', 'penalty')
+
+_FLOAT = np.dtype(float)
 
 
 PENALTY_FORMS = ('squared', 'norm')
@@ -88,8 +93,16 @@ class ArcEvaluator:
         self._key = self._jac_key = None
         self._propagate = shared_step_propagator(problem, self.controls, self.max_step)
 
+    def sibling(self) -> 'ArcEvaluator':
+        """Return an evaluator of the same structure and step with a cache of its own."""
+        other = copy.copy(self)
+        other.nfev = 0
+        other._key = other._jac_key = None
+        return other
+
     def _value(self, zeta):
-        zeta = np.asarray(zeta, dtype=float)
+        if zeta.__class__ is not np.ndarray or zeta.dtype != _FLOAT:
+            zeta = np.asarray(zeta, dtype=float)
         key = zeta.tobytes()
         if key != self._key:
             x, viol, _ = self._propagate(zeta[None, :])
@@ -117,12 +130,20 @@ class ArcEvaluator:
         value = zeta.tobytes() != self._key
         return value, value or self._jac_key != self._key
 
-    def store_value(self, key: bytes, x_final, violation):
-        """Cache the integration of the point whose ``tobytes()`` is ``key``."""
+    def store_value(self, key: bytes, x_final, violation, error=None):
+        """
+        Cache the integration of the point whose ``tobytes()`` is ``key``.
+
+        ``error``: its terminal error, where the caller has it (:meth:`errors` of a batch).
+        """
         self.nfev += 1
         self.x_final, self.violation = x_final, violation
-        self._error = x_final[self._take] - self._target
+        self._error = x_final[self._take] - self._target if error is None else error
         self._key, self._jac_key = key, None
+
+    def errors(self, x_final):
+        """Return the terminal errors of final states ``x_final`` (B, n), row for row."""
+        return x_final[:, self._take] - self._target
 
     def difference_batch(self, zeta):
         """Return (batch (K + 1, K), steps (K,)): ``zeta`` and its forward-difference moves."""
@@ -174,11 +195,11 @@ def _difference_batches(base, fd_step: float, upper: float):
     ``batch`` (G, K + 1, K): each point, then that point with arc i moved by ``steps[:, i]``
     (``fd_step``, or ``-fd_step`` where the move would pass ``upper``); ``steps`` (G, K).
     """
-    k = base.shape[1]
+    g, k = base.shape
     steps = np.where(base + fd_step <= upper, fd_step, -fd_step)
     batch = np.repeat(base[:, None, :], k + 1, axis=1)
-    moved = np.arange(k)
-    batch[:, 1 + moved, moved] += steps  # member i + 1 moves arc i
+    moved = batch[:, 1:, :].reshape(g, k * k)  # a view: the members after the point
+    moved[:, :: k + 1] += steps  # its diagonal: member i + 1 moves arc i
     return batch, steps
 
 
@@ -429,13 +450,14 @@ def _slsqp(
 
 def _answer(ev, res, lo, hi, watch):
     """Build :func:`_slsqp`'s result from SLSQP's ``res`` (the fields of :func:`refine_arcs`)."""
-    zeta = np.clip(res.x, lo, hi)
+    zeta = np.minimum(np.maximum(res.x, lo), hi)  # np.clip's values, without its wrappers
     with np.errstate(all='ignore'):
         err = ev.error(zeta)
+        norm = math.sqrt(err.dot(err))  # np.linalg.norm's sum and root
     return OptimizeResult(
         x=zeta,
-        t_f=float(np.sum(zeta)),
-        terminal_error=float(np.linalg.norm(err)) if np.all(np.isfinite(err)) else float('inf'),
+        t_f=_total(zeta),
+        terminal_error=norm if math.isfinite(norm) else float('inf'),
         violation=ev.violation_value(zeta),
         nit=int(res.nit),
         nfev=ev.nfev,

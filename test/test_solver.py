@@ -1,5 +1,7 @@
 """Solver core against the verified optima of NOTES.md, plus its building blocks."""
 
+import math
+
 from auv_bangbang.solver.batch import propagate_batch
 from auv_bangbang.solver.benchmarks import KNOWN_OPTIMA, make_problem
 from auv_bangbang.solver.problem import BangBangProblem
@@ -310,7 +312,13 @@ def test_lockstep_screening_gives_each_start_its_own_answer():
     for problem, controls, t_max in cases:
         lo, hi = problem.arc_bounds
         starts = lo + rng.random((12, controls.size)) * min(hi - lo, 80.0) / controls.size
-        kwargs = {'max_iterations': 40, 't_max': t_max, 'stall_iterations': 5, 'stall_above': 1e-5}
+        kwargs = {
+            'max_iterations': 40,
+            't_max': t_max,
+            'stall_iterations': 5,
+            'stall_above': 1e-5,
+            'stall_at_cut': 6,
+        }
         together = screen_arcs(problem, controls, starts, problem.swarm_step, **kwargs)
         assert len(together) == len(starts)
         for start, got in zip(starts, together):
@@ -508,6 +516,72 @@ def test_a_structure_that_found_nothing_without_a_cut_is_searched_again():
     assert result.success and result.t_f == pytest.approx(4.013650, abs=1e-6)
     again = result.structures[0]
     assert again['feasible'] and again['t_max'] == pytest.approx(7.6268, abs=1e-4)
+
+
+def test_small_sums_are_numpys_to_the_last_bit():
+    from auv_bangbang.solver.slsqp import _total
+
+    rng = np.random.default_rng(3)
+    for n in range(21):
+        for _ in range(200):
+            x = rng.uniform(0.0, 3.0, n) * 10.0 ** rng.integers(-7, 1, n)
+            assert _total(x) == float(x.sum())
+    for n in (1, 7, 8, 9, 16):
+        zeros = np.full(n, -0.0)
+        assert math.copysign(1.0, _total(zeros)) == math.copysign(1.0, float(zeros.sum()))
+
+
+def test_a_pulse_screen_that_sits_on_the_cut_stops_there():
+    # Van der Pol's optimum with a pulse of 31 ms put into one of its arcs: SLSQP closes the
+    # pulse and circles the optimum, its final time on the cut (the optimum's own), up to its
+    # iteration limit; with stall_at_cut it stops after that many iterations at or above the
+    # cut, and no screen that ended faster than the optimum is lost (there is none)
+    from auv_bangbang.solver.reinsert import pulse_candidates
+    from auv_bangbang.solver.screening import screen_arcs
+    from auv_bangbang.solver.slsqp import _StallWatch
+
+    problem = make_problem('vanderpol')
+    arcs = np.array(KNOWN_OPTIMA['vanderpol']['arcs'])
+    t_best = float(np.sum(arcs))
+    controls = np.array([-1.0, 1.0, -1.0, 1.0])
+    starts = [
+        a
+        for a, c in pulse_candidates(problem, arcs, controls[:2], 0.01 * t_best, 9, 4)
+        if np.array_equal(c, controls)
+    ]
+    tol = 1e3 * problem.terminal_tolerance
+    kwargs = {'max_iterations': 40, 't_max': t_best, 'stall_iterations': 5, 'stall_above': tol}
+    before = screen_arcs(problem, controls, starts, problem.swarm_step, **kwargs)
+    after = screen_arcs(problem, controls, starts, problem.swarm_step, stall_at_cut=10, **kwargs)
+    assert len(starts) >= 15 and sum(r.nit == 40 for r in before) >= 3
+    assert max(r.nit for r in after) < 20
+    on_cut = [r for r in after if r.message == _StallWatch.AT_CUT_MESSAGE]
+    assert len(on_cut) >= 5 and all(r.t_f >= t_best - 1e-9 for r in on_cut)
+
+    def faster(results):
+        return [r.t_f for r in results if r.terminal_error <= tol and r.t_f < t_best - 1e-6]
+
+    assert faster(before) == faster(after) == []
+
+
+def test_pulse_screens_that_leave_the_cut_after_a_few_iterations_are_not_stopped():
+    # F8 from 19.3 deg, seed 2: screens of the pulse search sit on the answer's final time for
+    # up to 5 iterations, then grow their pulse and end microseconds below it; refined, one of
+    # them gives the reference's 4-switch optimum, 6.5 ms faster than the 2-switch answer.
+    # Stopped after 2 iterations on the cut, they lose it; the default waits 12
+    problem = make_problem('f8', x0=[0.3370969763755448, 0.0, 0.0])
+    hasty = solve_bangbang(problem, seed=2, pulse_cut_stall=2)
+    assert hasty.success and hasty.t_f == pytest.approx(3.345109, abs=1e-6)
+    assert hasty.n_switches == 2
+    result = solve_bangbang(problem, seed=2)
+    assert SolverOptions().pulse_cut_stall == 12
+    assert result.success and result.t_f == pytest.approx(3.338581, abs=1e-6)
+    assert result.n_switches == 4
+    patient = solve_bangbang(problem, seed=2, pulse_cut_stall=0)
+    assert patient.t_f == pytest.approx(result.t_f, abs=1e-9)
+    assert result.nfev < 0.9 * patient.nfev
+    with pytest.raises(ValueError, match='pulse_cut_stall'):
+        SolverOptions(pulse_cut_stall=-1)
 
 
 def test_reinsert_pulses_takes_its_three_modes_and_the_booleans_of_before():

@@ -76,6 +76,9 @@ class SolverOptions:
     smaller structure's schedule); ``"off"`` (or False), never.  With ``"always"`` the
     ``reinsert_runners_up`` fastest other answers within ``runner_up_gap`` (a fraction) of the
     best get the pulses too (the best of all kept).
+    ``pulse_cut_stall``: a screen of the pulse search whose final time has sat at or above the
+    answer's for that many iterations in a row stops (its pulse has closed up onto the answer it
+    came from, a point SLSQP can circle to its iteration limit; 0: never).
     ``collapse_screens``: where a structure's swarm ends on a one-arc near miss (the start flown
     at one level to its closest point: the particles found no basin), that many more screens
     start from a fresh spread of arc vectors, even in the total time (0: none).
@@ -120,6 +123,7 @@ class SolverOptions:
     reinsert_positions: int = 9
     reinsert_runners_up: int = 1
     runner_up_gap: float = 0.05
+    pulse_cut_stall: int = 12
     collapse_screens: int = 30
     revisit_gap: float = 0.01
     revisit_rounds: int = 2
@@ -152,8 +156,15 @@ class SolverOptions:
                 f'reinsert_pulses must be one of {REINSERT_PULSES} (or True, False)',
             ),
             (
-                min(self.reinsert_positions, self.reinsert_runners_up, self.collapse_screens) >= 0,
-                'reinsert_positions, reinsert_runners_up and collapse_screens must be >= 0',
+                min(
+                    self.reinsert_positions,
+                    self.reinsert_runners_up,
+                    self.collapse_screens,
+                    self.pulse_cut_stall,
+                )
+                >= 0,
+                'reinsert_positions, reinsert_runners_up, collapse_screens and pulse_cut_stall '
+                'must be >= 0',
             ),
             (
                 self.revisit_gap > 0 and self.revisit_rounds >= 0 and self.runner_up_gap >= 0,

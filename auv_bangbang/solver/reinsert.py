@@ -66,6 +66,7 @@ def reinsert_pulses(
     collapse_tol: float,
     screen_iterations: int = 40,
     screen_stall: int = 5,
+    cut_stall: int = 12,
     positions: int = 6,
     pulse: Optional[float] = None,
     n_refine: int = 2,
@@ -75,7 +76,9 @@ def reinsert_pulses(
     Return (arcs, controls, nfev): ``arcs`` improved by re-inserted pulses, or as given.
 
     ``pulse`` (s; default 1 % of the schedule's duration); each round screens the candidates of
-    :func:`pulse_candidates` (up to ``max_switches`` + 1 arcs), refines the ``n_refine``
+    :func:`pulse_candidates` (up to ``max_switches`` + 1 arcs; a screen whose final time has sat
+    on the schedule's own for ``cut_stall`` iterations in a row stops there: its pulse has
+    closed up, 0: never), refines the ``n_refine``
     fastest screened ones that reach the target within 1000 tolerances, moves their last arcs onto
     the verification trajectory's target (:func:`~.shooting.correct_final_arcs`) and keeps the
     fastest that passes the verification (:func:`~.structure.verify_arcs`) faster by more than
@@ -102,6 +105,7 @@ def reinsert_pulses(
                 t_max=t_best,
                 stall_iterations=screen_stall,
                 stall_above=1e3 * problem.terminal_tolerance,
+                stall_at_cut=cut_stall,
             )
             nfev += sum(r.nfev for r in answers)
             screened += [

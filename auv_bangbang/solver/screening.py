@@ -29,6 +29,7 @@ def screen_arcs(
     t_max=None,
     stall_iterations: int = 0,
     stall_above: float = np.inf,
+    stall_at_cut: int = 0,
     ftol: float = 1e-12,
 ) -> list:
     """
@@ -48,6 +49,7 @@ def screen_arcs(
         't_max': t_max,
         'stall_iterations': stall_iterations,
         'stall_above': stall_above,
+        'stall_at_cut': stall_at_cut,
         'ftol': ftol,
     }
     if not starts or _slsqp_kernel is None or not is_compiled(problem.dynamics):
@@ -56,7 +58,9 @@ def screen_arcs(
     evaluators = [first] + [first.sibling() for _ in starts[1:]]
     lo, hi = problem.arc_bounds
     watches = [
-        _StallWatch(ev, stall_iterations, stall_above, t_max) if stall_iterations > 0 else None
+        _StallWatch(ev, stall_iterations, stall_above, t_max, stall_at_cut)
+        if stall_iterations > 0
+        else None
         for ev in evaluators
     ]
     runs = [

@@ -372,6 +372,7 @@ def _polish_and_pulses(problem, entry, arcs, controls, options):
             collapse_tol=options.collapse_tol,
             screen_iterations=options.screen_iterations,
             screen_stall=options.screen_stall,
+            cut_stall=options.pulse_cut_stall,
             positions=options.reinsert_positions,
         )
         nfev += more

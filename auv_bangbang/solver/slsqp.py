@@ -28,6 +28,9 @@ DIRECT_SLSQP_SCIPY = ((1, 17),)
 
 _slsqp_kernel = None
 
+#: A final time within this of the cut (s) counts as on it (:class:`_StallWatch`'s ``at_cut``).
+CUT_SLACK = 1e-9
+
 
 if tuple(int(part) for part in scipy.__version__.split('.')[:2]) in DIRECT_SLSQP_SCIPY:
     from scipy.optimize._slsqplib import slsqp as _slsqp_kernel
@@ -56,7 +59,7 @@ def _total(x) -> float:
     total = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
     for value in v[i:]:
         total += value
-    return total
+    return 0.0 + total  # numpy adds the sum to its identity: -0.0 comes out as 0.0
 
 
 class _StallWatch:
@@ -67,29 +70,41 @@ class _StallWatch:
     bounds' violation (squared excess integrated over time), so that a schedule that reaches the
     target only by breaking a path bound (an unbounded plan under a pitch bound) stalls too, and
     the final time's excess over the cut ``t_max`` (s), so that a run that sits on a schedule
-    the cut excludes (the incumbent itself, screened from) stalls as well.
+    the cut excludes (the incumbent itself, screened from) stalls as well.  With ``at_cut`` > 0
+    and a cut, a run whose final time has been at or above the cut (within ``CUT_SLACK``) for
+    that many iterations in a row stops too (``message`` then says so): a pulse closed up onto
+    the schedule the cut comes from, which SLSQP can circle to its iteration limit.
     Called once per SLSQP iteration with its iterate; ``stalled`` once it has said stop.
     """
 
     MESSAGE = 'infeasibility stalled: the structure does not reach the target from here'
+    AT_CUT_MESSAGE = 'sat on the cut: no schedule faster than the cut from here'
 
-    def __init__(self, ev, iterations: int, above: float, t_max=None):
+    def __init__(self, ev, iterations: int, above: float, t_max=None, at_cut: int = 0):
         self.ev, self.iterations, self.above = ev, int(iterations), float(above)
         self.t_max = t_max
+        self.at_cut = int(at_cut) if t_max is not None else 0
+        self.on_cut = 0  # consecutive iterations with the final time at or above the cut
         self.errors = []
         self.earlier = math.nan  # min() of the errors before the last ``iterations``
         self.stalled = False
+        self.message = self.MESSAGE
 
     def __call__(self, x) -> bool:
         e, violation = self.ev.values(x)
         errors, n = self.errors, self.iterations
-        excess = 0.0 if self.t_max is None else max(_total(x) - self.t_max, 0.0)
+        total = _total(x)
+        excess = 0.0 if self.t_max is None else max(total - self.t_max, 0.0)
         errors.append(math.sqrt(float(e @ e) + max(float(violation), 0.0) + excess * excess))
         if len(errors) > n:
             # min(errors[:-n]) kept as it grows, the way min() folds it (a NaN first stays)
             older = errors[-n - 1]
             self.earlier = older if len(errors) == n + 1 or older < self.earlier else self.earlier
             self.stalled = errors[-1] > self.above and min(errors[-n:]) > 0.9 * self.earlier
+        if self.at_cut:
+            self.on_cut = self.on_cut + 1 if total >= self.t_max - CUT_SLACK else 0
+            if self.on_cut >= self.at_cut and not self.stalled:
+                self.stalled, self.message = True, self.AT_CUT_MESSAGE
         return self.stalled
 
 

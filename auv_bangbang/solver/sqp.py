@@ -234,6 +234,7 @@ def refine_arcs(
     t_max=None,
     stall_iterations: int = 0,
     stall_above: float = np.inf,
+    stall_at_cut: int = 0,
     correct=False,
     give_up_above: float = np.inf,
 ) -> OptimizeResult:
@@ -249,7 +250,9 @@ def refine_arcs(
     ``t_max`` (s) adds the cut ``sum(zeta) <= t_max``.  ``stall_iterations`` > 0 (exact
     mode): stop once the infeasibility (terminal error and path violation,
     :func:`_stall_callback`), still above ``stall_above``, has not fallen by 10 % in that many
-    iterations (a structure that cannot reach the target within the path bounds).
+    iterations (a structure that cannot reach the target within the path bounds);
+    ``stall_at_cut`` > 0 (with ``t_max``): also once the final time has sat at or above the cut
+    for that many iterations in a row (:class:`~.slsqp._StallWatch`).
     ``correct`` (exact mode, two steps or more): where the previous pass converged
     (``'always'``: ended anywhere finite, for a warm start already near its optimum), the last
     step's pass is :func:`correct_arcs` with that pass's Jacobian (terminal error at most 1e-3
@@ -300,6 +303,7 @@ def refine_arcs(
             t_max,
             stall_iterations,
             stall_above,
+            stall_at_cut,
         )
         nit += res.nit
         nfev += res.nfev
@@ -379,6 +383,7 @@ def _slsqp(
     t_max,
     stall_iterations=0,
     stall_above=np.inf,
+    stall_at_cut=0,
 ):
     if mode not in SQP_MODES:
         raise ValueError(f'{problem.name}: SQP mode must be one of {SQP_MODES}, got {mode!r}')
@@ -397,7 +402,7 @@ def _slsqp(
         else [{'type': 'ineq', 'fun': lambda z: t_max - float(np.sum(z)), 'jac': lambda z: -ones}]
     )
     watch = (
-        _StallWatch(ev, stall_iterations, stall_above, t_max)
+        _StallWatch(ev, stall_iterations, stall_above, t_max, stall_at_cut)
         if mode == 'exact' and stall_iterations > 0
         else None
     )
@@ -462,5 +467,5 @@ def _answer(ev, res, lo, hi, watch):
         nit=int(res.nit),
         nfev=ev.nfev,
         success=bool(res.success),
-        message=_StallWatch.MESSAGE if watch is not None and watch.stalled else str(res.message),
+        message=watch.message if watch is not None and watch.stalled else str(res.message),
     )

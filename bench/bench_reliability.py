@@ -11,7 +11,8 @@ missed it, and the count says how often).  Printed per problem: the share of pai
 tolerance, the largest gap, the median solve time and, for the paper's benchmarks where CasADi
 is installed (``pip install -r requirements-bench.txt``), the median time of one local
 CasADi/IPOPT solve (RK4 multiple shooting, 400 intervals, the naive guess of
-``bench_solver.py``) on the same starts and the ratio of the medians.
+``bench_solver.py``) on the same starts, each run among that start's solves, and the ratio of
+the medians.
 
 Boxes: ``vanderpol`` x0 in [0.5, 1.5]^2 (the paper's [1, 1] in the middle); ``rayleigh`` x0 in
 [-6, -4]^2 (the paper's [-5, -5]); ``f8`` an angle of attack of 15-30 deg, the other states 0
@@ -140,6 +141,11 @@ def casadi(job: tuple):
     return casadi_local(name, 'shooting', 400, x0=np.asarray(start, dtype=float))
 
 
+def run(job: tuple):
+    """Run one job: a CasADi solve (``('casadi', name, start)``) or one of :func:`solve`."""
+    return casadi(job[1:]) if job[0] == 'casadi' else solve(job)
+
+
 def warm(name: str) -> None:
     """Compile the problem's kernels in this process (not timed)."""
     from auv_bangbang.solver.search import solve_bangbang
@@ -191,11 +197,15 @@ def main():
             list(pool.map(warm, [name] * args.workers))
             starts = drawn[name]
             wall = time.perf_counter()
-            jobs = [
-                (name, s, seed, 'default', args.auv_model, changes)
-                for s in starts
-                for seed in range(args.seeds)
-            ]
+            # each start's CasADi solve runs right after its default solves, so that a drift in
+            # the machine's speed over the run weighs on both sides of the ratio alike
+            with_casadi = name != 'surfacing' and not args.no_casadi
+            jobs = []
+            for s in starts:
+                jobs += [
+                    (name, s, seed, 'default', args.auv_model, changes) for seed in range(args.seeds)
+                ]
+                jobs += [('casadi', name, s)] if with_casadi else []
             known = {
                 tuple(r['start']): r['t_f'] for r in earlier.get(name, {}).get('references', [])
             }
@@ -206,16 +216,17 @@ def main():
                     for s in starts
                     for seed in range(args.reference_seeds)
                 ]
-            answers = list(pool.map(solve, jobs))
+            answers = list(pool.map(run, jobs))
             by_start = {
                 s: {'default': [], 'reference': [{'t_f': known[s]}] if s in known else []}
                 for s in starts
             }
-            for job, answer in zip(jobs, answers):
-                by_start[job[1]][job[3]].append(answer)
             cas = []
-            if name != 'surfacing' and not args.no_casadi:
-                cas = list(pool.map(casadi, [(name, s) for s in starts]))
+            for job, answer in zip(jobs, answers):
+                if job[0] == 'casadi':
+                    cas.append(answer)
+                else:
+                    by_start[job[1]][job[3]].append(answer)
             rows, gaps, hits, missed_by_reference = [], [], 0, 0
             for s in starts:
                 runs = by_start[s]

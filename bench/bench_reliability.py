@@ -203,7 +203,8 @@ def main():
             jobs = []
             for s in starts:
                 jobs += [
-                    (name, s, seed, 'default', args.auv_model, changes) for seed in range(args.seeds)
+                    (name, s, seed, 'default', args.auv_model, changes)
+                    for seed in range(args.seeds)
                 ]
                 jobs += [('casadi', name, s)] if with_casadi else []
             known = {

@@ -320,3 +320,91 @@ def test_a_replan_riding_the_pitch_bound_may_settle_onto_it(monkeypatch):
     monkeypatch.setattr(surfacing, 'HOLD_START_BAND_DEG', 0.0)
     strict = replan_surfacing(model, state, plan.arcs, plan.controls, 40.0, max_pitch_deg=30.0)
     assert not strict.success
+
+
+def _paper_request(start, constants=()):
+    return SurfacingRequest(
+        model='paper',
+        constants=constants,
+        fin_limit=math.radians(7.0),
+        start=tuple(float(v) for v in start),
+        pitch_deg=10.0,
+        options=dict(PLANNER_SEARCH),
+    )
+
+
+def test_the_first_switchs_gradient_is_the_resolved_plans(paper_plan):
+    from auv_bangbang.guidance.planning import first_switch_gradient, solve_surfacing
+    from auv_bangbang.guidance.kalman import perturbed_models
+
+    model, plan = paper_plan
+    names = ('c3', 'c7', 'a3')
+    gradient = first_switch_gradient(
+        model, model.start, plan.arcs, plan.controls, perturbed_models(model, names)
+    )
+    h = 2e-3
+    for name, value in zip(names, gradient):
+        arcs = [
+            solve_surfacing(_paper_request(model.start, constants=(f'{name}*{1 + s * h!r}',)))[
+                'arcs'
+            ][0]
+            for s in (1, -1)
+        ]
+        assert value == pytest.approx((arcs[0] - arcs[1]) / (2 * h), rel=0.03)
+    # the drag moment decides the switch: 1 % of c3 moves it by more than half a second
+    assert gradient[0] < -50 and abs(gradient[1]) < 10
+
+
+def test_a_switch_lead_plans_the_first_switch_a_standard_deviation_earlier(paper_plan):
+    from auv_bangbang.guidance.planning import (
+        first_switch_gradient,
+        solve_replan,
+        switch_lead_request,
+    )
+    from auv_bangbang.guidance.kalman import perturbed_models
+
+    model, plan = paper_plan
+    names = model.uncertain_constants()
+    covariance = np.eye(len(names)) * 0.01**2  # 1 % on each constant
+    state = plan.sample([2.0])[0]
+    base = _paper_request(state)
+    request = ReplanRequest(base, tuple(plan.arcs), tuple(plan.controls), 2.0)
+    plain = solve_replan(request)
+    assert plain['success'] and plain['method'] == 'warm'
+    gradient = first_switch_gradient(
+        model, state, plain['arcs'], plain['controls'], perturbed_models(model, names)
+    )
+    sigma = math.sqrt(gradient @ covariance @ gradient)
+    assert 0.3 < sigma < 2.0
+    lead = (names, tuple(map(tuple, covariance)))
+    led = solve_replan(
+        ReplanRequest(
+            base, tuple(plan.arcs), tuple(plan.controls), 2.0, switch_lead=1.0,
+            lead_constants=lead,
+        )
+    )
+    assert led['success'] and led['method'] == 'lead'
+    assert led['arcs'][0] == pytest.approx(plain['arcs'][0] - sigma, abs=0.15 * sigma)
+    # it is the plan of a vehicle the covariance allows: on the nominal model it misses
+    assert led['t_f'] != pytest.approx(plain['t_f'], abs=1e-3)
+    # nothing to lead: a plan that does not begin nose-up, no covariance
+    assert switch_lead_request(request, dict(plain, controls=plain['controls'][::-1])) is None
+    assert switch_lead_request(request, plain) is None
+
+
+def test_a_replan_with_the_global_search_leaves_a_structure_the_warm_start_cannot(paper_plan):
+    from auv_bangbang.guidance.planning import solve_replan
+
+    model, plan = paper_plan
+    lim = model.fin_limit
+    # the fin switched nose-down 1 s before the optimum's switch; 0.3 s later a replan
+    early = plan.arcs[0] - 1.0
+    state = simulate_schedule(model, [early, 0.3], [-lim, lim]).final_state
+    base = _paper_request(state)
+    # the plan in force: the rest of the nose-down arc, then a short nose-up pulse at the end
+    arcs, controls = (plan.arcs[1] + 0.7, 0.3), (lim, -lim)
+    warm = solve_replan(ReplanRequest(base, arcs, controls, 0.0))
+    raced = solve_replan(ReplanRequest(base, arcs, controls, 0.0, global_search=True))
+    assert warm['success'] and warm['method'] == 'warm' and warm['controls'][0] > 0
+    assert raced['success'] and raced['method'] == 'global' and raced['controls'][0] < 0
+    assert raced['t_f'] < warm['t_f'] - 0.1

@@ -46,7 +46,10 @@ from .presets import (
     disturbance_walk_for,
     estimates_constants,
     final_arc_margin_deg,
+    first_arc_relax_for,
     GuidanceSettings,
+    replan_global_for,
+    switch_lead_for,
 )
 from .receding_horizon import fallback_options, RecedingHorizon
 from ..vehicle.surfacing import replan_arc_upper
@@ -98,6 +101,10 @@ class Estimator:
         """Return the disturbance [u', w', q'] (SI) seen, before any share of it is explained."""
         return None
 
+    def constants_covariance(self) -> Optional[tuple]:
+        """Return (names, covariance rows) of the constants estimated as states, or None."""
+        return None
+
     @property
     def started(self) -> bool:
         """Whether a filtered estimate exists yet."""
@@ -146,6 +153,12 @@ class KalmanEstimator(Estimator):
     @property
     def disturbance(self):
         return self.filter.disturbance if self.filter.n_disturbance else None
+
+    def constants_covariance(self):
+        covariance = self.filter.constants_covariance()
+        if covariance is None:
+            return None
+        return self.filter.constant_names, tuple(tuple(float(v) for v in r) for r in covariance)
 
     @property
     def started(self):
@@ -380,6 +393,12 @@ class Guidance:
         base = self.estimator.plan_on(base)
         margin = final_arc_margin_deg(self.model_name, self.settings.final_arc_margin_deg)
         own = set(self.request.constants)
+        relax = self.settings.pitch_relax_deg
+        if controls[0] < 0 and elapsed < arcs[0]:  # on the first arc, nose-up
+            first = first_arc_relax_for(self.model_name, self.settings.first_arc_relax_deg)
+            relax = max(relax, first)
+        lead = switch_lead_for(self.model_name, self.settings.switch_lead)
+        known = self.estimator.constants_covariance() if lead > 0 else None
         return Replan(
             request=ReplanRequest(
                 base,
@@ -387,7 +406,10 @@ class Guidance:
                 tuple(controls),
                 elapsed,
                 math.radians(margin),
-                self.settings.pitch_relax_deg,
+                relax,
+                global_search=replan_global_for(self.model_name, self.settings.replan_global),
+                switch_lead=lead if known else 0.0,
+                lead_constants=known or (),
             ),
             stamp=float(stamp),
             start=x0,

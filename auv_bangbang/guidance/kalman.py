@@ -17,7 +17,12 @@ from typing import Optional
 import numpy as np
 
 from .pairing import FinPairing
-from .presets import constants_prior_for, MAX_CONSTANT_CHANGE
+from .presets import (
+    constants_prior_for,
+    constants_walk_for,
+    MAX_CONSTANT_CHANGE,
+    process_noise_for,
+)
 from ..solver.integrate import rk4_steps
 
 
@@ -220,12 +225,17 @@ class StateFilter(FinPairing):
         current, and with ``estimate_constants`` every uncertain constant of ``model`` with the
         prior ``constants_prior`` (``constants_spread``, ``constants_limit``; default the model's,
         :func:`~auv_bangbang.guidance.presets.constants_prior_for`); replans plan on what
-        :meth:`offsets` and :meth:`estimated_constants` return.
+        :meth:`offsets` and :meth:`estimated_constants` return.  The process noise and the
+        constants' walk are the model's
+        (:func:`~auv_bangbang.guidance.presets.process_noise_for`,
+        :func:`~auv_bangbang.guidance.presets.constants_walk_for`).
         """
         spread, limit = constants_prior or constants_prior_for(model.name)
         return cls(
             model,
             noise=noise,
+            process_noise=process_noise_for(model.name),
+            constants_walk=constants_walk_for(model.name),
             disturbance_noise=(disturbance_walk,) * 3,
             current_noise=current_walk or None,
             constants=model.uncertain_constants() if estimate_constants else (),
@@ -243,6 +253,12 @@ class StateFilter(FinPairing):
             return ()
         changes = np.clip(self.x[self._changes], -self.constants_limit, self.constants_limit)
         return tuple(f'{name}*{1.0 + float(c)!r}' for name, c in zip(self.constant_names, changes))
+
+    def constants_covariance(self) -> Optional[np.ndarray]:
+        """Return the covariance of the constants' relative changes (n, n), or None."""
+        if self.covariance is None or not self.n_constants:
+            return None
+        return self.covariance[self._changes, self._changes].copy()
 
     def reset(self) -> None:
         """Forget the estimate and every pending sample."""

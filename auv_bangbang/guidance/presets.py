@@ -43,6 +43,16 @@ __all__ = [
     'REPLAN_HOLD_BANDWIDTH',
     'DISTURBANCE_WALK',
     'disturbance_walk_for',
+    'process_noise_for',
+    'constants_walk_for',
+    'replan_global_for',
+    'first_arc_relax_for',
+    'switch_lead_for',
+    'PROCESS_NOISE',
+    'CONSTANTS_WALK',
+    'REPLAN_GLOBAL',
+    'FIRST_ARC_RELAX_DEG',
+    'SWITCH_LEAD',
     'guidance_settings',
     'controller_preset',
     'estimates_constants',
@@ -57,9 +67,10 @@ ESTIMATORS = ('none', 'kalman', 'constants')
 #: Whether the Kalman estimator estimates the uncertain constants as states, per model, by
 #: default.  Measured on Monte-Carlo draws (10 % on every coefficient, currents, default noise):
 #: REMUS succeeds in 98.0 % and 97.5 % of two sets of 200, against 94.0 % and 92.0 % with the
-#: constants attributed at one state; paper in 17 of 50 against 22: its estimate, right at the
-#: state it was made at, predicts a faster climb over the last 10 s than the vehicle flies.
-ESTIMATE_CONSTANTS = {'paper': False, 'remus100': True}
+#: constants attributed at one state.  The paper's vehicle estimates them with a filter that
+#: trusts its model (:data:`PROCESS_NOISE`, :data:`CONSTANTS_WALK`): with REMUS's loose filter
+#: it succeeded in 17 of 50 draws against 22 with the attribution.
+ESTIMATE_CONSTANTS = {'paper': True, 'remus100': True}
 
 #: The Kalman estimator's prior on the constants it estimates, per model: (standard deviation,
 #: largest reported change), both relative (other models (0.06, 0.5)); a constant never changes
@@ -69,11 +80,21 @@ ESTIMATE_CONSTANTS = {'paper': False, 'remus100': True}
 #: 1.02 times it with the default noise, where the 10 % prior (0.06, 0.5) arrived at 1.20
 #: times it.  On 200 of Prestero's vehicles drawn within 10 % it costs 1 % in time (campaign
 #: median 1.014 of their optimum against 1.004) for 99.5 % success (100 %); 0.15 succeeds in
-#: only 98.5 %.
-CONSTANTS_PRIOR = {'remus100': (0.3, 1.0)}
+#: only 98.5 %.  On the paper's model the prior is that of a vehicle within 10 % (the standard
+#: deviation of a uniform draw in [0.9, 1.1]).
+CONSTANTS_PRIOR = {'remus100': (0.3, 1.0), 'paper': (0.2 / math.sqrt(12.0), 0.5)}
 
 #: The largest relative change of a constant an estimate reports, by default.
 MAX_CONSTANT_CHANGE = 0.5
+
+#: How far the Kalman estimator lets the model's accelerations be off, per model (u', w' m/s^2,
+#: q' rad/s^2 as white noise over each second; other models (0.01, 0.01, 0.5 deg/s^2)), and how
+#: fast its constants may change (relative, per square-root second; other models 1e-3).  The
+#: paper's vehicles differ from its model only in the constants (the campaigns' draws), and
+#: what decides their climb is which constants make the measured pitch acceleration: a filter
+#: that lets the model be off by 0.5 deg/s^2 puts there what the constants would tell.
+PROCESS_NOISE = {'paper': (1e-4, 1e-4, math.radians(0.005))}
+CONSTANTS_WALK = {'paper': 1e-4}
 
 #: The final-arc margin each model replans with by default (deg).  Measured on nominal missions
 #: with replanning every 1-2 s: REMUS arrives 1.9 deg too steep with none (its last arc is
@@ -100,7 +121,26 @@ REPLAN_HOLD_BANDWIDTH = 0.7
 #: 2 s pitch filter and the last arc's level replanned, 100 % of 200 drawn REMUS vehicles (10 %,
 #: currents, noise, the servo) succeed, against 99.0 % before the three.  The paper's vehicle
 #: needs the faster walk: its closed_loop campaign falls from 45.0 % to 42.5 % with 0.003.
-DISTURBANCE_WALK = {'remus100': 0.003}
+DISTURBANCE_WALK = {'remus100': 0.003, 'paper': 1e-4}
+
+#: Whether each model's replans also run the global search when the warm start succeeds, and
+#: keep the faster plan (default: only when it fails).  A warm start keeps the plan in force's
+#: switch structure: a paper vehicle whose fin switched a little early needs a short nose-up
+#: pulse first, and the warm start instead ends on one at the surface, 0.7 s later.
+REPLAN_GLOBAL = {'paper': True}
+
+#: The pitch relaxation (deg) of each model's replans on the plan's first arc, nose-up, when no
+#: schedule of the estimated model reaches the target pitch
+#: (:func:`~auv_bangbang.guidance.replanning.replan_surfacing` ``pitch_relax_deg``).  On the
+#: paper's vehicles an estimate that cannot reach 10 deg there would keep the first plan's switch
+#: seconds too late; a plan to the nearest reachable pitch switches now.
+FIRST_ARC_RELAX_DEG = {'paper': 8.0}
+
+#: How many standard deviations of the switch time each model's replans advance the first
+#: switch by (:func:`~auv_bangbang.guidance.planning.switch_lead_request`).  The paper's
+#: vehicles arrive steep when the fin switches 0.4 s late, where switching 1 s early costs them
+#: 0.5-4 % in time.
+SWITCH_LEAD = {'paper': 1.0}
 
 
 def _finite(value) -> bool:
@@ -128,6 +168,35 @@ def disturbance_walk_for(model_name: str, value: Optional[float] = None) -> floa
     if value is None or value <= 0:
         return DISTURBANCE_WALK.get(model_name, 0.01)
     return float(value)
+
+
+def _model_default(table: dict, model_name: str, value, default):
+    return table.get(model_name, default) if value is None or value < 0 else value
+
+
+def process_noise_for(model_name: str) -> tuple:
+    """Return the model's Kalman process noise (u', w' m/s^2, q' rad/s^2 per square-root s)."""
+    return PROCESS_NOISE.get(model_name, (0.01, 0.01, math.radians(0.5)))
+
+
+def constants_walk_for(model_name: str) -> float:
+    """Return how fast the model's estimated constants may change (relative per square-root s)."""
+    return CONSTANTS_WALK.get(model_name, 1e-3)
+
+
+def replan_global_for(model_name: str, value: Optional[bool] = None) -> bool:
+    """Return ``value``, or whether the model's replans always run the global search."""
+    return REPLAN_GLOBAL.get(model_name, False) if value is None else bool(value)
+
+
+def first_arc_relax_for(model_name: str, value: Optional[float] = None) -> float:
+    """Return ``value``, or the model's first-arc pitch relaxation (deg), when None or < 0."""
+    return float(_model_default(FIRST_ARC_RELAX_DEG, model_name, value, 0.0))
+
+
+def switch_lead_for(model_name: str, value: Optional[float] = None) -> float:
+    """Return ``value``, or the model's switch lead (standard deviations), when None or < 0."""
+    return float(_model_default(SWITCH_LEAD, model_name, value, 0.0))
 
 
 def constants_prior_for(model_name: str) -> tuple:
@@ -164,7 +233,12 @@ class GuidanceSettings:
     may move its aim when the target pitch is out of reach (0: never);
     ``replan_hold_bandwidth`` (rad/s; 0: the first plan's,
     :data:`~auv_bangbang.vehicle.dynamics.HOLD_BANDWIDTH`): the pitch law of the replans' hold
-    arcs (:data:`REPLAN_HOLD_BANDWIDTH`).
+    arcs (:data:`REPLAN_HOLD_BANDWIDTH`).  ``replan_global``: replans also run the global search
+    and keep the faster plan (None: the model's default, :data:`REPLAN_GLOBAL`);
+    ``first_arc_relax_deg``: the pitch relaxation of replans on the plan's first, nose-up arc
+    (None: :data:`FIRST_ARC_RELAX_DEG`); ``switch_lead``: replans advance the first switch by
+    that many standard deviations of its time, as the Kalman estimator's constants leave it
+    (None: :data:`SWITCH_LEAD`; 0: off).
     """
 
     replan_period: float = 0.0
@@ -179,6 +253,9 @@ class GuidanceSettings:
     final_arc_margin_deg: Optional[float] = None
     pitch_relax_deg: float = 0.0
     replan_hold_bandwidth: float = 0.0
+    replan_global: Optional[bool] = None
+    first_arc_relax_deg: Optional[float] = None
+    switch_lead: Optional[float] = None
 
     def __post_init__(self):
         checks = (
@@ -219,6 +296,22 @@ class GuidanceSettings:
             (
                 _finite(self.pitch_relax_deg) and 0 <= self.pitch_relax_deg <= 30,
                 f'pitch_relax_deg must be in [0, 30] deg, got {self.pitch_relax_deg}',
+            ),
+            (
+                self.replan_global in (None, True, False),
+                f'replan_global must be None, True or False, got {self.replan_global!r}',
+            ),
+            (
+                self.first_arc_relax_deg is None
+                or (_finite(self.first_arc_relax_deg) and 0 <= self.first_arc_relax_deg <= 30),
+                'first_arc_relax_deg must be in [0, 30] deg or None, '
+                f'got {self.first_arc_relax_deg}',
+            ),
+            (
+                self.switch_lead is None
+                or (_finite(self.switch_lead) and 0 <= self.switch_lead <= 5),
+                'switch_lead must be in [0, 5] standard deviations or None, '
+                f'got {self.switch_lead}',
             ),
             (
                 _finite(self.replan_hold_bandwidth) and 0 <= self.replan_hold_bandwidth <= 100,

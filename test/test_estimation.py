@@ -359,7 +359,7 @@ def test_the_state_filter_estimates_the_constants_so_the_fin_s_share_turns_with_
 
 def test_which_filters_estimate_the_constants_and_bad_settings():
     assert estimates_constants('remus100') and estimates_constants('remus100', 'auto')
-    assert not estimates_constants('paper') and estimates_constants('paper', 'on')
+    assert estimates_constants('paper') and not estimates_constants('paper', 'off')
     assert not estimates_constants('remus100', False) and not estimates_constants(
         'remus100', 'off'
     )

@@ -105,7 +105,10 @@ def test_each_estimator_is_an_object_the_settings_choose():
     assert closed.filter.n_disturbance == 3 and closed.filter.n_current == 2
     assert closed.filter.n_constants == len(model.uncertain_constants())  # remus100's default
     paper = make_estimator(guidance_settings('closed_loop'), make_model('paper'), NOISE)
-    assert paper.filter.n_constants == 0  # paper's default: attributed at one state instead
+    assert paper.filter.n_constants == len(make_model('paper').uncertain_constants())
+    # the paper's vehicles differ from the model only in the constants: the filter trusts it
+    q_noise = (closed.filter.process_density[2, 2], paper.filter.process_density[2, 2])
+    assert q_noise[1] < 1e-3 * q_noise[0]
     assert isinstance(make_estimator(guidance_settings('open_loop'), model, NOISE), StateFeedback)
     assert isinstance(make_estimator(guidance_settings('replan'), model, NOISE), StateFeedback)
     fitted = make_estimator(guidance_settings('replan_estimator', state_filter=True), model, NOISE)
@@ -192,7 +195,8 @@ def test_closed_loop_replans_from_the_filtered_state_on_what_the_filter_learned(
     truth = model.with_current(0.0, -0.04)
     sensor = SensorModel(noise=DEFAULT_NOISE, seed=3)
     sim = TruthSimulator(truth, 0.005, sensor)
-    guidance = Guidance.for_model(guidance_settings('closed_loop'), model, sensor.state_noise())
+    settings = guidance_settings('closed_loop', switch_lead=0.5)  # default: no lead
+    guidance = Guidance.for_model(settings, model, sensor.state_noise())
     guidance.start(0.0, request(), PLAN)
     sim.set_fin(-math.radians(7.0))
     for k in range(121):
@@ -208,7 +212,20 @@ def test_closed_loop_replans_from_the_filtered_state_on_what_the_filter_learned(
     assert abs(replan.start[5] - true[5]) < 0.05 and abs(replan.start[1] - true[1]) < 0.02
     assert base.current[1] == pytest.approx(-0.04, abs=0.02)
     assert replan.estimated_constants and set(replan.estimated_constants) <= set(base.constants)
-    assert replan.report()['disturbance'] != replan.report()['planned_disturbance']
+    # on paper the replan races the global search; with a lead it carries the filter's
+    # covariance of the constants, which sets the spread of the switch time
+    assert replan.request.global_search and replan.request.switch_lead == 0.5
+    names, covariance = replan.request.lead_constants
+    assert names == model.uncertain_constants() and np.shape(covariance) == (25, 25)
+    prior = (0.2 / 12**0.5) ** 2  # a uniform draw within 10 %
+    assert np.all(np.diag(covariance) > 0) and np.all(np.diag(covariance) < 1.01 * prior)
+    assert np.min(np.diag(covariance)) < 0.25 * prior  # 6 s of odometry pin some down
+    # once a replan has seen the fin nose-down (the plan's second arc), no more leads
+    assert not guidance.switched
+    later = guidance.replan(PLAN['arcs'][0] + 1.0, y.state)
+    assert guidance.switched and later.request.switch_lead == 0.0
+    guidance.start(20.0, request(), PLAN)  # a new plan: a new mission
+    assert not guidance.switched
 
 
 def test_the_replan_request_is_built_in_one_place():

@@ -334,7 +334,8 @@ def _paper_request(start, constants=()):
 
 
 def test_the_first_switchs_gradient_is_the_resolved_plans(paper_plan):
-    from auv_bangbang.guidance.planning import first_switch_gradient, solve_surfacing
+    from auv_bangbang.guidance.planning import solve_surfacing
+    from auv_bangbang.guidance.switch_lead import first_switch_gradient
     from auv_bangbang.guidance.kalman import perturbed_models
 
     model, plan = paper_plan
@@ -356,11 +357,8 @@ def test_the_first_switchs_gradient_is_the_resolved_plans(paper_plan):
 
 
 def test_a_switch_lead_plans_the_first_switch_a_standard_deviation_earlier(paper_plan):
-    from auv_bangbang.guidance.planning import (
-        first_switch_gradient,
-        solve_replan,
-        switch_lead_request,
-    )
+    from auv_bangbang.guidance.planning import solve_replan
+    from auv_bangbang.guidance.switch_lead import first_switch_gradient, switch_lead_request
     from auv_bangbang.guidance.kalman import perturbed_models
 
     model, plan = paper_plan

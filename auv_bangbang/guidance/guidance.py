@@ -287,6 +287,7 @@ class Guidance:
         self.request: Optional[SurfacingRequest] = None  # the plan in force's request
         self.replans = 0  # attempted
         self.failures = 0
+        self.switched = False  # a replan has seen the plan in force nose-down
 
     @classmethod
     def for_model(cls, settings: GuidanceSettings, model, noise) -> 'Guidance':
@@ -314,6 +315,7 @@ class Guidance:
         Replans keep ``request``'s target, bounds and search, from a new start.
         """
         self.request = request
+        self.switched = False
         self.horizon.adopt(stamp, plan['arcs'], plan['controls'], plan['t_f'])
 
     def drop(self) -> None:
@@ -394,10 +396,17 @@ class Guidance:
         margin = final_arc_margin_deg(self.model_name, self.settings.final_arc_margin_deg)
         own = set(self.request.constants)
         relax = self.settings.pitch_relax_deg
+        flying = int(np.searchsorted(np.cumsum(arcs), elapsed))
+        if flying < len(controls) and controls[flying] > 0:
+            self.switched = True
         if controls[0] < 0 and elapsed < arcs[0]:  # on the first arc, nose-up
             first = first_arc_relax_for(self.model_name, self.settings.first_arc_relax_deg)
             relax = max(relax, first)
+        # the lead until the fin has been nose-down: led again after the switch, the vehicle
+        # holds the fin nose-down while its estimate asks for a nose-up pulse (the nominal paper
+        # vehicle: 23.66 s against 22.14 s)
         lead = switch_lead_for(self.model_name, self.settings.switch_lead)
+        lead = 0.0 if self.switched else lead
         known = self.estimator.constants_covariance() if lead > 0 else None
         return Replan(
             request=ReplanRequest(

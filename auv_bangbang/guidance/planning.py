@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
-import math
 import multiprocessing
 import signal
 import time
@@ -19,14 +18,8 @@ from typing import Optional
 
 import numpy as np
 
-from .kalman import (
-    constant_sensitivities,
-    MAX_CONSTANT_CHANGE,
-    perturbed_models,
-    SENSITIVITY_STEP,
-)
+from .kalman import constant_sensitivities, MAX_CONSTANT_CHANGE, perturbed_models
 from ..signals import blocked_interrupts
-from ..solver.integrate import DivergenceError
 
 
 __all__ = [
@@ -38,8 +31,6 @@ __all__ = [
     'with_estimate',
     'with_filter_estimate',
     'attribute_disturbance',
-    'first_switch_gradient',
-    'switch_lead_request',
     'PlanWorker',
 ]
 
@@ -253,7 +244,8 @@ def solve_replan(request: ReplanRequest) -> dict:
     at) and ``warm_message``.  With ``global_search`` a warm answer is raced against the global
     search from the same start, the faster kept; with ``switch_lead`` a plan that begins with a
     nose-up arc and then switches nose-down is planned again on the model whose switch comes
-    that many standard deviations earlier (:func:`switch_lead_request`).
+    that many standard deviations earlier
+    (:func:`~auv_bangbang.guidance.switch_lead.switch_lead_request`).
     """
     out = _solve_replan(request)
     if request.global_search and out['success'] and out['method'] != 'global':
@@ -266,9 +258,11 @@ def solve_replan(request: ReplanRequest) -> dict:
                 warm_message=f'global search {out["t_f"] - found["t_f"]:.3g} s faster',
             )
     if request.switch_lead > 0 and out['success']:
+        from .switch_lead import switch_lead_request
+
         led = switch_lead_request(request, out)
         if led is not None:
-            again = _solve_replan(led)
+            again = _solve_replan(led, fallback=False)
             if again['success']:
                 out = dict(again, method='lead')
     return out
@@ -280,7 +274,7 @@ def solve_replan(request: ReplanRequest) -> dict:
 GLOBAL_GAIN = 0.1
 
 
-def _solve_replan(request: ReplanRequest) -> dict:
+def _solve_replan(request: ReplanRequest, fallback: bool = True) -> dict:
     from .replanning import replan_surfacing
 
     base = request.base
@@ -293,7 +287,7 @@ def _solve_replan(request: ReplanRequest) -> dict:
         pitch_deg=base.pitch_deg,
         target_depth=base.target_depth,
         tolerance=base.tolerance,
-        fallback_options=base.options,
+        fallback_options=base.options if fallback else None,
         seed=base.seed,
         final_arc_margin=request.final_arc_margin,
         max_pitch_deg=base.max_pitch_deg,
@@ -314,87 +308,6 @@ def _solve_replan(request: ReplanRequest) -> dict:
     if result.success:
         out.update(_plan_data(result, base.spacing, _model(base)))
     return out
-
-
-def first_switch_gradient(model, start, arcs, controls, perturbed) -> Optional[np.ndarray]:
-    """
-    Return the first switch time's sensitivities to relative changes of constants (s), or None.
-
-    ``arcs`` (s) and ``controls`` (rad) reach the surface at the target pitch from ``start`` on
-    ``model``; ``perturbed``: the model with each constant in turn
-    :data:`~auv_bangbang.guidance.kalman.SENSITIVITY_STEP` larger.  The first and the last arc
-    move so that the terminal depth and pitch stay where they are (the implicit function of
-    the two terminal conditions).
-    """
-    from ..vehicle.surfacing import simulate_schedule
-
-    def terminal(m, a):
-        x = simulate_schedule(m, a, controls, start=start).final_state
-        return np.array([x[5], x[3]])
-
-    arcs = np.asarray(arcs, dtype=float)
-    try:
-        reached = terminal(model, arcs)
-        moved = np.zeros((2, 2))
-        for column, k in enumerate((0, arcs.size - 1)):
-            longer = arcs.copy()
-            longer[k] += ARC_STEP
-            moved[:, column] = (terminal(model, longer) - reached) / ARC_STEP
-        changed = np.column_stack(
-            [(terminal(m, arcs) - reached) / SENSITIVITY_STEP for m in perturbed]
-        )
-        gradient = -np.linalg.solve(moved, changed)[0]
-    except (DivergenceError, np.linalg.LinAlgError, ValueError):
-        return None
-    return gradient if np.all(np.isfinite(gradient)) else None
-
-
-#: Arc change (s) of :func:`first_switch_gradient`'s finite differences.
-ARC_STEP = 1e-4
-
-
-def switch_lead_request(request: ReplanRequest, plan: dict) -> Optional[ReplanRequest]:
-    """
-    Return ``request`` on the model whose first switch comes earlier, or None (nothing to lead).
-
-    For a ``plan`` that holds the fin nose-up (negative) and then switches nose-down: the
-    switch time's standard deviation ``sigma`` follows from its sensitivities to the
-    estimated constants (:func:`first_switch_gradient`) and their covariance
-    (``request.lead_constants``); the constants move by ``-lead P g / sigma^2`` (``lead`` =
-    ``switch_lead`` sigma), the most likely change that moves the switch ``lead`` s earlier to
-    first order.  The returned request is warm-started from ``plan``, without a pitch
-    relaxation: where that model reaches no schedule to the target, ``plan`` stays.  A vehicle
-    that arrives steep when its fin switches a fraction of a second late, and loses little when
-    it switches early, is planned to switch early by what the odometry cannot rule out.
-    """
-    controls = np.asarray(plan['controls'], dtype=float)
-    if not (request.lead_constants and controls.size >= 2 and controls[0] < 0 < controls[1]):
-        return None
-    names, rows = request.lead_constants
-    covariance = np.asarray(rows, dtype=float)
-    model = _model(request.base)
-    perturbed = perturbed_models(model, names)
-    start = np.asarray(request.base.start, dtype=float)
-    gradient = first_switch_gradient(model, start, plan['arcs'], controls, perturbed)
-    if gradient is None:
-        return None
-    spread = covariance @ gradient
-    variance = float(gradient @ spread)
-    if not (math.isfinite(variance) and variance > 0):
-        return None
-    sigma = math.sqrt(variance)
-    change = -request.switch_lead * spread / sigma
-    entries = tuple(f'{name}*{1.0 + float(c)!r}' for name, c in zip(names, change))
-    return replace(
-        request,
-        base=replace(request.base, constants=tuple(request.base.constants) + entries),
-        arcs=tuple(float(a) for a in plan['arcs']),
-        controls=tuple(float(c) for c in controls),
-        elapsed=0.0,
-        pitch_relax_deg=0.0,  # a lead that no schedule of its model flies is no lead
-        global_search=False,
-        switch_lead=0.0,
-    )
 
 
 def _ignore_interrupts():

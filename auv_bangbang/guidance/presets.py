@@ -137,10 +137,14 @@ REPLAN_GLOBAL = {'paper': True}
 FIRST_ARC_RELAX_DEG = {'paper': 8.0}
 
 #: How many standard deviations of the switch time each model's replans advance the first
-#: switch by (:func:`~auv_bangbang.guidance.planning.switch_lead_request`).  The paper's
-#: vehicles arrive steep when the fin switches 0.4 s late, where switching 1 s early costs them
-#: 0.5-4 % in time.
-SWITCH_LEAD = {'paper': 1.0}
+#: switch by (:func:`~auv_bangbang.guidance.switch_lead.switch_lead_request`), until a replan
+#: has seen the fin nose-down; none by default.  The paper's vehicles arrive steep when the fin
+#: switches 0.5 s late, where switching 1 s early costs them 0.4-4 % in time: offline, 0.5
+#: succeeds in 70 of the first 100 draws' 84 that reach the band, but a lead is a threshold
+#: that a replan's latency crosses: over topics at twice real time (replans of 0.16 s) a
+#: vehicle with 5 % more drag moment surfaced at 21.3 s, before its own optimum (22.24 s),
+#: so off 10 deg, where offline it arrives at 22.34 s.
+SWITCH_LEAD = {'paper': 0.0}
 
 
 def _finite(value) -> bool:
@@ -237,8 +241,8 @@ class GuidanceSettings:
     and keep the faster plan (None: the model's default, :data:`REPLAN_GLOBAL`);
     ``first_arc_relax_deg``: the pitch relaxation of replans on the plan's first, nose-up arc
     (None: :data:`FIRST_ARC_RELAX_DEG`); ``switch_lead``: replans advance the first switch by
-    that many standard deviations of its time, as the Kalman estimator's constants leave it
-    (None: :data:`SWITCH_LEAD`; 0: off).
+    that many standard deviations of its time, as the Kalman estimator's constants leave it,
+    until the fin has been nose-down (None: :data:`SWITCH_LEAD`; 0: off).
     """
 
     replan_period: float = 0.0

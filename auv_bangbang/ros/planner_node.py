@@ -98,6 +98,9 @@ _LIVE_GUIDANCE = {
     'final_arc_margin_deg',
     'pitch_relax_deg',
     'replan_hold_bandwidth',
+    'replan_global',
+    'first_arc_relax_deg',
+    'switch_lead',
 }
 
 

@@ -119,7 +119,7 @@ GUIDANCE_PARAMS = (
         'estimate_constants',
         'auto',
         "The Kalman filter estimates the model's uncertain constants as states and replans "
-        "plan on them; auto: the model's default (on for remus100, off for paper).",
+        "plan on them; auto: the model's default (on).",
         choices=('auto', 'on', 'off'),
         read_only=True,
         default_from=_preset(
@@ -179,6 +179,35 @@ GUIDANCE_PARAMS = (
         0.0,
         100.0,
         default_from=_preset('replan_hold_bandwidth'),
+    ),
+    Param(
+        'replan_global',
+        'auto',
+        'Replans also run the global search when the warm start succeeds and keep the faster '
+        "plan; auto: the model's default (on for paper, off for remus100).",
+        choices=('auto', 'on', 'off'),
+        default_from=_preset(
+            'replan_global', lambda v: 'auto' if v is None else ('on' if v else 'off')
+        ),
+    ),
+    Param(
+        'first_arc_relax_deg',
+        -1.0,
+        "Replans on the plan's first, nose-up arc aim at the nearest reachable pitch up to this "
+        'far off (deg) when the target is out of reach; -1 = model default (paper 8, else 0).',
+        -1.0,
+        30.0,
+        default_from=_preset('first_arc_relax_deg', lambda v: -1.0 if v is None else v),
+    ),
+    Param(
+        'switch_lead',
+        -1.0,
+        'Replans advance the first switch by this many standard deviations of its time, as the '
+        "Kalman filter's constants leave it, until the fin has been nose-down; -1 = model "
+        'default (0: off; 0.5 is the measured alternative on paper).',
+        -1.0,
+        5.0,
+        default_from=_preset('switch_lead', lambda v: -1.0 if v is None else v),
     ),
 )
 
@@ -345,6 +374,11 @@ def guidance_from_parameters(values: dict) -> GuidanceSettings:
         final_arc_margin_deg=None if margin < 0 else margin,
         pitch_relax_deg=values['pitch_relax_deg'],
         replan_hold_bandwidth=values['replan_hold_bandwidth'],
+        replan_global={'auto': None, 'on': True, 'off': False}[values['replan_global']],
+        first_arc_relax_deg=None if values['first_arc_relax_deg'] < 0 else values[
+            'first_arc_relax_deg'
+        ],
+        switch_lead=None if values['switch_lead'] < 0 else values['switch_lead'],
     )
 
 

@@ -200,6 +200,24 @@ def _add_guidance(parser, many: bool) -> None:
         'target pitch is out of reach',
     )
     research.add_argument(
+        '--replan-global',
+        choices=('on', 'off'),
+        help='replans also run the global search and keep the faster plan (default: the '
+        "model's, on for paper)",
+    )
+    research.add_argument(
+        '--first-arc-relax-deg',
+        type=float,
+        help="replans on the plan's first, nose-up arc aim at the nearest reachable pitch up "
+        "to this far off (deg; default: the model's, 8 on paper)",
+    )
+    research.add_argument(
+        '--switch-lead',
+        type=float,
+        help='replans advance the first switch by this many standard deviations of its time '
+        "(default: the model's, 0: off; 0.5 measured on paper)",
+    )
+    research.add_argument(
         '--final-arc-margin-deg',
         type=float,
         help='replans plan their last arc this far inside the fin limit (deg; the model '
@@ -229,6 +247,9 @@ def _guidance_options(args) -> dict:
         'pitch_relax_deg': args.pitch_relax_deg,
         'final_arc_margin_deg': args.final_arc_margin_deg,
         'replan_hold_bandwidth': args.replan_hold_bandwidth,
+        'replan_global': on_off[args.replan_global],
+        'first_arc_relax_deg': args.first_arc_relax_deg,
+        'switch_lead': args.switch_lead,
     }
     options = {k: v for k, v in options.items() if v is not None}
     try:

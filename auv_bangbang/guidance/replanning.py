@@ -11,6 +11,7 @@ same function.  Units: SI, radians.
 
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 import time
 from typing import Optional
@@ -196,7 +197,12 @@ def replan_surfacing(
             message = f'warm-started replan with the whole fin on the last arc ({warm_message})'
             return _replan_result(found, message, 'warm', pitch_deg, nfev, started, warm_message)
     if fallback_options is not None:
-        result = solve_bangbang(problem, options=SolverOptions(**fallback_options), seed=seed)
+        options = SolverOptions(**fallback_options)
+        if options.time_budget is not None:  # the budget is the replan's: what the warm left
+            spent = time.perf_counter() - started
+            left = max(MIN_FALLBACK_SHARE * options.time_budget, options.time_budget - spent)
+            options = replace(options, time_budget=left)
+        result = solve_bangbang(problem, options=options, seed=seed)
         nfev += result.nfev
         if result.success:
             found = (result.arcs, result.controls, result.trajectory, result.terminal_error)
@@ -236,6 +242,10 @@ def replan_surfacing(
         trajectory=None,
     )
 
+
+#: The least share of its time budget a replan's fallback search keeps, however long the warm
+#: start took.
+MIN_FALLBACK_SHARE = 0.25
 
 #: How far (deg) a replan whose target pitch is out of reach moves its aim, nearest first.
 RELAX_STEPS_DEG = (1.0, 2.0, 4.0, 8.0)

@@ -79,7 +79,8 @@ def _search_structures(problem, options: SolverOptions, generator, started: floa
     time found before the wave (an improvement must beat it by ``cut_fraction``).  With
     ``options.threads`` > 1 a wave's structures run on that many threads, each swarm on one;
     every structure has its own random stream (spawned from ``generator`` in the wave's order),
-    so the answer does not depend on the thread count.  Once the searches have ended, the
+    so the answer does not depend on the thread count.  On one thread, a wave past the time
+    budget starts no more of its structures.  Once the searches have ended, the
     structures last searched under a cut (or ending at a time) more than ``revisit_gap`` above
     the best, or without a cut and finding nothing, are searched again under the best's cut
     (``revisit_rounds``).  ``tried`` maps each
@@ -129,7 +130,12 @@ def _search_structures(problem, options: SolverOptions, generator, started: floa
                 lambda key: search(key, cut, incumbent, streams[key], 1), longest_first
             )
             return dict(zip(longest_first, runs))
-        return {key: search(key, cut, incumbent, streams[key], options.threads) for key in wave}
+        entries = {}
+        for key in wave:  # out of time, the wave's other structures are left untried
+            if entries and out_of_time():
+                break
+            entries[key] = search(key, cut, incumbent, streams[key], options.threads)
+        return entries
 
     def out_of_time():
         return (
@@ -152,7 +158,11 @@ def _search_structures(problem, options: SolverOptions, generator, started: floa
             leader = min(found, key=lambda e: e['t_f']) if found and exact else None
             entries = run_wave(wave, leader)
             for key in wave:
-                tried[key] = done[key] = entries[key]
+                if key in entries:
+                    tried[key] = done[key] = entries[key]
+                else:
+                    budget_hit = True
+                    done[key] = None
         pending = [key for key in pending if key not in done]
         for sign in list(asked):
             if any(key not in done for key in asked[sign]):
@@ -184,7 +194,7 @@ def _search_structures(problem, options: SolverOptions, generator, started: floa
         if not wave:
             break
         entries = run_wave(wave, leader)
-        for key in wave:
+        for key in entries:
             again, before = entries[key], tried[key]
             revisited[key] = leader['t_f']
             again['nfev'] += before['nfev']

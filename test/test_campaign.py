@@ -348,6 +348,13 @@ def test_replanning_on_what_the_kalman_filter_learns_reaches_the_truth_optimum()
     assert replanned['pitch_at_surface_deg'] > 15.0
     assert learned['surfaced'] and learned['pitch_at_surface_deg'] == pytest.approx(10.0, abs=1.5)
     assert learned['surfacing_time'] == pytest.approx(t_f_star['t_f'], rel=0.02)
+    # the switch lead (half a standard deviation of the switch time, which the odometry's noise
+    # needs; its lookahead with it) pays for it here, without noise: it switches early, and
+    # arrives at 10 deg within a campaign's 5 % (22.454 s without it, 23.350 s with it)
+    led = replace(replanning('closed_loop'), switch_lead=0.5)
+    led = fly_mission(replace(setup, guidance=led))
+    assert led['surfaced'] and led['pitch_at_surface_deg'] == pytest.approx(10.0, abs=1.0)
+    assert learned['surfacing_time'] < led['surfacing_time'] <= 1.05 * t_f_star['t_f']
 
 
 def test_replanning_on_the_estimated_constants_reaches_the_truth_optimum():

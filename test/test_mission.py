@@ -472,6 +472,9 @@ def test_a_request_storm_during_replanning_keeps_plans_in_order(tmp_path):
         ('closed_loop', {'filter_odom_noise': [0.0] * 6}),
         # the same filter estimating the uncertain constants as well
         ('closed_loop', {'filter_odom_noise': [0.0] * 6, 'estimate_constants': 'on'}),
+        # and leading the switch: its 0.5 s lookahead keeps the solve's latency out of the
+        # switch (without it the node surfaced at 21.33 s, before the optimum, off 10 deg)
+        ('closed_loop', {'filter_odom_noise': [0.0] * 6, 'switch_lead': 0.5}),
     ],
 )
 def test_replanning_on_the_estimated_disturbance_over_topics(
@@ -489,7 +492,10 @@ def test_replanning_on_the_estimated_disturbance_over_topics(
             tracker=TrackerSettings(**CAMPAIGN_TRACKERS['paper']),
             truth_constants=('c3*1.05',),
             guidance=guidance_settings(
-                guidance, replan_period=2.0, estimate_constants=constants or None
+                guidance,
+                replan_period=2.0,
+                estimate_constants=constants or None,
+                switch_lead=estimator_parameters.get('switch_lead'),
             ),
         )
     )

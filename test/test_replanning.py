@@ -406,3 +406,43 @@ def test_a_replan_with_the_global_search_leaves_a_structure_the_warm_start_canno
     assert warm['success'] and warm['method'] == 'warm' and warm['controls'][0] > 0
     assert raced['success'] and raced['method'] == 'global' and raced['controls'][0] < 0
     assert raced['t_f'] < warm['t_f'] - 0.1
+
+
+def test_a_replan_looked_ahead_flies_the_plan_in_force_first(paper_plan):
+    from auv_bangbang.guidance.lookahead import lookahead_prefix
+    from auv_bangbang.guidance.planning import solve_replan
+
+    model, plan = paper_plan
+    lim = model.fin_limit
+    arcs, controls = tuple(plan.arcs), tuple(plan.controls)
+    # the stretch of the plan in force: 0.2 s before its switch, 0.5 s on
+    ahead_arcs, ahead_controls = lookahead_prefix(arcs, controls, arcs[0] - 0.2, 0.5)
+    np.testing.assert_allclose(ahead_arcs, [0.2, 0.3], atol=1e-12)
+    np.testing.assert_array_equal(ahead_controls, [-lim, lim])
+    assert lookahead_prefix(arcs, controls, plan.t_f - 0.3, 0.5)[0].size == 0
+    # 0.2 s before the switch, a vehicle 0.3 m deeper and 0.3 deg less steep than the plan: it
+    # should switch later
+    elapsed = arcs[0] - 0.2
+    state = plan.sample([elapsed])[0] + np.array([0, 0, 0, math.radians(-0.3), 0, 0.3])
+    base = _paper_request(state)
+    plain = solve_replan(ReplanRequest(base, arcs, controls, elapsed))
+    looked = solve_replan(ReplanRequest(base, arcs, controls, elapsed, lookahead=0.5))
+    assert plain['success'] and looked['success'] and looked['lookahead'] == pytest.approx(0.5)
+    assert 'lookahead' not in plain
+    # from the measured state the switch moves 0.1 s later; looked ahead, it stays where the
+    # plan in force has it, 0.2 s on, and the plan meets the target from there
+    assert plain['switch_times'][0] == pytest.approx(0.31, abs=0.02)
+    assert looked['switch_times'][0] == pytest.approx(0.2, abs=1e-9)
+    assert looked['controls'][:2] == [-lim, lim]
+    final = simulate_schedule(model, looked['arcs'], looked['controls'], start=state).final_state
+    assert final[5] == pytest.approx(0.0, abs=1e-3)
+    assert math.degrees(final[3]) == pytest.approx(10.0, abs=1e-2)
+    # the samples begin at the measured state, the fin schedule with the plan in force's fin
+    np.testing.assert_allclose(looked['states'][0], state, atol=1e-12)
+    assert looked['fins'][0] == -lim and looked['fin_times'][1] == pytest.approx(0.2, abs=1e-9)
+    # one that should switch sooner than the stretch allows gets no plan: the plan in force,
+    # whose switch comes first, stays
+    state = plan.sample([elapsed])[0] + np.array([0, 0, 0, math.radians(0.3), 0, -0.3])
+    base = _paper_request(state)
+    assert solve_replan(ReplanRequest(base, arcs, controls, elapsed))['success']
+    assert not solve_replan(ReplanRequest(base, arcs, controls, elapsed, lookahead=0.5))['success']

@@ -49,6 +49,7 @@ from .presets import (
     first_arc_relax_for,
     GuidanceSettings,
     replan_global_for,
+    replan_lookahead_for,
     switch_lead_for,
 )
 from .receding_horizon import fallback_options, RecedingHorizon
@@ -376,7 +377,8 @@ class Guidance:
         search (its time budget cut to the period: :func:`~auv_bangbang.guidance.receding_horizon.
         fallback_options`), plans on what the estimator learned with the settings' hold-arc
         bandwidth, and is warm-started from the plan in force with the final-arc margin and the
-        pitch relaxation of the settings.
+        pitch relaxation of the settings; with a lookahead, from where the plan in force takes
+        the vehicle that long on (:mod:`~auv_bangbang.guidance.lookahead`).
         """
         if self.request is None or self.horizon.plan is None:
             raise RuntimeError('no plan in force to replan')
@@ -396,16 +398,17 @@ class Guidance:
         margin = final_arc_margin_deg(self.model_name, self.settings.final_arc_margin_deg)
         own = set(self.request.constants)
         relax = self.settings.pitch_relax_deg
+        lead = switch_lead_for(self.model_name, self.settings.switch_lead)
+        lookahead = replan_lookahead_for(self.model_name, self.settings.replan_lookahead, lead)
         flying = int(np.searchsorted(np.cumsum(arcs), elapsed))
         if flying < len(controls) and controls[flying] > 0:
             self.switched = True
-        if controls[0] < 0 and elapsed < arcs[0]:  # on the first arc, nose-up
+        if controls[0] < 0 and elapsed + lookahead < arcs[0]:  # planned on the first arc, nose-up
             first = first_arc_relax_for(self.model_name, self.settings.first_arc_relax_deg)
             relax = max(relax, first)
         # the lead until the fin has been nose-down: led again after the switch, the vehicle
         # holds the fin nose-down while its estimate asks for a nose-up pulse (the nominal paper
         # vehicle: 23.66 s against 22.14 s)
-        lead = switch_lead_for(self.model_name, self.settings.switch_lead)
         lead = 0.0 if self.switched else lead
         known = self.estimator.constants_covariance() if lead > 0 else None
         return Replan(
@@ -419,6 +422,7 @@ class Guidance:
                 global_search=replan_global_for(self.model_name, self.settings.replan_global),
                 switch_lead=lead if known else 0.0,
                 lead_constants=known or (),
+                lookahead=lookahead,
             ),
             stamp=float(stamp),
             start=x0,

@@ -10,8 +10,9 @@ with :func:`~auv_bangbang.guidance.planning.solve_surfacing` and
 instant the guidance takes the newest measurement (and replans when due), the controller answers
 it, and the simulator integrates the next period with that fin, whose value the guidance then takes
 as fin feedback.  The plan is asked for from the first odometry (the live state, as measured),
-stamped with its instant. A replan is solved at once, in mission time: offline it costs no time of
-the flight.
+stamped with its instant. A replan is solved at once, in mission time; its answer is adopted at
+once too, or, with ``replan_latency``, at the first odometry instant that much later (a node's
+solve latency in mission time), the plan in force flown meanwhile.
 """
 
 from __future__ import annotations
@@ -75,7 +76,9 @@ class MissionSetup:
     that many planned durations of the plan in force, never fewer than of the first plan (plus
     10 s; :class:`~auv_bangbang.guidance.monitor.MissionMonitor`); ``max_pitch_deg`` the
     plans' pitch bound (deg; None: the model's default, 30 on remus100; 0: none;
-    :func:`~auv_bangbang.vehicle.surfacing.max_pitch_for`).
+    :func:`~auv_bangbang.vehicle.surfacing.max_pitch_for`); ``replan_latency`` (s of mission
+    time): a replan's answer is adopted that long after its odometry (0: at once), as
+    ``planner_node``'s arrive one solve later.
     """
 
     model: str = 'paper'
@@ -99,6 +102,7 @@ class MissionSetup:
     fin_time_constant: Optional[float] = None  # s; None: the model's
     fin_rate_limit_deg_s: Optional[float] = None  # deg/s; None: the model's; 0: none
     truth_model: Optional[str] = None  # the vehicle's model family; None: the planner's
+    replan_latency: float = 0.0  # s of mission time from a replan's odometry to its adoption
 
     def __post_init__(self):
         if not isinstance(self.guidance, GuidanceSettings):
@@ -121,6 +125,8 @@ class MissionSetup:
         margin = final_arc_margin_deg(self.model, self.guidance.final_arc_margin_deg)
         if not margin < self.fin_limit_deg:
             raise ValueError(f'final_arc_margin_deg must be in [0, fin_limit_deg), got {margin}')
+        if not (math.isfinite(self.replan_latency) and 0 <= self.replan_latency <= 10):
+            raise ValueError(f'replan_latency must be in [0, 10] s, got {self.replan_latency}')
         if not (math.isfinite(self.odom_rate) and self.odom_rate > 0):
             raise ValueError(f'odom_rate must be > 0 Hz, got {self.odom_rate}')
         if self.truth_model is not None and self.truth_model not in TRUTH_MODELS:
@@ -305,13 +311,17 @@ def fly_mission(setup: MissionSetup, record: bool = False, learned: bool = False
     travel, last_fin = 0.0, sim.fin
     rows = []
     k = 0
+    pending = None  # (odometry stamp, answer) of a replan not yet adopted
     while True:
         y = sim.measure()
         guidance.measured(y.stamp, y.state)
-        if guidance.due(y.stamp, y.state):
-            new = solve_replan(guidance.replan(y.stamp, y.state).request)
-            if guidance.adopt(y.stamp, new):
-                stamp, plan_times, plan_depth = _follow(tracker, y.stamp, new)
+        if pending is None and guidance.due(y.stamp, y.state):
+            pending = (y.stamp, solve_replan(guidance.replan(y.stamp, y.state).request))
+        if pending is not None and y.stamp >= pending[0] + setup.replan_latency - 1e-9:
+            asked, new = pending
+            pending = None
+            if guidance.adopt(asked, new):
+                stamp, plan_times, plan_depth = _follow(tracker, asked, new)
                 monitor.plan_in_force(guidance.planned_surfacing)
         tracker.measured(y.stamp, y.state[3], y.state[5], y.state[2])
         if tracker.wants_command():

@@ -28,6 +28,7 @@ __all__ = [
     'ReplanRequest',
     'solve_surfacing',
     'solve_replan',
+    'plan_data',
     'with_estimate',
     'with_filter_estimate',
     'attribute_disturbance',
@@ -100,6 +101,7 @@ class ReplanRequest:
     global_search: bool = False  # also run the global search and keep the faster plan
     switch_lead: float = 0.0  # standard deviations the first switch is advanced by
     lead_constants: tuple = ()  # (names, covariance rows) of the estimated constants
+    lookahead: float = 0.0  # s of the plan in force flown before the replan takes over
 
 
 def with_estimate(request: SurfacingRequest, estimate, current=None) -> SurfacingRequest:
@@ -164,7 +166,7 @@ def solve_surfacing(request: SurfacingRequest) -> dict:
     Plan one request; returns plain data (``success``, ``message``, ``t_f``, ``arcs``,
     ``controls``, ``switch_times``, ``fin_times``, ``fins``, ``terminal_error``,
     ``structures``, ``nfev``, ``times``, ``states`` sampled every ``spacing`` s plus t_f,
-    ``wall_time``; see :func:`_plan_data`).
+    ``wall_time``; see :func:`plan_data`).
     """
     from ..solver.integrate import DivergenceError
     from ..solver.search import solve_bangbang, SolverOptions
@@ -205,11 +207,11 @@ def solve_surfacing(request: SurfacingRequest) -> dict:
         wall_time=time.perf_counter() - started,
     )
     if result.success:
-        out.update(_plan_data(result, request.spacing, model))
+        out.update(plan_data(result, request.spacing, model))
     return out
 
 
-def _plan_data(result, spacing: float, model) -> dict:
+def plan_data(result, spacing: float, model) -> dict:
     """
     Return the schedule of a solved plan and its samples every ``spacing`` s plus t_f.
 
@@ -245,8 +247,18 @@ def solve_replan(request: ReplanRequest) -> dict:
     search from the same start, the faster kept; with ``switch_lead`` a plan that begins with a
     nose-up arc and then switches nose-down is planned again on the model whose switch comes
     that many standard deviations earlier
-    (:func:`~auv_bangbang.guidance.switch_lead.switch_lead_request`).
+    (:func:`~auv_bangbang.guidance.switch_lead.switch_lead_request`).  With ``lookahead`` all
+    of this starts from the state the plan in force reaches that many seconds on, and the answer
+    begins with that stretch of it (:mod:`~auv_bangbang.guidance.lookahead`; ``lookahead`` in
+    the answer, s).
     """
+    from .lookahead import ahead_request, with_prefix
+
+    ahead, prefix = ahead_request(request)
+    return with_prefix(_solve_ahead(ahead), prefix, request)
+
+
+def _solve_ahead(request: ReplanRequest) -> dict:
     out = _solve_replan(request)
     if request.global_search and out['success'] and out['method'] != 'global':
         found = solve_surfacing(request.base)
@@ -306,7 +318,7 @@ def _solve_replan(request: ReplanRequest, fallback: bool = True) -> dict:
         'wall_time': result.wall_time,
     }
     if result.success:
-        out.update(_plan_data(result, base.spacing, _model(base)))
+        out.update(plan_data(result, base.spacing, _model(base)))
     return out
 
 

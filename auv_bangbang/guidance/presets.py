@@ -48,6 +48,8 @@ __all__ = [
     'replan_global_for',
     'first_arc_relax_for',
     'switch_lead_for',
+    'replan_lookahead_for',
+    'REPLAN_LOOKAHEAD',
     'PROCESS_NOISE',
     'CONSTANTS_WALK',
     'REPLAN_GLOBAL',
@@ -139,12 +141,22 @@ FIRST_ARC_RELAX_DEG = {'paper': 8.0}
 #: How many standard deviations of the switch time each model's replans advance the first
 #: switch by (:func:`~auv_bangbang.guidance.switch_lead.switch_lead_request`), until a replan
 #: has seen the fin nose-down; none by default.  The paper's vehicles arrive steep when the fin
-#: switches 0.5 s late, where switching 1 s early costs them 0.4-4 % in time: offline, 0.5
-#: succeeds in 70 of the first 100 draws' 84 that reach the band, but a lead is a threshold
-#: that a replan's latency crosses: over topics at twice real time (replans of 0.16 s) a
-#: vehicle with 5 % more drag moment surfaced at 21.3 s, before its own optimum (22.24 s),
-#: so off 10 deg, where offline it arrives at 22.34 s.
+#: switches 0.5 s late, where switching 1 s early costs them 0.4-4 % in time: on 200 drawn
+#: vehicles (seed 0, default noise, offline) 0.5 succeeds in 80.6 % of those that can reach the
+#: band, against 67.4 % without.  It costs time where the odometry tells the switch well: 0.6-1.3
+#: % on the nominal vehicle; noise-free with 5 % more drag moment, 1.041 times its optimum against
+#: 1.005.  And a replan's latency beyond the lookahead (:data:`REPLAN_LOOKAHEAD`) crosses it: over
+#: topics at 10 times real time (1.6 s of mission a replan) the nominal one arrived at 14.6 deg.
 SWITCH_LEAD = {'paper': 0.0}
+
+#: How far ahead (s of mission time) each model's replans that lead the switch plan from: the
+#: state the plan in force reaches that long after the odometry, the answer flying that stretch
+#: of the plan in force first (:mod:`~auv_bangbang.guidance.lookahead`; other models, and replans
+#: that lead nothing: none).  An answer that arrives within it is flown as planned, wherever its
+#: switch falls.  Over topics at twice real time (replans of about 0.16 s, 0.3 s of mission), a
+#: paper vehicle with 5 % more drag moment led by 0.5 surfaced at 21.33 s, off 10 deg, without
+#: it, where the offline loop arrives at 22.34 s; with 0.5 s the two agree within 1 %.
+REPLAN_LOOKAHEAD = {'paper': 0.5}
 
 
 def _finite(value) -> bool:
@@ -203,6 +215,17 @@ def switch_lead_for(model_name: str, value: Optional[float] = None) -> float:
     return float(_model_default(SWITCH_LEAD, model_name, value, 0.0))
 
 
+def replan_lookahead_for(model_name: str, value: Optional[float] = None, lead=0.0) -> float:
+    """
+    Return ``value``, or when None or < 0 the model's replan lookahead (s) if ``lead`` > 0.
+
+    ``lead``: the switch lead (standard deviations) the replans fly with.
+    """
+    if value is None or value < 0:
+        return float(REPLAN_LOOKAHEAD.get(model_name, 0.0)) if lead > 0 else 0.0
+    return float(value)
+
+
 def constants_prior_for(model_name: str) -> tuple:
     """Return the model's constants prior (relative standard deviation, largest change)."""
     return CONSTANTS_PRIOR.get(model_name, (0.06, MAX_CONSTANT_CHANGE))
@@ -243,6 +266,9 @@ class GuidanceSettings:
     (None: :data:`FIRST_ARC_RELAX_DEG`); ``switch_lead``: replans advance the first switch by
     that many standard deviations of its time, as the Kalman estimator's constants leave it,
     until the fin has been nose-down (None: :data:`SWITCH_LEAD`; 0: off).
+    ``replan_lookahead`` (s of mission time): replans start from the state the plan in force
+    reaches that long after the odometry (None: :data:`REPLAN_LOOKAHEAD` with a switch lead, else
+    0: the odometry's).
     """
 
     replan_period: float = 0.0
@@ -260,6 +286,7 @@ class GuidanceSettings:
     replan_global: Optional[bool] = None
     first_arc_relax_deg: Optional[float] = None
     switch_lead: Optional[float] = None
+    replan_lookahead: Optional[float] = None
 
     def __post_init__(self):
         checks = (
@@ -316,6 +343,12 @@ class GuidanceSettings:
                 or (_finite(self.switch_lead) and 0 <= self.switch_lead <= 5),
                 'switch_lead must be in [0, 5] standard deviations or None, '
                 f'got {self.switch_lead}',
+            ),
+            (
+                self.replan_lookahead is None
+                or (_finite(self.replan_lookahead) and 0 <= self.replan_lookahead <= 10),
+                'replan_lookahead must be in [0, 10] s or None, '
+                f'got {self.replan_lookahead}',
             ),
             (
                 _finite(self.replan_hold_bandwidth) and 0 <= self.replan_hold_bandwidth <= 100,

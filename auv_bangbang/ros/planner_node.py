@@ -101,6 +101,7 @@ _LIVE_GUIDANCE = {
     'replan_global',
     'first_arc_relax_deg',
     'switch_lead',
+    'replan_lookahead',
 }
 
 

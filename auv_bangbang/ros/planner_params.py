@@ -204,10 +204,20 @@ GUIDANCE_PARAMS = (
         -1.0,
         'Replans advance the first switch by this many standard deviations of its time, as the '
         "Kalman filter's constants leave it, until the fin has been nose-down; -1 = model "
-        'default (0: off; 0.5 is the measured alternative on paper).',
+        'default (paper 0.5, else 0: off).',
         -1.0,
         5.0,
         default_from=_preset('switch_lead', lambda v: -1.0 if v is None else v),
+    ),
+    Param(
+        'replan_lookahead',
+        -1.0,
+        'Replans start from the state the plan in force reaches this long (s of mission time) '
+        'after the odometry, and fly that stretch of it first: a solve that answers within it '
+        'is flown as planned; -1 = model default (paper 0.5, else 0: from the odometry).',
+        -1.0,
+        10.0,
+        default_from=_preset('replan_lookahead', lambda v: -1.0 if v is None else v),
     ),
 )
 
@@ -379,6 +389,7 @@ def guidance_from_parameters(values: dict) -> GuidanceSettings:
             'first_arc_relax_deg'
         ],
         switch_lead=None if values['switch_lead'] < 0 else values['switch_lead'],
+        replan_lookahead=None if values['replan_lookahead'] < 0 else values['replan_lookahead'],
     )
 
 

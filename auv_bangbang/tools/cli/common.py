@@ -215,7 +215,13 @@ def _add_guidance(parser, many: bool) -> None:
         '--switch-lead',
         type=float,
         help='replans advance the first switch by this many standard deviations of its time '
-        "(default: the model's, 0: off; 0.5 measured on paper)",
+        "(default: the model's, 0.5 on paper, else 0: off)",
+    )
+    research.add_argument(
+        '--replan-lookahead',
+        type=float,
+        help='replans start from the state the plan in force reaches this long (s) after the '
+        "odometry, and fly that stretch of it first (default: the model's, 0.5 on paper, else 0)",
     )
     research.add_argument(
         '--final-arc-margin-deg',
@@ -250,6 +256,7 @@ def _guidance_options(args) -> dict:
         'replan_global': on_off[args.replan_global],
         'first_arc_relax_deg': args.first_arc_relax_deg,
         'switch_lead': args.switch_lead,
+        'replan_lookahead': args.replan_lookahead,
     }
     options = {k: v for k, v in options.items() if v is not None}
     try:

@@ -509,3 +509,23 @@ def test_the_vehicles_optimum_aims_at_the_nearest_reachable_pitch_where_the_targ
     assert not vehicle_optimum(closer, start)['success']
     at_nearest = replace(setup, target_pitch_deg=nearest['pitch_deg'])
     assert vehicle_optimum(at_nearest, start)['t_f'] == pytest.approx(nearest['t_f'], rel=1e-9)
+
+
+def test_a_lookahead_flies_a_replan_latency_within_it_as_none():
+    # the nominal paper vehicle, its switch led by half a standard deviation: offline, each
+    # replan's answer adopted 0.3 s of mission after its odometry (as a node's arrives) flies
+    # as answers adopted at once, when the replans look 0.5 s ahead (paper's lookahead with a
+    # lead); planned from the odometry, the latency moves the switch and the surfacing
+    with pytest.raises(ValueError, match='replan_latency'):
+        MissionSetup(replan_latency=-0.1)
+    times = {}
+    for lookahead in (None, 0.0):
+        for latency in (0.0, 0.3):
+            setup = MissionSetup.preset('closed_loop', replan_latency=latency)
+            led = replace(setup.guidance, switch_lead=0.5, replan_lookahead=lookahead)
+            flown = fly_mission(replace(setup, guidance=led))
+            assert flown['surfaced'] and abs(flown['pitch_at_surface_deg'] - 10.0) < 0.1
+            times[lookahead, latency] = flown['surfacing_time']
+    # 22.074 s either way; from the odometry 21.997 s and 22.155 s
+    assert times[None, 0.3] == pytest.approx(times[None, 0.0], abs=0.02)
+    assert abs(times[0.0, 0.3] - times[0.0, 0.0]) > 0.05

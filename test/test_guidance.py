@@ -7,6 +7,7 @@ from pathlib import Path
 from auv_bangbang.guidance.guidance import (
     Guidance,
     KalmanEstimator,
+    LATENCY_MARGIN,
     make_estimator,
     ObserverEstimator,
     StateFeedback,
@@ -220,6 +221,15 @@ def test_closed_loop_replans_from_the_filtered_state_on_what_the_filter_learned(
     prior = (0.2 / 12**0.5) ** 2  # a uniform draw within 10 %
     assert np.all(np.diag(covariance) > 0) and np.all(np.diag(covariance) < 1.01 * prior)
     assert np.min(np.diag(covariance)) < 0.25 * prior  # 6 s of odometry pin some down
+    # a led replan plans from 0.5 s on, or from further where the host's answers came later
+    assert replan.request.lookahead == 0.5
+    assert not guidance.adopt(y.stamp, {'success': False}, now=y.stamp + 1.2)
+    assert guidance.failures == 1 and guidance.latencies == [pytest.approx(1.2)]
+    slow = guidance.replan(y.stamp + 1.0, y.state)
+    assert slow.request.lookahead == pytest.approx(LATENCY_MARGIN * 1.2)
+    plain = Guidance.for_model(guidance_settings('closed_loop'), model, sensor.state_noise())
+    plain.start(0.0, request(), PLAN)
+    assert plain.replan(1.0, y.state).request.lookahead == 0.0  # no lead, no lookahead
     # once a replan has seen the fin nose-down (the plan's second arc), no more leads
     assert not guidance.switched
     later = guidance.replan(PLAN['arcs'][0] + 1.0, y.state)

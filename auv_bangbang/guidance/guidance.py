@@ -64,6 +64,8 @@ __all__ = [
     'make_estimator',
     'Guidance',
     'Replan',
+    'LATENCY_MARGIN',
+    'LATENCY_WINDOW',
 ]
 
 
@@ -271,6 +273,12 @@ class Replan:
         }
 
 
+#: A looked-ahead replan plans at least this many times the largest of the latest
+#: :data:`LATENCY_WINDOW` replans' latencies ahead (s of mission time, as the host saw them).
+LATENCY_MARGIN = 1.25
+LATENCY_WINDOW = 5
+
+
 class Guidance:
     """
     The plan in force and its receding horizon, an estimator, the margins; see the module.
@@ -289,6 +297,7 @@ class Guidance:
         self.replans = 0  # attempted
         self.failures = 0
         self.switched = False  # a replan has seen the plan in force nose-down
+        self.latencies: list = []  # s of mission time from the latest replans to their answers
 
     @classmethod
     def for_model(cls, settings: GuidanceSettings, model, noise) -> 'Guidance':
@@ -400,6 +409,8 @@ class Guidance:
         relax = self.settings.pitch_relax_deg
         lead = switch_lead_for(self.model_name, self.settings.switch_lead)
         lookahead = replan_lookahead_for(self.model_name, self.settings.replan_lookahead, lead)
+        if lookahead > 0 and self.latencies:  # at least the latency the host has shown
+            lookahead = max(lookahead, LATENCY_MARGIN * max(self.latencies))
         flying = int(np.searchsorted(np.cumsum(arcs), elapsed))
         if flying < len(controls) and controls[flying] > 0:
             self.switched = True
@@ -432,12 +443,18 @@ class Guidance:
             estimated_constants=tuple(e for e in base.constants if e not in own),
         )
 
-    def adopt(self, stamp: float, result: dict) -> bool:
+    def adopt(self, stamp: float, result: dict, now: Optional[float] = None) -> bool:
         """
         Take a replan's answer (a solve's plain data) at ``stamp``; return whether it is adopted.
 
-        A failed replan keeps the plan in force and is counted in :attr:`failures`.
+        A failed replan keeps the plan in force and is counted in :attr:`failures`.  ``now``
+        (s of the mission clock, None: ``stamp``): when the answer came; the latest
+        :data:`LATENCY_WINDOW` latencies, times :data:`LATENCY_MARGIN`, are the least lookahead
+        of a guidance that looks ahead.
         """
+        latency = 0.0 if now is None else float(now) - float(stamp)
+        if math.isfinite(latency):
+            self.latencies = (self.latencies + [max(0.0, latency)])[-LATENCY_WINDOW:]
         if not result.get('success'):
             self.failures += 1
             return False

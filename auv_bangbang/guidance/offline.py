@@ -320,7 +320,7 @@ def fly_mission(setup: MissionSetup, record: bool = False, learned: bool = False
         if pending is not None and y.stamp >= pending[0] + setup.replan_latency - 1e-9:
             asked, new = pending
             pending = None
-            if guidance.adopt(asked, new):
+            if guidance.adopt(asked, new, y.stamp):
                 stamp, plan_times, plan_depth = _follow(tracker, asked, new)
                 monitor.plan_in_force(guidance.planned_surfacing)
         tracker.measured(y.stamp, y.state[3], y.state[5], y.state[2])

@@ -404,9 +404,7 @@ class PlannerNode(AwaitsWorker, LifecycleNode):
         frame = self.params['world_frame']
         path = path_message(t0, result['times'], result['states'], frame)
         schedule = schedule_message(t0, result['fin_times'], result['fins'], frame)
-        self.schedule_pub.publish(
-            schedule
-        )  # the schedule first: controllers pair it with the path
+        self.schedule_pub.publish(schedule)  # first: controllers pair it with the path
         self.path_pub.publish(path)
         self.last_plan_stamp = max(self.last_plan_stamp, t0)
         return path
@@ -468,7 +466,8 @@ class PlannerNode(AwaitsWorker, LifecycleNode):
             self.last_replan = f'replan {number} discarded: the plan was dropped meanwhile'
             self.get_logger().info(self.last_replan)
             return
-        if not guidance.adopt(stamp, result):
+        now = stamp if self.odom is None else seconds(self.odom.header.stamp)
+        if not guidance.adopt(stamp, result, now):
             message = f'replan {number} failed, the plan in force stays: {reason}'
             self.last_replan = message
             self.get_logger().warn(message)

@@ -273,8 +273,9 @@ class Replan:
         }
 
 
-#: A looked-ahead replan plans at least this many times the largest of the latest
-#: :data:`LATENCY_WINDOW` replans' latencies ahead (s of mission time, as the host saw them).
+#: Where the largest of the latest :data:`LATENCY_WINDOW` replans' latencies (s of mission
+#: time, as the host saw them) exceeds a guidance's lookahead, its replans look this many times
+#: that latency ahead instead.
 LATENCY_MARGIN = 1.25
 LATENCY_WINDOW = 5
 
@@ -409,8 +410,9 @@ class Guidance:
         relax = self.settings.pitch_relax_deg
         lead = switch_lead_for(self.model_name, self.settings.switch_lead)
         lookahead = replan_lookahead_for(self.model_name, self.settings.replan_lookahead, lead)
-        if lookahead > 0 and self.latencies:  # at least the latency the host has shown
-            lookahead = max(lookahead, LATENCY_MARGIN * max(self.latencies))
+        latency = max(self.latencies, default=0.0)
+        if 0 < lookahead < latency:  # past the latency the host has shown, with a margin
+            lookahead = LATENCY_MARGIN * latency
         flying = int(np.searchsorted(np.cumsum(arcs), elapsed))
         if flying < len(controls) and controls[flying] > 0:
             self.switched = True
@@ -448,9 +450,9 @@ class Guidance:
         Take a replan's answer (a solve's plain data) at ``stamp``; return whether it is adopted.
 
         A failed replan keeps the plan in force and is counted in :attr:`failures`.  ``now``
-        (s of the mission clock, None: ``stamp``): when the answer came; the latest
-        :data:`LATENCY_WINDOW` latencies, times :data:`LATENCY_MARGIN`, are the least lookahead
-        of a guidance that looks ahead.
+        (s of the mission clock, None: ``stamp``): when the answer came; a guidance that
+        looks ahead looks past the latest :data:`LATENCY_WINDOW` latencies
+        (:data:`LATENCY_MARGIN`).
         """
         latency = 0.0 if now is None else float(now) - float(stamp)
         if math.isfinite(latency):

@@ -143,10 +143,12 @@ FIRST_ARC_RELAX_DEG = {'paper': 8.0}
 #: has seen the fin nose-down; none by default.  The paper's vehicles arrive steep when the fin
 #: switches 0.5 s late, where switching 1 s early costs them 0.4-4 % in time: on 200 drawn
 #: vehicles (seed 0, default noise, offline) 0.5 succeeds in 80.6 % of those that can reach the
-#: band, against 67.4 % without.  It costs time where the odometry tells the switch well: 0.6-1.3
-#: % on the nominal vehicle; noise-free with 5 % more drag moment, 1.041 times its optimum against
-#: 1.005.  And a replan's latency beyond the lookahead (:data:`REPLAN_LOOKAHEAD`) crosses it: over
-#: topics at 10 times real time (1.6 s of mission a replan) the nominal one arrived at 14.6 deg.
+#: band, against 67.4 % without.  It costs where the odometry tells the switch well: the nominal
+#: demo over topics surfaces at 22.16 s (21.87 s without) with 77 deg of fin travel (21): its
+#: early switch is corrected by nose-up pulses; noise-free with 5 % more drag moment, 1.041
+#: times its optimum against 1.005.  A lead comes with a lookahead (:data:`REPLAN_LOOKAHEAD`,
+#: or of the latency the host measures where that is longer: over topics at 10 times real time,
+#: 1.6 s of mission a replan, the nominal vehicle led with 0.5 s arrived at 14.6 deg).
 SWITCH_LEAD = {'paper': 0.0}
 
 #: How far ahead (s of mission time) each model's replans that lead the switch plan from: the
@@ -155,7 +157,7 @@ SWITCH_LEAD = {'paper': 0.0}
 #: that lead nothing: none).  An answer that arrives within it is flown as planned, wherever its
 #: switch falls.  Over topics at twice real time (replans of about 0.16 s, 0.3 s of mission), a
 #: paper vehicle with 5 % more drag moment led by 0.5 surfaced at 21.33 s, off 10 deg, without
-#: it, where the offline loop arrives at 22.34 s; with 0.5 s the two agree within 1 %.
+#: it, where the offline loop arrives at 22.34 s; with 0.5 s the two agree within 1-2 %.
 REPLAN_LOOKAHEAD = {'paper': 0.5}
 
 

@@ -214,7 +214,8 @@ GUIDANCE_PARAMS = (
         -1.0,
         'Replans start from the state the plan in force reaches this long (s of mission time) '
         'after the odometry, and fly that stretch of it first: a solve that answers within it '
-        'is flown as planned; -1 = model default (paper 0.5, else 0: from the odometry).',
+        'is flown as planned (1.25 times the latency of the latest answers where longer); -1 = '
+        'model default (paper 0.5 when the switch is led, else 0: from the odometry).',
         -1.0,
         10.0,
         default_from=_preset('replan_lookahead', lambda v: -1.0 if v is None else v),

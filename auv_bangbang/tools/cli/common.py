@@ -221,7 +221,8 @@ def _add_guidance(parser, many: bool) -> None:
         '--replan-lookahead',
         type=float,
         help='replans start from the state the plan in force reaches this long (s) after the '
-        "odometry, and fly that stretch of it first (default: the model's, 0.5 on paper, else 0)",
+        "odometry, and fly that stretch of it first (default: the model's, 0.5 on paper when the "
+        'switch is led, else 0)',
     )
     research.add_argument(
         '--final-arc-margin-deg',

@@ -344,15 +344,16 @@ def test_replanning_on_what_the_kalman_filter_learns_reaches_the_truth_optimum()
     t_f_star = solve_surfacing(planner_request(setup, truth_model(setup).start, truth=True))
     assert t_f_star['t_f'] == pytest.approx(22.243, abs=0.01)
     replanned = fly_mission(replace(setup, guidance=replanning('replan')))
-    learned = fly_mission(replace(setup, guidance=replanning('closed_loop')))
+    unled = replace(replanning('closed_loop'), switch_lead=0.0)
+    learned = fly_mission(replace(setup, guidance=unled))
     assert replanned['pitch_at_surface_deg'] > 15.0
     assert learned['surfaced'] and learned['pitch_at_surface_deg'] == pytest.approx(10.0, abs=1.5)
     assert learned['surfacing_time'] == pytest.approx(t_f_star['t_f'], rel=0.02)
-    # the switch lead (half a standard deviation of the switch time, which the odometry's noise
-    # needs; its lookahead with it) pays for it here, without noise: it switches early, and
-    # arrives at 10 deg within a campaign's 5 % (22.454 s without it, 23.350 s with it)
-    led = replace(replanning('closed_loop'), switch_lead=0.5)
-    led = fly_mission(replace(setup, guidance=led))
+    # paper's default leads the switch (half a standard deviation of the switch time, which
+    # the odometry's noise needs; its lookahead with it): it pays for it here, without noise:
+    # it switches early, and arrives at 10 deg within a campaign's 5 % (22.454 s without it,
+    # 23.350 s with it)
+    led = fly_mission(replace(setup, guidance=replanning('closed_loop')))
     assert led['surfaced'] and led['pitch_at_surface_deg'] == pytest.approx(10.0, abs=1.0)
     assert learned['surfacing_time'] < led['surfacing_time'] <= 1.05 * t_f_star['t_f']
 
@@ -522,7 +523,7 @@ def test_a_lookahead_flies_a_replan_latency_within_it_as_none():
     for lookahead in (None, 0.0):
         for latency in (0.0, 0.3):
             setup = MissionSetup.preset('closed_loop', replan_latency=latency)
-            led = replace(setup.guidance, switch_lead=0.5, replan_lookahead=lookahead)
+            led = replace(setup.guidance, replan_lookahead=lookahead)  # paper's lead: 0.5
             flown = fly_mission(replace(setup, guidance=led))
             assert flown['surfaced'] and abs(flown['pitch_at_surface_deg'] - 10.0) < 0.1
             times[lookahead, latency] = flown['surfacing_time']

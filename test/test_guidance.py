@@ -196,7 +196,7 @@ def test_closed_loop_replans_from_the_filtered_state_on_what_the_filter_learned(
     truth = model.with_current(0.0, -0.04)
     sensor = SensorModel(noise=DEFAULT_NOISE, seed=3)
     sim = TruthSimulator(truth, 0.005, sensor)
-    settings = guidance_settings('closed_loop', switch_lead=0.5)  # default: no lead
+    settings = guidance_settings('closed_loop')  # paper's default: a lead of 0.5
     guidance = Guidance.for_model(settings, model, sensor.state_noise())
     guidance.start(0.0, request(), PLAN)
     sim.set_fin(-math.radians(7.0))
@@ -227,7 +227,8 @@ def test_closed_loop_replans_from_the_filtered_state_on_what_the_filter_learned(
     assert guidance.failures == 1 and guidance.latencies == [pytest.approx(1.2)]
     slow = guidance.replan(y.stamp + 1.0, y.state)
     assert slow.request.lookahead == pytest.approx(LATENCY_MARGIN * 1.2)
-    plain = Guidance.for_model(guidance_settings('closed_loop'), model, sensor.state_noise())
+    unled = guidance_settings('closed_loop', switch_lead=0.0)
+    plain = Guidance.for_model(unled, model, sensor.state_noise())
     plain.start(0.0, request(), PLAN)
     assert plain.replan(1.0, y.state).request.lookahead == 0.0  # no lead, no lookahead
     # once a replan has seen the fin nose-down (the plan's second arc), no more leads

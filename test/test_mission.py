@@ -186,7 +186,8 @@ def test_demo_command_writes_its_outputs(tmp_path, capsys):
     # surfaced within 2 deg of 10 deg and within 5 % of the planned t_f
     assert summary['guidance'] == 'closed_loop' and summary['plans_in_force'] > 10
     assert summary['first_planned_t_f'] == pytest.approx(21.8674, abs=1e-3)
-    assert summary['planned_t_f'] == pytest.approx(21.8674, rel=0.01)
+    # (the switch led: 1-1.5 % later than the first plan, its early switch corrected)
+    assert summary['planned_t_f'] == pytest.approx(21.8674, rel=0.02)
     assert summary['pitch_at_surface_deg'] == pytest.approx(10.0, abs=2.0)
     assert summary['surfacing_time'] == pytest.approx(summary['planned_t_f'], rel=0.05)
     assert summary['within_tolerance'] and summary['max_abs_pitch_error_deg'] < 2.0
@@ -468,13 +469,16 @@ def test_a_request_storm_during_replanning_keeps_plans_in_order(tmp_path):
     [
         # the research constants estimator on the raw odometry
         ('replan_estimator', {}),
-        # the planner's Kalman filter: the state and the disturbance together
+        # the planner's Kalman filter, paper's default: the state, the disturbance and the
+        # uncertain constants together, the switch led with its 0.5 s lookahead, which keeps
+        # the solve's latency out of the switch (without it the node surfaced at 21.33 s,
+        # before the optimum, off 10 deg)
         ('closed_loop', {'filter_odom_noise': [0.0] * 6}),
-        # the same filter estimating the uncertain constants as well
-        ('closed_loop', {'filter_odom_noise': [0.0] * 6, 'estimate_constants': 'on'}),
-        # and leading the switch: its 0.5 s lookahead keeps the solve's latency out of the
-        # switch (without it the node surfaced at 21.33 s, before the optimum, off 10 deg)
-        ('closed_loop', {'filter_odom_noise': [0.0] * 6, 'switch_lead': 0.5}),
+        # the same filter, its constants asked for by name, and no lead
+        (
+            'closed_loop',
+            {'filter_odom_noise': [0.0] * 6, 'estimate_constants': 'on', 'switch_lead': 0.0},
+        ),
     ],
 )
 def test_replanning_on_the_estimated_disturbance_over_topics(
@@ -557,7 +561,7 @@ def test_replanning_on_the_estimated_disturbance_over_topics(
     # the lead, a threshold that the instants of the odometry move (23.10 s and 10.52 deg over
     # topics against 23.35 s and 10.00 deg, 2 of 10 runs beyond 1 %; without the lookahead,
     # 21.33 s)
-    led = bool(estimator_parameters.get('switch_lead'))
+    led = guidance == 'closed_loop' and estimator_parameters.get('switch_lead') != 0.0
     v = summary.values
     assert v['surfaced'] and offline['surfaced']
     assert v['surfacing_time'] == pytest.approx(

@@ -140,16 +140,17 @@ FIRST_ARC_RELAX_DEG = {'paper': 8.0}
 
 #: How many standard deviations of the switch time each model's replans advance the first
 #: switch by (:func:`~auv_bangbang.guidance.switch_lead.switch_lead_request`), until a replan
-#: has seen the fin nose-down; none by default.  The paper's vehicles arrive steep when the fin
-#: switches 0.5 s late, where switching 1 s early costs them 0.4-4 % in time: on 200 drawn
+#: has seen the fin nose-down; other models none.  The paper's vehicles arrive steep when the
+#: fin switches 0.5 s late, where switching 1 s early costs them 0.4-4 % in time: on 200 drawn
 #: vehicles (seed 0, default noise, offline) 0.5 succeeds in 80.6 % of those that can reach the
-#: band, against 67.4 % without.  It costs where the odometry tells the switch well: the nominal
-#: demo over topics surfaces at 22.16 s (21.87 s without) with 77 deg of fin travel (21): its
-#: early switch is corrected by nose-up pulses; noise-free with 5 % more drag moment, 1.041
-#: times its optimum against 1.005.  A lead comes with a lookahead (:data:`REPLAN_LOOKAHEAD`,
-#: or of the latency the host measures where that is longer: over topics at 10 times real time,
-#: 1.6 s of mission a replan, the nominal vehicle led with 0.5 s arrived at 14.6 deg).
-SWITCH_LEAD = {'paper': 0.0}
+#: band, against 67.4 % without (0: off).  It costs where the odometry tells the switch well:
+#: the nominal demo over topics surfaces at 22.16 s (21.87 s without) with 77 deg of fin travel
+#: (21), its early switch corrected by nose-up pulses; noise-free with 5 % more drag moment,
+#: 1.041 times its optimum against 1.005.  A lead comes with a lookahead
+#: (:data:`REPLAN_LOOKAHEAD`, or of the latency the host measures where that is longer: over
+#: topics at 10 times real time, 1.6 s of mission a replan, the nominal vehicle led with 0.5 s
+#: arrived at 14.6 deg).
+SWITCH_LEAD = {'paper': 0.5}
 
 #: How far ahead (s of mission time) each model's replans that lead the switch plan from: the
 #: state the plan in force reaches that long after the odometry, the answer flying that stretch

@@ -221,6 +221,7 @@ class SurfaceServer:
     async def _report_learned(self, goal: int, request) -> None:
         """Solve the learned model's optimum from the mission's start; report it."""
         node = self.node
+        node.get_logger().info(f"Surface goal {goal}: solving the learned model's optimum")
         try:
             try:
                 plan = await node.solve(request)
@@ -230,13 +231,16 @@ class SurfaceServer:
                 t_f, text = math.nan, f'none: {exc}'
             if node.stopping():
                 return
+            message = f"goal {goal}: the learned model's optimum from the start: {text}"
+            node.get_logger().info(f'Surface {message}')
             self._report(
-                OK if math.isfinite(t_f) else WARN,
-                f"goal {goal}: the learned model's optimum from the start: {text}",
-                {'goal': goal, 'learned_t_f': t_f},
+                OK if math.isfinite(t_f) else WARN, message, {'goal': goal, 'learned_t_f': t_f}
             )
         except Exception as exc:  # noqa: BLE001 - the node must survive its diagnostics
             node.get_logger().warn(f'goal {goal}: learned optimum not reported: {exc!r}')
+        except BaseException as exc:  # a cancelled task: say so, then let it end
+            node.get_logger().warn(f'goal {goal}: learned optimum interrupted: {exc!r}')
+            raise
 
     def _replans(self, guidance) -> tuple:
         """Return this mission's replans: (attempted, failed)."""

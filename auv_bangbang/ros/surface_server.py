@@ -238,9 +238,6 @@ class SurfaceServer:
             )
         except Exception as exc:  # noqa: BLE001 - the node must survive its diagnostics
             node.get_logger().warn(f'goal {goal}: learned optimum not reported: {exc!r}')
-        except BaseException as exc:  # a cancelled task: say so, then let it end
-            node.get_logger().warn(f'goal {goal}: learned optimum interrupted: {exc!r}')
-            raise
 
     def _replans(self, guidance) -> tuple:
         """Return this mission's replans: (attempted, failed)."""

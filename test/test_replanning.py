@@ -211,8 +211,8 @@ def test_a_final_arc_margin_leaves_fin_authority_on_the_last_arc(paper_plan):
 def test_a_lone_last_arc_moves_its_level_instead_of_adding_a_pulse():
     # REMUS 2 s before the nest, on its last arc (replanned 3 deg inside the fin limit),
     # pitching down 1 deg/s faster than the plan flown at the whole fin: one arc cannot meet both
-    # the depth and the pitch.  Without a margin the replan adds a pulse of the other fin; with
-    # one it moves the arc's level instead
+    # the depth and the pitch at its level.  The replan moves the arc's level rather than add a
+    # pulse of the other fin, from inside the margin or from the whole fin alike
     from auv_bangbang.guidance.replanning import final_arc_level
 
     model = make_model('remus100')
@@ -236,10 +236,12 @@ def test_a_lone_last_arc_moves_its_level_instead_of_adding_a_pulse():
     end = level.trajectory.final_state
     assert end[5] == pytest.approx(0.0, abs=1e-4)
     assert math.degrees(end[3]) == pytest.approx(10.0, abs=0.01)
-    pulse = replan_surfacing(
+    whole = replan_surfacing(
         model, state, plan.arcs, plan.controls, elapsed, max_pitch_deg=30.0
     )
-    assert pulse.success and pulse.arcs.size == 2 and pulse.controls[0] * pulse.controls[1] < 0
+    assert whole.success and whole.method == 'warm' and whole.arcs.size == 1
+    assert whole.controls[0] < model.fin_limit  # less fin than the whole: the same level
+    assert whole.controls[0] == pytest.approx(level.controls[0], abs=1e-4)
     # the solve itself: within the fin limit, or no answer
     problem = surfacing_problem(model, start=state, max_pitch_deg=30.0)
     duration, fin, nfev = final_arc_level(problem, 2.0, controls[-1])
@@ -248,6 +250,42 @@ def test_a_lone_last_arc_moves_its_level_instead_of_adding_a_pulse():
     state[2] += math.radians(20.0)  # far beyond what the whole fin can correct
     problem = surfacing_problem(model, start=state, max_pitch_deg=30.0)
     assert final_arc_level(problem, 2.0, controls[-1])[0] is None
+
+
+def test_a_paper_replan_after_the_switch_keeps_a_level_against_a_slightly_faster_pulse(
+    paper_plan, monkeypatch
+):
+    # 0.6 s after the switch, pitched 1 deg below the plan: the lone nose-down arc meets the
+    # target at a level below the fin limit; the global search's plan holds the whole fin after
+    # a 0.19 s nose-up pulse and arrives 0.17 s earlier, less than planning.LEVEL_GAIN
+    from auv_bangbang.guidance import planning
+
+    model, plan = paper_plan
+    elapsed = 14.5
+    state = plan.sample([elapsed])[0]
+    state[3] -= math.radians(1.0)
+    base = SurfacingRequest(
+        model='paper',
+        constants=(),
+        fin_limit=model.fin_limit,
+        start=tuple(state),
+        pitch_deg=10.0,
+        options=dict(PLANNER_SEARCH),
+    )
+    request = ReplanRequest(
+        base, tuple(plan.arcs), tuple(plan.controls), elapsed, global_search=True
+    )
+    level = planning.solve_replan(request)
+    assert level['success'] and level['method'] == 'warm' and len(level['arcs']) == 1
+    assert 0 < level['controls'][0] < model.fin_limit - math.radians(0.2)  # 6.6 deg
+    assert level['states'][-1][5] == pytest.approx(0.0, abs=1e-4)
+    assert math.degrees(level['states'][-1][3]) == pytest.approx(10.0, abs=0.01)
+    gain = planning.LEVEL_GAIN
+    monkeypatch.setattr(planning, 'LEVEL_GAIN', 0.0)
+    pulse = planning.solve_replan(request)
+    assert pulse['success'] and pulse['method'] == 'global'
+    assert pulse['controls'][0] < 0 < pulse['controls'][1]  # a nose-up pulse, then the limit
+    assert level['t_f'] - gain < pulse['t_f'] < level['t_f'] - planning.GLOBAL_GAIN
 
 
 def test_a_long_lone_arc_keeps_its_whole_fin_and_ends_on_a_pulse(monkeypatch):

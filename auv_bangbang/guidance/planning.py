@@ -262,7 +262,8 @@ def _solve_ahead(request: ReplanRequest) -> dict:
     out = _solve_replan(request)
     if request.global_search and out['success'] and out['method'] != 'global':
         found = solve_surfacing(request.base)
-        if found['success'] and found['t_f'] < out['t_f'] - GLOBAL_GAIN:
+        gain = LEVEL_GAIN if _leveled(out, request.base.fin_limit) else GLOBAL_GAIN
+        if found['success'] and found['t_f'] < out['t_f'] - gain:
             out = dict(
                 found,
                 method='global',
@@ -284,6 +285,23 @@ def _solve_ahead(request: ReplanRequest) -> dict:
 #: the nominal paper vehicle a plan 0.04 s faster that switches at once leaves the next replan
 #: a lone last arc, which meets no two terminal conditions; a fin switched 1 s early costs 0.7 s.
 GLOBAL_GAIN = 0.1
+
+#: How much faster (s) the global search's plan must be than a warm replan that flies one arc
+#: below the fin limit (a lone last arc's level moved,
+#: :func:`~auv_bangbang.guidance.replanning.final_arc_level`).  The global search's plan holds
+#: the whole fin and meets the target with a nose-up pulse: planned on an estimate, the pulse
+#: spends at once the fin a level keeps in reserve for the next replans.  On the paper's 200
+#: drawn vehicles (seed 0, default noise, offline) 83.4 % of those that reach the band
+#: succeed, against 80.6 % when every lone arc holds the whole fin and adds a pulse, with 52
+#: deg of fin travel a mission against 66 (median); on draws 0-49, 36 of 43 with 0.3 s, 35
+#: with 0.6 s and with 0.1 s.
+LEVEL_GAIN = 0.3
+
+
+def _leveled(plan: dict, fin_limit: float) -> bool:
+    """Return whether ``plan`` is one bang arc below the fin limit (a level moved)."""
+    controls = plan['controls']
+    return len(controls) == 1 and 0 < abs(controls[0]) < fin_limit - 1e-9
 
 
 def _solve_replan(request: ReplanRequest, fallback: bool = True) -> dict:

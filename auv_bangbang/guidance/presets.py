@@ -143,10 +143,11 @@ FIRST_ARC_RELAX_DEG = {'paper': 8.0}
 #: has seen the fin nose-down; other models none.  The paper's vehicles arrive steep when the
 #: fin switches 0.5 s late, where switching 1 s early costs them 0.4-4 % in time: on 200 drawn
 #: vehicles (seed 0, default noise, offline) 0.5 succeeds in 80.6 % of those that can reach the
-#: band, against 67.4 % without (0: off).  It costs where the odometry tells the switch well:
-#: the nominal demo over topics surfaces at 22.16 s (21.87 s without) with 77 deg of fin travel
-#: (21), its early switch corrected by nose-up pulses; noise-free with 5 % more drag moment,
-#: 1.041 times its optimum against 1.005.  A lead comes with a lookahead
+#: band, against 67.4 % without (0: off; 83.4 % with it since a lone arc moves its level,
+#: :data:`~auv_bangbang.guidance.planning.LEVEL_GAIN`).  It costs where the odometry tells the
+#: switch well: the nominal demo over topics surfaces at 22.16 s (21.87 s without) with 77 deg
+#: of fin travel (21), its early switch corrected by nose-up pulses; noise-free with 5 % more
+#: drag moment, 1.041 times its optimum against 1.005.  A lead comes with a lookahead
 #: (:data:`REPLAN_LOOKAHEAD`, or of the latency the host measures where that is longer: over
 #: topics at 10 times real time, 1.6 s of mission a replan, the nominal vehicle led with 0.5 s
 #: arrived at 14.6 deg).

@@ -144,12 +144,13 @@ def replan_surfacing(
     sensitive (a REMUS pitches down about 12 deg/s there: 0.1 s early is 1.2 deg too high). Where
     no schedule reaches the target with the margin, the shifted schedule is refined again with the
     whole fin on the last arc (the margin is authority in reserve) before the fallback.
-    With a margin, a replan left with the last arc alone (one duration for two terminal
-    conditions) moves that arc's fin level, up to the fin limit, rather than add a short
-    pulse of the other sign (:func:`final_arc_level`): a servo cannot fly a pulse of a few
-    hundredths of a second, and the fin would swing across its range twice for it.  Unless the
-    level costs more than :data:`LEVEL_SLACK`: a long lone arc holds its whole fin and ends on
-    a pulse inside the margin instead.
+    A replan left with the last arc alone (one duration for two terminal conditions) moves
+    that arc's fin level, up to the fin limit, rather than add a short pulse of the other sign
+    (:func:`final_arc_level`): a servo cannot fly a pulse of a few hundredths of a second, the
+    fin would swing across its range twice for it, and a level below the limit keeps fin in
+    reserve for the next replan where a pulse spends it at once.  Unless the level costs more
+    than :data:`LEVEL_SLACK`: a long lone arc holds its whole fin and ends on a pulse (inside
+    the margin) instead.
     ``max_pitch_deg``: the plan's pitch bound
     (:func:`~auv_bangbang.vehicle.surfacing.surfacing_problem`); ``arc_upper`` (s) the longest
     arc (None: :func:`~auv_bangbang.vehicle.surfacing.replan_arc_upper`).
@@ -186,12 +187,11 @@ def replan_surfacing(
     if levels.size and final_arc_margin > 0 and not is_hold(levels[-1]):
         levels = levels.copy()
         levels[-1] = np.sign(levels[-1]) * min(abs(levels[-1]), model.fin_limit - final_arc_margin)
-    level_final = final_arc_margin > 0
-    found, warm_message, nfev = _warm_replan(problem, remaining, levels, level_final, shifted)
+    found, warm_message, nfev = _warm_replan(problem, remaining, levels, True, shifted)
     if found is not None:
         return _replan_result(found, 'warm-started replan', 'warm', pitch_deg, nfev, started)
     if levels is not shifted:  # the margin is authority in reserve: use it rather than fail
-        found, _, used = _warm_replan(problem, remaining, shifted, level_final)
+        found, _, used = _warm_replan(problem, remaining, shifted, True)
         nfev += used
         if found is not None:
             message = f'warm-started replan with the whole fin on the last arc ({warm_message})'

@@ -293,8 +293,8 @@ GLOBAL_GAIN = 0.1
 #: spends at once the fin a level keeps in reserve for the next replans.  On the paper's 200
 #: drawn vehicles (seed 0, default noise, offline) 83.4 % of those that reach the band
 #: succeed, against 80.6 % when every lone arc holds the whole fin and adds a pulse, with 52
-#: deg of fin travel a mission against 66 (median); on draws 0-49, 36 of 43 with 0.3 s, 35
-#: with 0.6 s and with 0.1 s.
+#: deg of fin travel a mission against 66 (median); with 0.1 s, 81.7 % (on draws 0-49, 36 of
+#: 43 with 0.1 s or 0.3 s, 35 with 0.6 s).
 LEVEL_GAIN = 0.3
 
 

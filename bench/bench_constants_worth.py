@@ -26,7 +26,6 @@ from multiprocessing import Pool
 import time
 
 from auv_bangbang.guidance import offline, switch_lead
-from auv_bangbang.guidance.kalman import perturbed_models
 from auv_bangbang.guidance.planning import request_model
 from auv_bangbang.tools.campaign import CampaignConfig, draw_runs, prepare_setups, run_draw
 from auv_bangbang.vehicle.models import make_model
@@ -50,20 +49,12 @@ def _logged_lead(request, plan):
     led = _lead_request(request, plan)
     if led is None:
         return led
-    names, rows = request.lead_constants
-    model = request_model(request.base)
-    gradient = switch_lead.first_switch_gradient(
-        model,
-        np.asarray(request.base.start, dtype=float),
-        plan['arcs'],
-        np.asarray(plan['controls'], dtype=float),
-        perturbed_models(model, names),
-    )
-    if gradient is not None:
+    found = switch_lead.first_switch_spread(request, plan)
+    if found is not None:
+        gradient, _, sigma = found
         truth = make_model('paper').with_constants(_TRUTH['constants']).constants()
-        estimate = model.constants()
-        offsets = np.array([truth[n] / estimate[n] - 1.0 for n in names])
-        sigma = math.sqrt(float(gradient @ np.asarray(rows, dtype=float) @ gradient))
+        estimate = request_model(request.base).constants()
+        offsets = np.array([truth[n] / estimate[n] - 1.0 for n in request.lead_constants[0]])
         _TRUTH['errors'].append((float(plan['arcs'][0]), float(gradient @ offsets) / sigma))
     return led
 

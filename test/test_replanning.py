@@ -264,16 +264,8 @@ def test_a_paper_replan_after_the_switch_keeps_a_level_against_a_slightly_faster
     elapsed = 14.5
     state = plan.sample([elapsed])[0]
     state[3] -= math.radians(1.0)
-    base = SurfacingRequest(
-        model='paper',
-        constants=(),
-        fin_limit=model.fin_limit,
-        start=tuple(state),
-        pitch_deg=10.0,
-        options=dict(PLANNER_SEARCH),
-    )
     request = ReplanRequest(
-        base, tuple(plan.arcs), tuple(plan.controls), elapsed, global_search=True
+        _paper_request(state), tuple(plan.arcs), tuple(plan.controls), elapsed, global_search=True
     )
     level = planning.solve_replan(request)
     assert level['success'] and level['method'] == 'warm' and len(level['arcs']) == 1

@@ -22,7 +22,13 @@ from .planning import ReplanRequest, request_model
 from ..solver.integrate import DivergenceError, rk4_steps
 
 
-__all__ = ['first_switch_gradient', 'switch_lead_request', 'ARC_STEP', 'GRADIENT_STEP']
+__all__ = [
+    'first_switch_gradient',
+    'first_switch_spread',
+    'switch_lead_request',
+    'ARC_STEP',
+    'GRADIENT_STEP',
+]
 
 
 def first_switch_gradient(model, start, arcs, controls, perturbed) -> Optional[np.ndarray]:
@@ -67,6 +73,35 @@ ARC_STEP = 1e-4
 GRADIENT_STEP = 0.01
 
 
+def first_switch_spread(request: ReplanRequest, plan: dict) -> Optional[tuple]:
+    """
+    Return ``(gradient, P gradient, sigma)`` of ``plan``'s first switch time, or None.
+
+    ``gradient`` (s per relative change) is :func:`first_switch_gradient` on the request's
+    model, from its start, for the constants of ``request.lead_constants`` (names, covariance
+    ``P`` rows); ``sigma`` (s) the switch time's standard deviation, ``sqrt(g' P g)``.  None
+    without constants, or where the gradient or a positive variance is not found.
+    """
+    if not request.lead_constants:
+        return None
+    names, rows = request.lead_constants
+    model = request_model(request.base)
+    gradient = first_switch_gradient(
+        model,
+        np.asarray(request.base.start, dtype=float),
+        plan['arcs'],
+        np.asarray(plan['controls'], dtype=float),
+        perturbed_models(model, names),
+    )
+    if gradient is None:
+        return None
+    spread = np.asarray(rows, dtype=float) @ gradient
+    variance = float(gradient @ spread)
+    if not (math.isfinite(variance) and variance > 0):
+        return None
+    return gradient, spread, math.sqrt(variance)
+
+
 def switch_lead_request(request: ReplanRequest, plan: dict) -> Optional[ReplanRequest]:
     """
     Return ``request`` on the model whose first switch comes earlier, or None (nothing to lead).
@@ -82,21 +117,13 @@ def switch_lead_request(request: ReplanRequest, plan: dict) -> Optional[ReplanRe
     it switches early, is planned to switch early by what the odometry cannot rule out.
     """
     controls = np.asarray(plan['controls'], dtype=float)
-    if not (request.lead_constants and controls.size >= 2 and controls[0] < 0 < controls[1]):
+    if not (controls.size >= 2 and controls[0] < 0 < controls[1]):
         return None
-    names, rows = request.lead_constants
-    covariance = np.asarray(rows, dtype=float)
-    model = request_model(request.base)
-    perturbed = perturbed_models(model, names)
-    start = np.asarray(request.base.start, dtype=float)
-    gradient = first_switch_gradient(model, start, plan['arcs'], controls, perturbed)
-    if gradient is None:
+    found = first_switch_spread(request, plan)
+    if found is None:
         return None
-    spread = covariance @ gradient
-    variance = float(gradient @ spread)
-    if not (math.isfinite(variance) and variance > 0):
-        return None
-    sigma = math.sqrt(variance)
+    _, spread, sigma = found
+    names = request.lead_constants[0]
     change = -request.switch_lead * spread / sigma
     entries = tuple(f'{name}*{1.0 + float(c)!r}' for name, c in zip(names, change))
     return replace(

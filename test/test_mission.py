@@ -465,28 +465,25 @@ def test_a_request_storm_during_replanning_keeps_plans_in_order(tmp_path):
 
 
 @pytest.mark.parametrize(
-    'guidance, estimator_parameters',
+    'estimator_parameters',
     [
-        # the research constants estimator on the raw odometry
-        ('replan_estimator', {}),
         # the planner's Kalman filter, paper's default: the state, the disturbance and the
         # uncertain constants together, the switch led with its 0.5 s lookahead, which keeps
         # the solve's latency out of the switch (without it the node surfaced at 21.33 s,
         # before the optimum, off 10 deg)
-        ('closed_loop', {'filter_odom_noise': [0.0] * 6}),
+        {'filter_odom_noise': [0.0] * 6},
         # the same filter, its constants asked for by name, and no lead
-        (
-            'closed_loop',
-            {'filter_odom_noise': [0.0] * 6, 'estimate_constants': 'on', 'switch_lead': 0.0},
-        ),
+        {'filter_odom_noise': [0.0] * 6, 'estimate_constants': 'on', 'switch_lead': 0.0},
     ],
 )
-def test_replanning_on_the_estimated_disturbance_over_topics(
-    tmp_path, guidance, estimator_parameters
-):
+def test_replanning_on_the_estimated_disturbance_over_topics(tmp_path, estimator_parameters):
+    # (the research constants estimator, replan_estimator, is flown offline in test_campaign
+    # and test_guidance: the planner node runs the same Guidance object)
     from auv_bangbang.control.tracking import TrackerSettings
     from auv_bangbang.guidance.offline import fly_mission, MissionSetup
     from auv_bangbang.guidance.presets import guidance_settings
+
+    guidance = 'closed_loop'
 
     # paper with 5 % more drag-induced pitch moment (c3 u|u|^0.86): offline, replanning on the
     # estimated disturbance surfaces near 10 deg within about 1 % of the vehicle's optimum
@@ -525,43 +522,31 @@ def test_replanning_on_the_estimated_disturbance_over_topics(
     levels = [r['level'] for r in replans] + [DiagnosticStatus.WARN]
     stamps = stamps[: levels.index(DiagnosticStatus.WARN) + 1]
     assert len(stamps) >= 5 and np.diff(stamps) == pytest.approx(2.0, abs=0.11), stamps
-    filtered = str(guidance == 'closed_loop')
-    assert all(r['start_filtered'] == filtered for r in replans)
+    assert all(r['start_filtered'] == 'True' for r in replans)
     done = [r for r in replans if r['level'] == DiagnosticStatus.OK]
 
     def factors(replan):
         entries = replan['estimated_constants'].strip('[]').split(', ')
         return dict(e.split('*') for e in entries if e)
 
-    if guidance == 'replan_estimator':
-        # replans plan on all 25 constants fitted to the odometry and the fin feedback: the
-        # drag moment c3 comes out larger
-        fitted = [factors(r) for r in done if factors(r)]
-        assert len(fitted) >= 3, [r['message'] for r in replans]
-        assert all(len(f) == 25 for f in fitted)
-        assert all(float(f['c3']) > 1.02 for f in fitted[-3:]), fitted[-3:]
-        estimates = []
-    else:  # replans once the filter's estimate has formed
-        estimates = [json.loads(r['disturbance']) for r in done]
-        estimates = [d for d in estimates if any(d)]
-        assert len(estimates) >= 3, [r['message'] for r in replans]
+    # replans once the filter's estimate has formed
+    estimates = [json.loads(r['disturbance']) for r in done]
+    estimates = [d for d in estimates if any(d)]
+    assert len(estimates) >= 3, [r['message'] for r in replans]
     # the planner saw the extra pitch acceleration, 0.05 c3 u|u|^0.86 at the cruise speed: each
     # odometry paired by stamp with the fin sim_node applied over it (auv/joint_states)
     table = make_model('paper').params['table']
     expected = 0.05 * table[2][2] * 6.9**1.86
-    if guidance == 'closed_loop':
-        # shared with the constants (paper's default: estimated as states): every replan plans
-        # on all 25 estimated, c3 larger, and on what is left of the disturbance, less than it
-        for r in done[2:]:
-            assert len(factors(r)) == 25 and float(factors(r)['c3']) > 1.0
-        assert all(0.0 < d[2] < 0.95 * expected for d in estimates)
-    elif estimates:
-        assert [d[2] for d in estimates] == pytest.approx([expected] * len(estimates), rel=0.1)
+    # shared with the constants (paper's default: estimated as states): every replan plans on
+    # all 25 estimated, c3 larger, and on what is left of the disturbance, less than it
+    for r in done[2:]:
+        assert len(factors(r)) == 25 and float(factors(r)['c3']) > 1.0
+    assert all(0.0 < d[2] < 0.95 * expected for d in estimates)
     # and the mission over topics flies as the offline loop does; within 2 % and 1 deg with
     # the lead, a threshold that the instants of the odometry move (23.10 s and 10.52 deg over
     # topics against 23.35 s and 10.00 deg, 2 of 10 runs beyond 1 %; without the lookahead,
     # 21.33 s)
-    led = guidance == 'closed_loop' and estimator_parameters.get('switch_lead') != 0.0
+    led = estimator_parameters.get('switch_lead') != 0.0
     v = summary.values
     assert v['surfaced'] and offline['surfaced']
     assert v['surfacing_time'] == pytest.approx(

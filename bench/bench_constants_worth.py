@@ -3,7 +3,7 @@ What the estimate of the constants costs the paper's drawn vehicles, and whether
 
 The paper campaign's draws (``montecarlo --model paper --guidance closed_loop``: seed 0, 10 %
 uncertainty, a current within 5 cm/s, the default noise) flown offline by ``closed_loop``, in
-one of two modes:
+one of these modes:
 
 - ``estimate``: the guidance as it is.  At each replan that leads the switch, the first-order
   error of the estimate's switch time (the switch's sensitivities to the constants times the
@@ -12,10 +12,14 @@ one of two modes:
   before the switch (a consistent filter: about 1).
 - ``truth``: every replan plans on the truth's constants (the filter's state and current, no
   disturbance): what the replanning reaches when the constants are known.
+- ``truth-before`` / ``truth-after``: only the replans before (after) the fin first flies
+  nose-down plan on the truth's constants, the others on the estimate: which phase of the
+  mission the estimate's error costs.
 
 Printed: successes among the draws that can reach the band, the misses, the wall time.
 
-    .venv/bin/python bench/bench_constants_worth.py [--mode estimate|truth] [--runs 200]
+    .venv/bin/python bench/bench_constants_worth.py [--mode estimate|truth|truth-before|
+        truth-after] [--runs 200]
         [--first 0] [--workers 2]
 """
 
@@ -33,13 +37,20 @@ import numpy as np
 
 
 CONFIG = CampaignConfig(model='paper', runs=200, guidance=('closed_loop',))
-_TRUTH = {'constants': (), 'errors': []}  # the draw flown in this process
+# the draw flown in this process, the mode, and whether its fin has flown nose-down yet
+_TRUTH = {'constants': (), 'errors': [], 'mode': 'truth', 'switched': False}
 _solve_replan = offline.solve_replan
 _lead_request = switch_lead.switch_lead_request
 
 
 def _on_truth(request):
-    """Replan on the truth's constants, from the filter's state and current."""
+    """Replan on the truth's constants from the filter's state and current, in the mode's phase."""
+    if _TRUTH['mode'] != 'truth':
+        flying = int(np.searchsorted(np.cumsum(request.arcs), request.elapsed))
+        if flying < len(request.controls) and request.controls[flying] > 0:
+            _TRUTH['switched'] = True  # the fin flies nose-down: from now on, after the switch
+        if _TRUTH['switched'] != (_TRUTH['mode'] == 'truth-after'):
+            return _solve_replan(request)
     base = replace(request.base, constants=tuple(_TRUTH['constants']), disturbance=(0.0,) * 3)
     return _solve_replan(replace(request, base=base))
 
@@ -61,8 +72,8 @@ def _logged_lead(request, plan):
 
 def _fly(args):
     mode, setups, draw = args
-    _TRUTH['constants'], _TRUTH['errors'] = draw.truth_constants, []
-    offline.solve_replan = _on_truth if mode == 'truth' else _solve_replan
+    _TRUTH.update(constants=draw.truth_constants, errors=[], mode=mode, switched=False)
+    offline.solve_replan = _on_truth if mode.startswith('truth') else _solve_replan
     switch_lead.switch_lead_request = _logged_lead if mode == 'estimate' else _lead_request
     row = run_draw(setups, CONFIG, draw)[0]
     return row, list(_TRUTH['errors'])
@@ -70,7 +81,9 @@ def _fly(args):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
-    parser.add_argument('--mode', default='estimate', choices=['estimate', 'truth'])
+    parser.add_argument(
+        '--mode', default='estimate', choices=['estimate', 'truth', 'truth-before', 'truth-after']
+    )
     parser.add_argument('--runs', type=int, default=200)
     parser.add_argument('--first', type=int, default=0)
     parser.add_argument('--workers', type=int, default=2)

@@ -31,6 +31,7 @@ import time
 
 from auv_bangbang.guidance import offline, switch_lead
 from auv_bangbang.guidance.planning import request_model
+from auv_bangbang.guidance.receding_horizon import flies_nose_down
 from auv_bangbang.tools.campaign import CampaignConfig, draw_runs, prepare_setups, run_draw
 from auv_bangbang.vehicle.models import make_model
 import numpy as np
@@ -40,41 +41,37 @@ CONFIG = CampaignConfig(model='paper', runs=200, guidance=('closed_loop',))
 # the draw flown in this process, the mode, and whether its fin has flown nose-down yet
 _TRUTH = {'constants': (), 'errors': [], 'mode': 'truth', 'switched': False}
 _solve_replan = offline.solve_replan
-_lead_request = switch_lead.switch_lead_request
+_spread = switch_lead.first_switch_spread
 
 
 def _on_truth(request):
     """Replan on the truth's constants from the filter's state and current, in the mode's phase."""
     if _TRUTH['mode'] != 'truth':
-        flying = int(np.searchsorted(np.cumsum(request.arcs), request.elapsed))
-        if flying < len(request.controls) and request.controls[flying] > 0:
-            _TRUTH['switched'] = True  # the fin flies nose-down: from now on, after the switch
+        if flies_nose_down(request.arcs, request.controls, request.elapsed):
+            _TRUTH['switched'] = True  # from now on, after the switch
         if _TRUTH['switched'] != (_TRUTH['mode'] == 'truth-after'):
             return _solve_replan(request)
     base = replace(request.base, constants=tuple(_TRUTH['constants']), disturbance=(0.0,) * 3)
     return _solve_replan(replace(request, base=base))
 
 
-def _logged_lead(request, plan):
-    """Lead the switch; log the estimate's switch-time error in its standard deviations."""
-    led = _lead_request(request, plan)
-    if led is None:
-        return led
-    found = switch_lead.first_switch_spread(request, plan)
-    if found is not None:
+def _logged_spread(request, plan):
+    """Return the switch's spread for a lead; log the estimate's switch-time error / sigma."""
+    found = _spread(request, plan)
+    if found is not None:  # the lead moves the constants by it
         gradient, _, sigma = found
         truth = make_model('paper').with_constants(_TRUTH['constants']).constants()
         estimate = request_model(request.base).constants()
         offsets = np.array([truth[n] / estimate[n] - 1.0 for n in request.lead_constants[0]])
         _TRUTH['errors'].append((float(plan['arcs'][0]), float(gradient @ offsets) / sigma))
-    return led
+    return found
 
 
 def _fly(args):
     mode, setups, draw = args
     _TRUTH.update(constants=draw.truth_constants, errors=[], mode=mode, switched=False)
     offline.solve_replan = _on_truth if mode.startswith('truth') else _solve_replan
-    switch_lead.switch_lead_request = _logged_lead if mode == 'estimate' else _lead_request
+    switch_lead.first_switch_spread = _logged_spread if mode == 'estimate' else _spread
     row = run_draw(setups, CONFIG, draw)[0]
     return row, list(_TRUTH['errors'])
 

@@ -52,7 +52,7 @@ from .presets import (
     replan_lookahead_for,
     switch_lead_for,
 )
-from .receding_horizon import fallback_options, RecedingHorizon
+from .receding_horizon import fallback_options, flies_nose_down, RecedingHorizon
 from ..vehicle.surfacing import replan_arc_upper
 
 
@@ -413,8 +413,7 @@ class Guidance:
         latency = max(self.latencies, default=0.0)
         if 0 < lookahead < latency:  # past the latency the host has shown, with a margin
             lookahead = LATENCY_MARGIN * latency
-        flying = int(np.searchsorted(np.cumsum(arcs), elapsed))
-        if flying < len(controls) and controls[flying] > 0:
+        if flies_nose_down(arcs, controls, elapsed):
             self.switched = True
         if controls[0] < 0 and elapsed + lookahead < arcs[0]:  # planned on the first arc, nose-up
             first = first_arc_relax_for(self.model_name, self.settings.first_arc_relax_deg)

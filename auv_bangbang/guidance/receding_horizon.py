@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 
-__all__ = ['RecedingHorizon', 'fallback_options']
+__all__ = ['RecedingHorizon', 'fallback_options', 'flies_nose_down']
 
 
 def fallback_options(options: dict, period: float) -> dict:
@@ -29,6 +29,12 @@ def fallback_options(options: dict, period: float) -> dict:
     budget = options.get('time_budget')
     cut = max(1.0, float(period))
     return {**options, 'time_budget': cut if budget is None else min(float(budget), cut)}
+
+
+def flies_nose_down(arcs, controls, elapsed: float) -> bool:
+    """Return whether a plan (arcs s, controls rad) flies the fin nose-down at ``elapsed`` s."""
+    flying = int(np.searchsorted(np.cumsum(arcs), elapsed))
+    return flying < len(controls) and controls[flying] > 0
 
 
 @dataclass

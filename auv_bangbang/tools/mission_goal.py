@@ -115,9 +115,18 @@ class SurfaceGoalSteps:
                 {kv.key: kv.value for kv in s.values} for s in self._status(since, 'surface')
             ]
 
+        # the goal's outcome status says whether a solve is pending; it travels on
+        # /diagnostics, the result on the action's service: either may arrive first
+        self.probe.spin_until(lambda: any('learned_optimum' in v for v in values()), 5.0)
         if not any(v.get('learned_optimum') == 'pending' for v in values()):
+            self.say('end', 'the planner reports no learned model')
             return None
         self.say('end', "solving the learned model's optimum from the start")
-        self.probe.spin_until(lambda: any('learned_t_f' in v for v in values()), timeout)
+        if not self.probe.spin_until(lambda: any('learned_t_f' in v for v in values()), timeout):
+            self.say('end', f"no learned model's optimum within {timeout:.0f} s")
+            return None
         found = [float(v['learned_t_f']) for v in values() if 'learned_t_f' in v]
-        return found[-1] if found and math.isfinite(found[-1]) else None
+        if not math.isfinite(found[-1]):
+            self.say('end', "the learned model's optimum: none found")
+            return None
+        return found[-1]

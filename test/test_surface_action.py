@@ -8,6 +8,7 @@ transitions go through the standard lifecycle_msgs services.
 """
 
 import math
+import time
 
 from action_msgs.msg import GoalStatus
 from auv_bangbang.ros.convert import pose_of, seconds
@@ -64,6 +65,20 @@ def test_a_goal_flies_to_succeeded_with_feedback_every_second(tmp_path):
     assert mission.feedback[-1].replans <= result.replans
     assert summary.values['action']['status'] == 'succeeded'
     assert summary.values['within_tolerance']
+
+
+def test_a_client_that_spins_late_still_gets_every_feedback(tmp_path):
+    # the client sleeps through the mission: its feedback, queued, comes with the result (rclpy
+    # forgets a goal's feedback callback once the result is in; the probe's subscription not)
+    with Mission('paper', 50.0, rtf=10.0, log_dir=str(tmp_path)) as mission:
+        mission.surface()
+        mission.go()
+        time.sleep(mission.planned_t_f * 1.2 / 10.0 + 2.0)
+        status, result = mission.wait_result(2.0 * mission.planned_t_f + 10.0)
+    assert status == GoalStatus.STATUS_SUCCEEDED, result.reason_text
+    stamps = np.array([seconds(f.stamp) for f in mission.feedback]) - mission.plan_stamp
+    assert stamps.size >= math.floor(result.surfacing_time) - 1 > 15
+    assert np.allclose(np.diff(stamps), 1.0, atol=0.051) and stamps[0] < 1.0
 
 
 def test_a_goal_with_its_own_target_and_preset(tmp_path):

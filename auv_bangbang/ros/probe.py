@@ -21,6 +21,41 @@ from .convert import LATCHED  # re-exported for clients
 __all__ = ['RosProbe', 'LATCHED']
 
 
+#: Depth of the probe's queue of action feedback (a goal's feedback outlives its result here).
+FEEDBACK_DEPTH = 100
+
+
+class _GoalFeedback:
+    """
+    Collect the feedback of the goal last sent, from the action's feedback topic.
+
+    rclpy's client forgets a goal's feedback callback once its result arrives, so feedback
+    still queued then (a client a few messages behind) is lost; this subscription keeps it.
+    """
+
+    def __init__(self):
+        self.target: Optional[list] = None
+        self.uuid: Optional[bytes] = None
+        self.early: list = []  # feedback that came before the goal's acceptance was seen
+
+    def expect(self, target: Optional[list]) -> None:
+        self.target, self.uuid, self.early = target, None, []
+
+    def accepted(self, uuid: bytes) -> None:
+        self.uuid = uuid
+        early, self.early = self.early, []
+        for msg in early:
+            self.received(msg)
+
+    def received(self, msg) -> None:
+        if self.target is None:
+            return
+        if self.uuid is None:
+            self.early.append(msg)
+        elif bytes(msg.goal_id.uuid) == self.uuid:
+            self.target.append(msg.feedback)
+
+
 class RosProbe:
     """A node in a private context on ``domain_id``; ``records[topic]`` lists received messages."""
 
@@ -34,6 +69,7 @@ class RosProbe:
         self.arrivals: dict[str, list] = {}
         self._publishers = {}
         self._action_clients = {}
+        self._feedback: dict[str, _GoalFeedback] = {}
 
     def subscribe(self, topic: str, msg_type, qos=10, callback: Optional[Callable] = None) -> list:
         """Record every message on ``topic`` (with its wall arrival time in ``arrivals``)."""
@@ -155,16 +191,27 @@ class RosProbe:
         clients = self._action_clients
         if name not in clients:
             clients[name] = ActionClient(self.node, action_type, name)
+            self._feedback[name] = _GoalFeedback()
+            self.node.create_subscription(  # matched while the server is awaited
+                action_type.Impl.FeedbackMessage,
+                f'{name}/_action/feedback',
+                self._feedback[name].received,
+                FEEDBACK_DEPTH,
+            )
         client = clients[name]
         if not self.spin_until(client.server_is_ready, timeout):
             raise TimeoutError(f'action server {name} not available after {timeout:g} s')
-        callback = None if feedback is None else (lambda msg: feedback.append(msg.feedback))
-        future = client.send_goal_async(goal, feedback_callback=callback)
+        collector = self._feedback[name]
+        collector.expect(feedback)
+        future = client.send_goal_async(goal)
         if not self.spin_until(future.done, timeout):
             raise TimeoutError(
                 f'action server {name} did not answer the goal within {timeout:g} s'
             )
-        return future.result()
+        handle = future.result()
+        if handle.accepted:
+            collector.accepted(bytes(handle.goal_id.uuid))
+        return handle
 
     def result(self, goal_handle, timeout: float):
         """Return the (status, result) of an accepted goal; TimeoutError after ``timeout`` s."""

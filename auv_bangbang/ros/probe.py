@@ -211,6 +211,8 @@ class RosProbe:
         handle = future.result()
         if handle.accepted:
             collector.accepted(bytes(handle.goal_id.uuid))
+        else:
+            collector.expect(None)  # nothing to collect
         return handle
 
     def result(self, goal_handle, timeout: float):

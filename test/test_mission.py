@@ -90,7 +90,7 @@ def test_full_mission(tmp_path, guidance, t_f, planner):
 
 
 def test_replanning_mid_mission(tmp_path):
-    with Mission('paper', 50.0, rtf=2.0, log_dir=str(tmp_path), guidance='open_loop') as mission:
+    with Mission('paper', 50.0, rtf=4.0, log_dir=str(tmp_path), guidance='open_loop') as mission:
         first = mission.plan()
         mission.tune(seed=0)
         mission.go()
@@ -112,7 +112,7 @@ def test_replanning_mid_mission(tmp_path):
 
 
 def test_planner_killed_and_restarted_mid_mission(tmp_path):
-    with Mission('paper', 50.0, rtf=2.0, log_dir=str(tmp_path), guidance='open_loop') as mission:
+    with Mission('paper', 50.0, rtf=4.0, log_dir=str(tmp_path), guidance='open_loop') as mission:
         mission.plan()
         mission.tune(seed=0)
         mission.go()
@@ -428,7 +428,7 @@ def test_a_request_storm_during_replanning_keeps_plans_in_order(tmp_path):
     with Mission(
         'paper',
         50.0,
-        rtf=1.0,
+        rtf=2.0,
         log_dir=str(tmp_path),
         mode='feedforward_pid',
         pid_parameters=CAMPAIGN_TRACKERS['paper'],

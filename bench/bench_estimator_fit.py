@@ -23,7 +23,7 @@ import math
 import time
 
 from auv_bangbang.guidance import guidance as guidance_module, kalman
-from auv_bangbang.guidance.offline import _nominal, fly_mission, truth_model
+from auv_bangbang.guidance.offline import fly_mission, truth_model
 from auv_bangbang.guidance.planning import request_model
 from auv_bangbang.guidance.presets import constants_prior_for
 from auv_bangbang.solver.integrate import rk4_steps
@@ -108,7 +108,9 @@ def main():
             sensor=SensorModel(noise=NOISE_LEVELS['default'], seed=draw.noise_seed),
         )
         flown = fly_mission(setup, record=True)
-        truth, nominal = truth_model(setup), _nominal(setup)
+        truth = truth_model(setup)
+        nominal = make_model(setup.model, fin_limit=math.radians(setup.fin_limit_deg))
+        nominal = nominal.with_constants(setup.model_constants)  # the planner's model
         names = nominal.uncertain_constants()
         factors = dict(e.split('*') for e in draw.truth_constants)
         true_changes = np.array([float(factors.get(n, 1.0)) - 1.0 for n in names])

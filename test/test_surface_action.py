@@ -1,10 +1,11 @@
 """
 The Surface action and the managed nodes, over topics, every node a process.
 
-A goal flies to SUCCEEDED with feedback; a cancel ends CANCELED with the fin idle within one
-control period and no plan after it; goals on an unconfigured, inactive or busy node and goals
-with hostile targets are rejected with a reason, and the node keeps serving; the lifecycle
-transitions go through the standard lifecycle_msgs services.
+A goal flies to SUCCEEDED with feedback every second, which even a client that spins late
+gets whole; a cancel ends CANCELED with the fin idle within one control period and no plan
+after it; goals on an unconfigured, inactive or busy node and goals with hostile targets are
+rejected with a reason, and the node keeps serving; the lifecycle transitions go through the
+standard lifecycle_msgs services.
 """
 
 import math
